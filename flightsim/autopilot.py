@@ -1,0 +1,298 @@
+"""The built-in autopilot of one vehicle, behaving as ArduCopter does for a companion computer.
+
+Modes use Copter's numbers. Arming checks the GPS fix and that the vehicle is on the ground.
+GUIDED takes off to an altitude and follows position, velocity and velocity+yaw-rate targets;
+velocity targets older than GUID_TIMEOUT (simulation time) are replaced by a stop. LAND descends
+and disarms once the land detector fires. BRAKE and LOITER hold position.
+
+Navigation uses the vehicle's own local NED frame, whose origin is where it started on the
+ground (ArduPilot's EKF origin), and the airframe's truth as its position estimate.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from flightsim.airframe import AirframeState
+from flightsim.control import G_MPS2, AttitudeController, Gains, PositionController, lean_angles
+from flightsim.copter_params import CopterParams
+from flightsim.sensors import GPS_FIX_3D, AttitudeSample
+
+LAND_DETECT_S = 1.0  # ArduCopter's LAND_DETECTOR_TRIGGER_SEC
+LAND_DETECT_ACCEL_MPS2 = 1.0
+LAND_DETECT_CLIMB_MPS = 1.0
+TAKEOFF_COMPLETE_M = 0.1  # within this of the take-off altitude, the take-off is complete
+
+
+class Mode(enum.IntEnum):
+    """ArduCopter flight-mode numbers (HEARTBEAT custom_mode)."""
+
+    STABILIZE = 0
+    ALT_HOLD = 2
+    GUIDED = 4
+    LOITER = 5
+    RTL = 6
+    LAND = 9
+    BRAKE = 17
+
+
+SUPPORTED_MODES = frozenset({Mode.STABILIZE, Mode.GUIDED, Mode.LOITER, Mode.LAND, Mode.BRAKE})
+ARMABLE_MODES = frozenset({Mode.STABILIZE, Mode.GUIDED, Mode.LOITER})
+
+
+class Guided(enum.Enum):
+    TAKEOFF = "takeoff"
+    POSITION = "position"
+    VELOCITY = "velocity"
+
+
+class Targets(NamedTuple):
+    """One loop's targets; None where that axis is not position-controlled."""
+
+    pos_ne_m: tuple[float, float] | None
+    pos_d_m: float | None
+    vel_ned_mps: tuple[float, float, float]
+    yaw_rad: float | None
+    yaw_rate_rps: float
+
+
+@dataclass(frozen=True)
+class Output:
+    """What the autopilot sends to the rate loop and motors."""
+
+    armed: bool
+    throttle: float
+    rate_targets_frd_rps: tuple[float, float, float]
+    reset_integrators: bool
+
+
+class Autopilot:
+    def __init__(self, params: CopterParams) -> None:
+        self.params = params
+        self.gains = Gains.from_params(params)
+        self.pos_ctrl = PositionController(self.gains)
+        self.att_ctrl = AttitudeController(self.gains)
+        self.mode = Mode.STABILIZE
+        self.armed = False
+        self.landed = True
+        self.guided = Guided.POSITION
+        self.pos_target_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.vel_target_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.yaw_target_rad: float | None = None
+        self.yaw_rate_target_rps = 0.0
+        self.last_velocity_target_s = 0.0
+        self.landed_since_s: float | None = None
+        self.land_check_since_s: float | None = None
+        self.throttle = 0.0
+        self.gps_fix_type = 0
+        self.nav: AirframeState | None = None
+        self.time_s = 0.0
+
+    def reload_params(self) -> None:
+        """Re-read gains after a parameter changed."""
+        self.gains = Gains.from_params(self.params)
+        self.pos_ctrl.gains = self.gains
+        self.att_ctrl.gains = self.gains
+
+    # --- commands: each returns None when accepted, else the reason it was refused ----------
+
+    def arm(self) -> str | None:
+        if self.armed:
+            return None
+        if self.mode not in ARMABLE_MODES:
+            return f"Arm: Mode not armable ({self.mode.name})"
+        if self.params.ARMING_CHECK:
+            if self.gps_fix_type < GPS_FIX_3D:
+                return "PreArm: GPS 1: Bad fix"
+            if not self.landed:
+                return "PreArm: Vehicle not on the ground"
+        self.armed = True
+        self.landed_since_s = self.time_s
+        return None
+
+    def disarm(self, force: bool = False) -> str | None:
+        if not self.armed:
+            return None
+        if not self.landed and not force:
+            return "Disarm: vehicle is flying (use force)"
+        self.armed = False
+        return None
+
+    def set_mode(self, mode: Mode) -> str | None:
+        if mode not in SUPPORTED_MODES:
+            return f"Mode {mode.name} is not supported"
+        if mode == Mode.STABILIZE and not self.landed:
+            return "Mode STABILIZE needs RC input, which this vehicle has none of"
+        if mode == self.mode:
+            return None
+        self.mode = mode
+        if self.nav is not None:
+            self._hold_here(self.nav)
+        return None
+
+    def takeoff(self, alt_m: float) -> str | None:
+        """GUIDED take-off to ``alt_m`` above the origin."""
+        if self.mode != Mode.GUIDED:
+            return "Takeoff needs GUIDED mode"
+        if not self.armed:
+            return "Takeoff needs the vehicle armed"
+        if not self.landed:
+            return "Takeoff refused: already flying"
+        if not (0.5 <= alt_m <= 1000.0):
+            return f"Takeoff altitude {alt_m:g} m is outside 0.5..1000 m"
+        nav = self._require_nav()
+        self.landed = False
+        self.landed_since_s = None
+        self.guided = Guided.TAKEOFF
+        self.pos_target_ned_m = (nav.pos_ned_m[0], nav.pos_ned_m[1], -alt_m)
+        self.yaw_target_rad = nav.yaw_rad
+        self.pos_ctrl.reset(nav.vel_ned_mps)
+        self.att_ctrl.reset(nav.yaw_rad)
+        return None
+
+    def set_position_target(
+        self, pos_ned_m: tuple[float, float, float], yaw_rad: float | None
+    ) -> str | None:
+        reason = self._guided_flying()
+        if reason:
+            return reason
+        self.guided = Guided.POSITION
+        self.pos_target_ned_m = pos_ned_m
+        self.vel_target_ned_mps = (0.0, 0.0, 0.0)
+        self.yaw_target_rad = yaw_rad
+        self.yaw_rate_target_rps = 0.0
+        return None
+
+    def set_velocity_target(
+        self,
+        vel_ned_mps: tuple[float, float, float],
+        yaw_rate_rps: float = 0.0,
+        yaw_rad: float | None = None,
+    ) -> str | None:
+        reason = self._guided_flying()
+        if reason:
+            return reason
+        self.guided = Guided.VELOCITY
+        self.vel_target_ned_mps = vel_ned_mps
+        self.yaw_rate_target_rps = yaw_rate_rps
+        self.yaw_target_rad = yaw_rad
+        self.last_velocity_target_s = self.time_s
+        return None
+
+    def _guided_flying(self) -> str | None:
+        if self.mode != Mode.GUIDED:
+            return f"Targets need GUIDED mode, not {self.mode.name}"
+        if not self.armed or self.landed:
+            return "Targets need the vehicle flying (take off first)"
+        return None
+
+    def _require_nav(self) -> AirframeState:
+        if self.nav is None:
+            raise RuntimeError("autopilot has no navigation state yet")
+        return self.nav
+
+    def _hold_here(self, nav: AirframeState) -> None:
+        self.guided = Guided.POSITION
+        self.pos_target_ned_m = nav.pos_ned_m
+        self.vel_target_ned_mps = (0.0, 0.0, 0.0)
+        self.yaw_target_rad = None
+        self.yaw_rate_target_rps = 0.0
+
+    # --- the loop -----------------------------------------------------------------------------
+
+    def update(
+        self,
+        time_s: float,
+        dt_s: float,
+        nav: AirframeState,
+        attitude: AttitudeSample,
+        fix_type: int,
+    ) -> Output:
+        self.time_s = time_s
+        self.nav = nav
+        self.gps_fix_type = fix_type
+        if not self.armed:
+            self.landed = True
+            self.throttle = 0.0
+            return Output(False, 0.0, (0.0, 0.0, 0.0), True)
+        if self.landed:
+            self._auto_disarm(time_s)
+            self.throttle = self.params.MOT_SPIN_ARM
+            return Output(self.armed, self.throttle, (0.0, 0.0, 0.0), True)
+
+        t = self._targets(time_s, nav)
+        pn, pe, pd = nav.pos_ned_m
+        vn, ve, vd = nav.vel_ned_mps
+        roll, pitch, yaw = attitude.roll_rad, attitude.pitch_rad, attitude.yaw_rad
+        accel_ne = self.pos_ctrl.update_xy(
+            dt_s, (pn, pe), (vn, ve), t.pos_ne_m, (t.vel_ned_mps[0], t.vel_ned_mps[1])
+        )
+        roll_t, pitch_t = lean_angles(accel_ne, yaw, self.gains.angle_max_rad)
+        # Vertical acceleration, NED, from the specific force rotated into the earth frame.
+        f = nav.specific_force_frd_mps2
+        sr, cr = math.sin(nav.roll_rad), math.cos(nav.roll_rad)
+        sp, cp = math.sin(nav.pitch_rad), math.cos(nav.pitch_rad)
+        accel_d = -sp * f[0] + sr * cp * f[1] + cr * cp * f[2] + G_MPS2
+        self.throttle = self.pos_ctrl.update_z(
+            dt_s, pd, vd, accel_d, t.pos_d_m, t.vel_ned_mps[2], cr * cp
+        )
+        rates = self.att_ctrl.update(
+            dt_s, (roll, pitch, yaw), roll_t, pitch_t, t.yaw_rate_rps, t.yaw_rad
+        )
+        if t.pos_d_m is None:
+            self._detect_landing(time_s, nav, accel_d)
+        if self.landed:
+            return Output(self.armed, self.params.MOT_SPIN_ARM, (0.0, 0.0, 0.0), True)
+        return Output(True, self.throttle, rates, False)
+
+    def _targets(self, time_s: float, nav: AirframeState) -> Targets:
+        zero = (0.0, 0.0, 0.0)
+        pt = self.pos_target_ned_m
+        if self.mode == Mode.LAND:
+            height_m = -nav.pos_ned_m[2]
+            p = self.params
+            high = p.LAND_SPEED_HIGH if p.LAND_SPEED_HIGH > 0 else p.WPNAV_SPEED_DN
+            speed = (high if height_m * 100.0 > p.LAND_ALT_LOW else p.LAND_SPEED) / 100.0
+            # Hold north/east where LAND began; descend at the landing speed.
+            return Targets((pt[0], pt[1]), None, (0.0, 0.0, speed), self.yaw_target_rad, 0.0)
+        if self.mode == Mode.GUIDED:
+            if self.guided == Guided.TAKEOFF and nav.pos_ned_m[2] <= pt[2] + TAKEOFF_COMPLETE_M:
+                self.guided = Guided.POSITION
+            if self.guided == Guided.VELOCITY:
+                if time_s - self.last_velocity_target_s > self.params.GUID_TIMEOUT:
+                    return Targets(None, None, zero, None, 0.0)
+                return Targets(
+                    None,
+                    None,
+                    self.vel_target_ned_mps,
+                    self.yaw_target_rad,
+                    self.yaw_rate_target_rps,
+                )
+        return Targets((pt[0], pt[1]), pt[2], zero, self.yaw_target_rad, 0.0)
+
+    def _detect_landing(self, time_s: float, nav: AirframeState, accel_d: float) -> None:
+        """ArduCopter's land detector: throttle at its floor, no climb, no acceleration, for 1 s."""
+        quiet = (
+            self.throttle <= self.gains.throttle_min + 0.01
+            and abs(nav.vel_ned_mps[2]) < LAND_DETECT_CLIMB_MPS
+            and abs(accel_d) < LAND_DETECT_ACCEL_MPS2
+        )
+        if not quiet:
+            self.land_check_since_s = None
+            return
+        if self.land_check_since_s is None:
+            self.land_check_since_s = time_s
+        if time_s - self.land_check_since_s >= LAND_DETECT_S:
+            self.landed = True
+            self.landed_since_s = time_s
+            self.land_check_since_s = None
+            if self.mode == Mode.LAND:
+                self.armed = False
+
+    def _auto_disarm(self, time_s: float) -> None:
+        delay = self.params.DISARM_DELAY
+        if delay > 0 and self.landed_since_s is not None and time_s - self.landed_since_s >= delay:
+            self.armed = False

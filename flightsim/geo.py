@@ -1,0 +1,39 @@
+"""Local NED (north, east, down, metres) around a geodetic origin, flat-earth.
+
+Accurate to centimetres over the few hundred metres a mission spans.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+EARTH_RADIUS_M = 6_378_137.0
+
+
+@dataclass(frozen=True)
+class GeoOrigin:
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+    def to_ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+        n = math.radians(lat_deg - self.lat_deg) * EARTH_RADIUS_M
+        e = (
+            math.radians(lon_deg - self.lon_deg)
+            * EARTH_RADIUS_M
+            * math.cos(math.radians(self.lat_deg))
+        )
+        return n, e, self.alt_m - alt_m
+
+    def to_geodetic(self, n_m: float, e_m: float, d_m: float) -> tuple[float, float, float]:
+        lat = self.lat_deg + math.degrees(n_m / EARTH_RADIUS_M)
+        lon = self.lon_deg + math.degrees(
+            e_m / (EARTH_RADIUS_M * math.cos(math.radians(self.lat_deg)))
+        )
+        return lat, lon, self.alt_m - d_m
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """Wrap an angle to [-pi, pi)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi

@@ -1,0 +1,41 @@
+"""The truth log: a CSV of what really happened, for scripts and tests to read."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import TextIO
+
+from flightsim.errors import ConfigError
+
+
+def truth_columns(vehicles: int) -> list[str]:
+    cols = ["t_s"]
+    for i in range(1, vehicles + 1):
+        v = f"v{i}"
+        cols += [f"{v}_n_m", f"{v}_e_m", f"{v}_d_m", f"{v}_vn_mps", f"{v}_ve_mps", f"{v}_vd_mps"]
+        cols += [f"{v}_roll_rad", f"{v}_pitch_rad", f"{v}_yaw_rad", f"{v}_armed"]
+    cols += ["payload_n_m", "payload_e_m", "payload_d_m"]
+    cols += ["payload_vn_mps", "payload_ve_mps", "payload_vd_mps"]
+    cols += ["tension1_n", "tension2_n", "contacts", "payload_attached"]
+    return cols
+
+
+class TruthLog:
+    """Writes one row per call to ``write``; ``contacts`` is a ';'-joined list of active ones."""
+
+    def __init__(self, path: Path, vehicles: int) -> None:
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh: TextIO = open(self.path, "w", newline="")
+        except OSError as exc:
+            raise ConfigError(f"cannot write the truth log {path}: {exc.strerror}") from None
+        self._writer = csv.writer(self._fh)
+        self._writer.writerow(truth_columns(vehicles))
+
+    def write(self, row: list[float | int | str]) -> None:
+        self._writer.writerow([f"{x:.4f}" if isinstance(x, float) else x for x in row])
+
+    def close(self) -> None:
+        self._fh.close()

@@ -1,0 +1,206 @@
+"""The world: two F450s side by side, the object on its tethers, sensors and autopilots,
+stepped together at the physics rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from flightsim.airframe import Airframe, AirframeState
+from flightsim.autopilot import Autopilot
+from flightsim.clock import Clock, Lockstep
+from flightsim.contacts import Event, TouchSensor
+from flightsim.copter_params import CopterParams
+from flightsim.geo import GeoOrigin
+from flightsim.payload import Payload
+from flightsim.sensors import GPS_FIX_NONE, Ahrs, AttitudeSample, Gps, GpsSample, Imu, ImuSample
+from flightsim.truth_log import TruthLog
+from flightsim.world_config import WorldConfig, check_divides
+
+Vec3 = tuple[float, float, float]
+
+
+class Vehicle:
+    """One drone: airframe, sensors and autopilot, in its own local frame (origin at start)."""
+
+    def __init__(
+        self,
+        index: int,
+        world: WorldConfig,
+        params: CopterParams,
+        offset_ne_m: tuple[float, float],
+        heading_rad: float,
+        rng: np.random.Generator,
+    ) -> None:
+        home = world.home
+        self.index = index
+        self.offset_ned_m: Vec3 = (offset_ne_m[0], offset_ne_m[1], 0.0)
+        world_origin = GeoOrigin(home.lat_deg, home.lon_deg, home.alt_m)
+        lat, lon, alt = world_origin.to_geodetic(offset_ne_m[0], offset_ne_m[1], 0.0)
+        self.origin = GeoOrigin(lat, lon, alt)
+        self.airframe = Airframe(
+            world.airframe.model,
+            self.origin,
+            heading_rad,
+            1.0 / world.physics.rate_hz,
+            world.airframe.attach_below_cg_m,
+        )
+        self.params = params
+        self.airframe.set_gains(params)
+        self.autopilot = Autopilot(params)
+        self.gps = Gps(world.gps, self.origin, rng)
+        self.imu = Imu(world.imu, rng)
+        self.ahrs = Ahrs(world.ahrs, rng)
+        self.gps_sample = GpsSample(0.0, GPS_FIX_NONE, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), 0, 99.99)
+        self.imu_sample: ImuSample | None = None
+        self.attitude: AttitudeSample | None = None
+
+    def to_world(self, local_ned_m: Vec3) -> Vec3:
+        o = self.offset_ned_m
+        return local_ned_m[0] + o[0], local_ned_m[1] + o[1], local_ned_m[2] + o[2]
+
+
+class World:
+    """The simulated world, advanced one physics step at a time by ``step``."""
+
+    def __init__(
+        self,
+        config: WorldConfig,
+        params: CopterParams,
+        seed: int | None = None,
+        vehicles: int = 2,
+        heading_deg: float | None = None,
+        truth_log: Path | None = None,
+    ) -> None:
+        self.config = config
+        rate = config.physics.rate_hz
+        check_divides(rate, {"SCHED_LOOP_RATE": params.SCHED_LOOP_RATE})
+        self.dt_s = 1.0 / rate
+        self._imu_every = rate // config.imu.rate_hz
+        self._gps_every = rate // config.gps.rate_hz
+        self._ap_every = rate // int(params.SCHED_LOOP_RATE)
+        self._contact_every = rate // config.contacts.rate_hz
+        self._log_every = rate // config.truth_log.rate_hz
+        self.seed = config.seed if seed is None else seed
+        heading = math.radians(
+            config.formation.start_heading_deg if heading_deg is None else heading_deg
+        )
+        self.heading_rad = heading
+        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(vehicles)]
+        sep = config.formation.separation_m
+        right = (-math.sin(heading), math.cos(heading))
+        self.vehicles: list[Vehicle] = []
+        for i in range(vehicles):
+            # Side by side across the heading, centred on home: vehicle 1 on the left.
+            k = (i - (vehicles - 1) / 2.0) * sep
+            self.vehicles.append(
+                Vehicle(
+                    i,
+                    config,
+                    dataclasses.replace(params),
+                    (k * right[0], k * right[1]),
+                    heading,
+                    rngs[i],
+                )
+            )
+        self.payload = Payload(config.payload, (0.0, 0.0, 0.0)) if vehicles == 2 else None
+        self.touch = TouchSensor(config.contacts, config.airframe.gear_height_m, vehicles)
+        self.events: list[Event] = []
+        self.step_count = 0
+        self.time_s = 0.0
+        self._states: list[AirframeState] = [v.airframe.state() for v in self.vehicles]
+        self._truth_log = TruthLog(truth_log, vehicles) if truth_log else None
+        self._sample(0)
+
+    @property
+    def states(self) -> list[AirframeState]:
+        """Each vehicle's truth in its own local frame, as of the last sensor tick."""
+        return self._states
+
+    def world_position_ned_m(self, index: int) -> Vec3:
+        v = self.vehicles[index]
+        return v.to_world(v.airframe.position_ned_m())
+
+    def step(self) -> None:
+        payload = self.payload
+        if payload is not None:
+            if payload.attached:
+                v1, v2 = self.vehicles
+                (p1, vel1), (p2, vel2) = (
+                    v1.airframe.attach_point_ned_m(),
+                    v2.airframe.attach_point_ned_m(),
+                )
+                result = payload.step(self.dt_s, ((v1.to_world(p1), vel1), (v2.to_world(p2), vel2)))
+                v1.airframe.apply_force_ned(result.force_on_drone_ned_n[0])
+                v2.airframe.apply_force_ned(result.force_on_drone_ned_n[1])
+            else:
+                result = payload.step(self.dt_s, None)
+            if result.event:
+                self._payload_event(result.event)
+        for v in self.vehicles:
+            v.airframe.step()
+        self.step_count += 1
+        self.time_s = self.step_count * self.dt_s
+        self._sample(self.step_count)
+
+    def _payload_event(self, event: str) -> None:
+        kind, _, detail = event.partition(": ")
+        self.events.append(Event(self.time_s, f"payload_{kind}", None, detail))
+
+    def _sample(self, k: int) -> None:
+        imu = k % self._imu_every == 0
+        gps = k % self._gps_every == 0
+        ap = k % self._ap_every == 0
+        if imu or gps or ap:
+            self._states = [v.airframe.state() for v in self.vehicles]
+        t = self.time_s
+        for v, state in zip(self.vehicles, self._states, strict=True):
+            if imu:
+                v.imu_sample = v.imu.sample(t, state)
+            if gps:
+                v.gps_sample = v.gps.sample(t, state)
+            if ap:
+                v.attitude = v.ahrs.sample(t, state)
+                out = v.autopilot.update(
+                    t, self._ap_every * self.dt_s, state, v.attitude, v.gps_sample.fix_type
+                )
+                v.airframe.command(
+                    out.armed, out.throttle, out.rate_targets_frd_rps, out.reset_integrators
+                )
+        if k % self._contact_every == 0:
+            drones = [self.world_position_ned_m(i) for i in range(len(self.vehicles))]
+            payload_pos = tuple(self.payload.pos_ned_m) if self.payload else (math.inf,) * 3
+            self.events += self.touch.check(t, drones, payload_pos)
+        if self._truth_log is not None and k % self._log_every == 0:
+            self._truth_log.write(self._truth_row())
+
+    def _truth_row(self) -> list[float | int | str]:
+        row: list[float | int | str] = [self.time_s]
+        for v in self.vehicles:
+            s = v.airframe.state()
+            row += [*v.to_world(s.pos_ned_m), *s.vel_ned_mps]
+            row += [s.roll_rad, s.pitch_rad, s.yaw_rad, int(v.autopilot.armed)]
+        p = self.payload
+        if p is not None:
+            row += [*p.pos_ned_m, *p.vel_ned_mps, *p.tension_n]
+            row += [";".join(sorted(self.touch.active)), int(p.attached)]
+        else:
+            row += [""] * 8 + [";".join(sorted(self.touch.active)), 0]
+        return row
+
+    def run(self, seconds: float, clock: Clock | None = None) -> None:
+        """Advance ``seconds`` of simulated time, paced by ``clock`` (lockstep by default)."""
+        clock = clock or Lockstep()
+        end = self.step_count + round(seconds / self.dt_s)
+        while self.step_count < end:
+            self.step()
+            clock.wait(self.time_s)
+
+    def close(self) -> None:
+        if self._truth_log is not None:
+            self._truth_log.close()
+            self._truth_log = None

@@ -15,6 +15,7 @@ from flightsim.geo import wrap_pi
 
 G_MPS2 = 9.80665
 ACCEL_FILTER_HZ = 20.0  # low-pass on the measured vertical acceleration (ArduCopter's ACCZ filter)
+LEASH_M = 1.0  # how far a followed (velocity-integrated) position may lead the vehicle
 YAW_LEAD_LIMIT_RAD = math.radians(30.0)  # how far the yaw target may run ahead of the yaw
 
 
@@ -93,6 +94,8 @@ class PositionController:
         self.vel_cmd_ne = [vel_ned_mps[0], vel_ned_mps[1]]
         self.i_ne = [0.0, 0.0]
         self.prev_err_ne: tuple[float, float] | None = None
+        self.follow_ne: list[float] | None = None
+        self.follow_d: float | None = None
         self.i_throttle = 0.0
         self.accel_d_filt = 0.0
 
@@ -104,28 +107,42 @@ class PositionController:
         pos_target_ne_m: tuple[float, float] | None,
         vel_target_ne_mps: tuple[float, float],
     ) -> tuple[float, float]:
-        """Acceleration target (m/s/s, north and east)."""
+        """Acceleration target (m/s/s, north and east).
+
+        With a position target, its error sets the velocity (up to WPNAV_SPEED). Without one,
+        the shaped velocity target is integrated into a moving position that the vehicle
+        follows, so that a velocity command neither drifts nor loses distance.
+        """
         g = self.gains
-        vn_t, ve_t = vel_target_ne_mps
-        if pos_target_ne_m is not None:
+        if pos_target_ne_m is None:
+            ff_n, ff_e = self._shape_xy(vel_target_ne_mps, dt_s)
+            cmd_n, cmd_e = self.vel_cmd_ne
+            if self.follow_ne is None:
+                self.follow_ne = [pos_ne_m[0], pos_ne_m[1]]
+            self.follow_ne[0] += cmd_n * dt_s
+            self.follow_ne[1] += cmd_e * dt_s
+            err_pn = self.follow_ne[0] - pos_ne_m[0]
+            err_pe = self.follow_ne[1] - pos_ne_m[1]
+            lag = math.hypot(err_pn, err_pe)
+            if lag > LEASH_M:
+                err_pn *= LEASH_M / lag
+                err_pe *= LEASH_M / lag
+                self.follow_ne = [pos_ne_m[0] + err_pn, pos_ne_m[1] + err_pe]
+            vel_n = cmd_n + g.pos_xy_p * err_pn
+            vel_e = cmd_e + g.pos_xy_p * err_pe
+        else:
+            self.follow_ne = None
+            vn_t, ve_t = vel_target_ne_mps
             vn_t += g.pos_xy_p * (pos_target_ne_m[0] - pos_ne_m[0])
             ve_t += g.pos_xy_p * (pos_target_ne_m[1] - pos_ne_m[1])
             speed = math.hypot(vn_t, ve_t)
             if speed > g.speed_xy_mps:
                 vn_t *= g.speed_xy_mps / speed
                 ve_t *= g.speed_xy_mps / speed
-        # Shape the velocity command: it moves toward the target at WPNAV_ACCEL at most.
-        dvn, dve = vn_t - self.vel_cmd_ne[0], ve_t - self.vel_cmd_ne[1]
-        dv = math.hypot(dvn, dve)
-        step = g.accel_xy_mps2 * dt_s
-        if dv > step:
-            dvn *= step / dv
-            dve *= step / dv
-        self.vel_cmd_ne[0] += dvn
-        self.vel_cmd_ne[1] += dve
-        ff_n, ff_e = dvn / dt_s, dve / dt_s
-        err_n = self.vel_cmd_ne[0] - vel_ne_mps[0]
-        err_e = self.vel_cmd_ne[1] - vel_ne_mps[1]
+            ff_n, ff_e = self._shape_xy((vn_t, ve_t), dt_s)
+            vel_n, vel_e = self.vel_cmd_ne
+        err_n = vel_n - vel_ne_mps[0]
+        err_e = vel_e - vel_ne_mps[1]
         d_n = d_e = 0.0
         if self.prev_err_ne is not None:
             d_n = (err_n - self.prev_err_ne[0]) / dt_s
@@ -146,6 +163,20 @@ class PositionController:
             ae *= a_max / a_mag
         return an, ae
 
+    def _shape_xy(self, vel_target_ne_mps: tuple[float, float], dt_s: float) -> tuple[float, float]:
+        """Move the velocity command toward the target at WPNAV_ACCEL at most; returns the
+        command's acceleration (the feed-forward)."""
+        dvn = vel_target_ne_mps[0] - self.vel_cmd_ne[0]
+        dve = vel_target_ne_mps[1] - self.vel_cmd_ne[1]
+        dv = math.hypot(dvn, dve)
+        step = self.gains.accel_xy_mps2 * dt_s
+        if dv > step:
+            dvn *= step / dv
+            dve *= step / dv
+        self.vel_cmd_ne[0] += dvn
+        self.vel_cmd_ne[1] += dve
+        return dvn / dt_s, dve / dt_s
+
     def update_z(
         self,
         dt_s: float,
@@ -159,7 +190,16 @@ class PositionController:
         """Collective throttle (0..1)."""
         g = self.gains
         vd_t = vel_target_d_mps
-        if pos_target_d_m is not None:
+        if pos_target_d_m is None:
+            # Follow the integrated velocity target, as horizontally.
+            if self.follow_d is None:
+                self.follow_d = pos_d_m
+            self.follow_d = _clip(
+                self.follow_d + vel_target_d_mps * dt_s, pos_d_m - LEASH_M, pos_d_m + LEASH_M
+            )
+            vd_t += g.pos_z_p * (self.follow_d - pos_d_m)
+        else:
+            self.follow_d = None
             vd_t += g.pos_z_p * (pos_target_d_m - pos_d_m)
         vd_t = _clip(vd_t, -g.speed_up_mps, g.speed_dn_mps)
         alpha = dt_s / (dt_s + 1.0 / (2.0 * math.pi * ACCEL_FILTER_HZ))

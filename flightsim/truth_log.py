@@ -28,7 +28,7 @@ class TruthLog:
         self.path = Path(path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh: TextIO = open(self.path, "w", newline="")
+            self._fh: TextIO = open(self.path, "w", newline="")  # noqa: SIM115 (closed by close())
         except OSError as exc:
             raise ConfigError(f"cannot write the truth log {path}: {exc.strerror}") from None
         self._writer = csv.writer(self._fh)

@@ -1,0 +1,123 @@
+"""The ``flightsim`` command: ``demo`` (a short flight of the pair) and ``bench``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from flightsim import pattern
+from flightsim.copter_params import DEFAULT_PARM, load_parm
+from flightsim.errors import FlightsimError
+from flightsim.world import World
+from flightsim.world_config import DEFAULT_WORLD, load_world
+
+DEMO_ALT_M = 5.0
+
+
+def _world_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--params", type=Path, default=DEFAULT_PARM, help="autopilot parameter file (NAME VALUE)"
+    )
+    parser.add_argument("--world", type=Path, default=DEFAULT_WORLD, help="world TOML file")
+    parser.add_argument("--seed", type=int, default=None, help="noise seed (default: world.toml)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="flightsim",
+        description="Two JSBSim F450s carrying one object, each behind its own ArduCopter-like "
+        "autopilot.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    demo = sub.add_parser("demo", help="take off with the object, fly a box, land; plot it")
+    _world_args(demo)
+    demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder")
+    bench = sub.add_parser("bench", help="measure the lockstep real-time factor")
+    _world_args(bench)
+    bench.add_argument(
+        "--sim-seconds", type=float, default=120.0, help="simulated seconds to fly (default 120)"
+    )
+    bench.add_argument("--json", action="store_true", help="print one JSON object")
+    return parser
+
+
+def _build_world(args: argparse.Namespace, truth_log: Path | None = None) -> World:
+    return World(load_world(args.world), load_parm(args.params), args.seed, truth_log=truth_log)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    truth = args.out / "truth.csv"
+    world = _build_world(args, truth)
+    try:
+        print(f"taking off to {DEMO_ALT_M:g} m with the object ...")
+        pattern.take_off(world, DEMO_ALT_M)
+        print("flying a 12 m box at 2 m/s ...")
+        pattern.fly_legs(world, pattern.BOX)
+        hover_throttle = [round(v.autopilot.throttle, 3) for v in world.vehicles]
+        attached = world.payload is not None and world.payload.attached
+        print("landing ...")
+        pattern.land(world)
+    finally:
+        world.close()
+    from flightsim.plot import plot_tracks
+
+    png = args.out / "track.png"
+    plot_tracks(truth, png)
+    print(f"flight over at t = {world.time_s:.1f} s (sim)")
+    print(f"hover throttle at the end of the box: {hover_throttle}")
+    print(f"object carried through the box: {'yes' if attached else 'NO'}")
+    for event in world.events:
+        who = "" if event.vehicle is None else f" vehicle {event.vehicle + 1}"
+        print(f"  t = {event.time_s:6.2f} s  {event.kind}{who} {event.detail}".rstrip())
+    print(f"truth log: {truth}\npicture:   {png}")
+    return 0 if attached else 1
+
+
+def _bench(args: argparse.Namespace) -> int:
+    world = _build_world(args)
+    start_wall = time.perf_counter()
+    start_cpu = time.process_time()
+    pattern.take_off(world, DEMO_ALT_M)
+    while world.time_s < args.sim_seconds:
+        pattern.fly_legs(world, pattern.BOX)
+    wall_s = time.perf_counter() - start_wall
+    cpu_s = time.process_time() - start_cpu
+    result = {
+        "real_time_factor": world.time_s / wall_s,
+        "sim_seconds": world.time_s,
+        "wall_seconds": wall_s,
+        "cpu_seconds": cpu_s,
+        "physics_hz": world.config.physics.rate_hz,
+        "vehicles": len(world.vehicles),
+        "payload_attached": bool(world.payload and world.payload.attached),
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"simulated {world.time_s:.1f} s in {wall_s:.2f} s wall: real-time factor "
+            f"{result['real_time_factor']:.0f}x ({result['vehicles']} vehicles, object "
+            f"{'attached' if result['payload_attached'] else 'dropped'}, physics "
+            f"{result['physics_hz']} Hz)"
+        )
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"demo": _demo, "bench": _bench}[args.command](args)
+    except (FlightsimError, pattern.FlightError) as exc:
+        print(f"flightsim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("flightsim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

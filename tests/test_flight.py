@@ -1,0 +1,227 @@
+"""Behaviour of the built-in autopilot flying the pair with the object, on simulated time."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from conftest import HOVER_ALT_M
+from waits import height_m, wait_altitude, wait_disarmed, wait_event, wait_groundspeed
+
+from flightsim import pattern
+from flightsim.autopilot import Mode
+from flightsim.geo import wrap_pi
+from flightsim.world import World
+
+STEP_MPS = 2.0
+
+
+def _send_velocity(world: World, vel_ned_mps: tuple[float, float, float], yaw_rate_rps: float = 0.0):
+    for v in world.vehicles:
+        assert v.autopilot.set_velocity_target(vel_ned_mps, yaw_rate_rps) is None
+
+
+def test_hover_with_object_holds_altitude(airborne_pair: World) -> None:
+    """Hovering with the object, both drones stay within 0.3 m of the take-off altitude."""
+    world = airborne_pair
+    worst = 0.0
+    for _ in range(200):
+        world.run(0.05)
+        for i in range(2):
+            worst = max(worst, abs(height_m(world, i) - HOVER_ALT_M))
+    assert worst <= 0.3, f"altitude error reached {worst:.3f} m"
+    assert world.payload.attached and world.payload.lifted
+    # The object hangs below the pair, between them.
+    assert -world.payload.pos_ned_m[2] < HOVER_ALT_M - 1.0
+    assert 0.45 * world.vehicles[0].params.MOT_THST_HOVER < world.vehicles[0].autopilot.throttle
+
+
+def test_velocity_step_settles_within_2s_with_little_overshoot(airborne_pair: World) -> None:
+    """A 0 -> 2 m/s step settles into a 5 % band within 2 s, overshooting by under 20 %."""
+    world = airborne_pair
+    start = world.time_s
+    samples: list[tuple[float, float]] = []
+    while world.time_s < start + 8.0:
+        _send_velocity(world, (STEP_MPS, 0.0, 0.0))
+        for _ in range(10):
+            world.run(0.05)
+            samples.append((world.time_s - start, world.states[0].vel_ned_mps[0]))
+    peak = max(v for _, v in samples)
+    overshoot = (peak - STEP_MPS) / STEP_MPS
+    outside = [t for t, v in samples if abs(v - STEP_MPS) > 0.05 * STEP_MPS]
+    settle_s = max(outside) if outside else 0.0
+    assert overshoot < 0.20, f"overshoot {overshoot:.1%}"
+    assert settle_s <= 2.0, f"settled after {settle_s:.2f} s"
+    assert world.payload.attached
+
+
+def test_yaw_rate_target_turns_the_pair(airborne_pair: World) -> None:
+    """A velocity+yaw-rate target of 20 deg/s turns each drone by 20 deg per second."""
+    world = airborne_pair
+    yaw0 = [s.yaw_rad for s in world.states]
+    rate = math.radians(20.0)
+    for _ in range(8):
+        _send_velocity(world, (0.0, 0.0, 0.0), rate)
+        world.run(0.5)
+    _send_velocity(world, (0.0, 0.0, 0.0), 0.0)
+    world.run(2.0)
+    for i, s in enumerate(world.states):
+        turned = math.degrees(wrap_pi(s.yaw_rad - yaw0[i]))
+        assert 70.0 <= turned <= 90.0, f"vehicle {i + 1} turned {turned:.1f} deg"
+    assert world.payload.attached
+
+
+def test_position_target_with_yaw(airborne_pair: World) -> None:
+    """A position target with a heading brings the drone there and turns it to the heading."""
+    world = airborne_pair
+    ap = world.vehicles[0].autopilot
+    target = (4.0, 1.0, -6.0)
+    assert ap.set_position_target(target, math.radians(45.0)) is None
+    world.run(15.0)
+    s = world.states[0]
+    assert math.dist(s.pos_ned_m, target) < 0.3
+    assert abs(math.degrees(wrap_pi(s.yaw_rad - math.radians(45.0)))) < 3.0
+
+
+def test_take_off_lifts_the_object_and_land_disarms(pair: World) -> None:
+    """GUIDED take-off lifts the object off the ground; LAND brings both down and disarms."""
+    world = pair
+    assert not world.payload.lifted
+    pattern.take_off(world, HOVER_ALT_M)
+    wait_event(world, "payload_lifted", 10.0)
+    for v in world.vehicles:
+        assert v.autopilot.set_mode(Mode.LAND) is None
+    for i in range(2):
+        wait_disarmed(world, i, 60.0)
+        assert height_m(world, i) < 0.3
+    kinds = [e.kind for e in world.events]
+    assert kinds.count("drone_ground") == 2
+    # Set down on the ground after lift-off, the object counts as dropped.
+    assert not world.payload.attached
+
+
+def test_guid_timeout_stops_the_vehicle(airborne_pair: World) -> None:
+    """When velocity targets stop arriving, the drones stop after GUID_TIMEOUT (sim time)."""
+    world = airborne_pair
+    for _ in range(8):
+        _send_velocity(world, (STEP_MPS, 0.0, 0.0))
+        world.run(0.5)
+    wait_groundspeed(world, 0, 1.8, 2.2, 1.0)
+    timeout_s = world.vehicles[0].params.GUID_TIMEOUT
+    world.run(timeout_s - 0.5)
+    assert math.hypot(*world.states[0].vel_ned_mps[:2]) > 1.5, "stopped before GUID_TIMEOUT"
+    wait_groundspeed(world, 0, 0.0, 0.2, 6.0)
+    stopped_at = world.states[0].pos_ned_m
+    world.run(5.0)
+    assert math.dist(world.states[0].pos_ned_m, stopped_at) < 0.5
+    assert world.payload.attached
+
+
+def test_brake_and_loiter_hold_position(airborne_pair: World) -> None:
+    """BRAKE stops a moving pair and holds; LOITER holds where it is switched in."""
+    world = airborne_pair
+    for _ in range(6):
+        _send_velocity(world, (0.0, STEP_MPS, 0.0))
+        world.run(0.5)
+    for v in world.vehicles:
+        assert v.autopilot.set_mode(Mode.BRAKE) is None
+    wait_groundspeed(world, 0, 0.0, 0.15, 8.0)
+    for v in world.vehicles:
+        assert v.autopilot.set_mode(Mode.LOITER) is None
+    held = world.states[1].pos_ned_m
+    world.run(10.0)
+    assert math.dist(world.states[1].pos_ned_m, held) < 0.5
+    # Targets are refused outside GUIDED.
+    reason = world.vehicles[0].autopilot.set_velocity_target((1.0, 0.0, 0.0))
+    assert reason is not None and "GUIDED" in reason
+
+
+def test_object_drops_when_a_tether_is_overloaded(world_config, copter_params) -> None:
+    """A tension limit below the hover tension drops the object during the lift."""
+    config = dataclasses.replace(
+        world_config, payload=dataclasses.replace(world_config.payload, tension_limit_n=1.5)
+    )
+    world = World(config, copter_params)
+    pattern.take_off(world, HOVER_ALT_M)
+    world.run(3.0)
+    drops = [e for e in world.events if e.kind == "payload_dropped"]
+    assert [e.detail for e in drops] == ["tension"]
+    assert not world.payload.attached
+    assert world.payload.on_ground
+
+
+def test_object_drops_when_it_touches_the_ground_in_flight(airborne_pair: World) -> None:
+    """Descending until the hanging object touches the ground drops it."""
+    world = airborne_pair
+    for _ in range(20):
+        _send_velocity(world, (0.0, 0.0, 0.5))
+        world.run(0.5)
+        if not world.payload.attached:
+            break
+    drops = [e for e in world.events if e.kind == "payload_dropped"]
+    assert [e.detail for e in drops] == ["ground contact"]
+    assert all(height_m(world, i) > 1.0 for i in range(2)), "the drones came down too"
+
+
+def test_drones_flying_together_report_a_collision(airborne_pair: World) -> None:
+    """The touch sensor reports the drones closing inside the collision radius."""
+    world = airborne_pair
+    v1, v2 = world.vehicles
+    for _ in range(10):
+        assert v1.autopilot.set_velocity_target((0.0, 0.5, 0.0)) is None
+        assert v2.autopilot.set_velocity_target((0.0, -0.5, 0.0)) is None
+        world.run(0.5)
+        if any(e.kind == "drone_collision" for e in world.events):
+            break
+    collisions = [e for e in world.events if e.kind == "drone_collision"]
+    assert len(collisions) == 1
+    gap = math.dist(world.world_position_ned_m(0), world.world_position_ned_m(1))
+    assert gap < world.config.contacts.collision_radius_m + 0.2
+
+
+def test_arming_checks(pair: World) -> None:
+    """Arming needs a 3D GPS fix and an armable mode, as ArduCopter's pre-arm checks."""
+    world = pair
+    ap = world.vehicles[0].autopilot
+    assert ap.set_mode(Mode.GUIDED) is None
+    reason = ap.arm()
+    assert reason is not None and reason.startswith("PreArm") and not ap.armed
+    world.run(world.config.gps.fix_delay_s + 0.5)
+    assert ap.set_mode(Mode.LAND) is None
+    assert "not armable" in ap.arm()
+    assert ap.set_mode(Mode.GUIDED) is None
+    assert ap.takeoff(5.0) is not None, "take-off accepted while disarmed"
+    assert ap.arm() is None and ap.armed
+
+
+def test_idle_on_the_ground_disarms_after_disarm_delay(pair: World) -> None:
+    """Armed on the ground without taking off, the drone disarms after DISARM_DELAY."""
+    world = pair
+    world.run(world.config.gps.fix_delay_s + 0.5)
+    ap = world.vehicles[1].autopilot
+    assert ap.set_mode(Mode.GUIDED) is None and ap.arm() is None
+    world.run(ap.params.DISARM_DELAY - 1.0)
+    assert ap.armed
+    wait_disarmed(world, 1, 2.0)
+
+
+@pytest.mark.parametrize("seed", [3])
+def test_same_seed_same_flight(tmp_path, world_config, copter_params, seed: int) -> None:
+    """Two lockstep runs with one seed write identical truth logs; another seed differs."""
+
+    def fly(seed: int, name: str) -> tuple[bytes, list[float]]:
+        log = tmp_path / name
+        world = World(world_config, copter_params, seed=seed, truth_log=log)
+        pattern.take_off(world, 3.0)
+        pattern.fly_legs(world, pattern.BOX[:2])
+        gps = [world.vehicles[0].gps_sample.lat_deg, world.vehicles[1].imu_sample.accel_frd_mps2[0]]
+        world.close()
+        return log.read_bytes(), gps
+
+    first, gps_a = fly(seed, "a.csv")
+    second, gps_b = fly(seed, "b.csv")
+    _, gps_c = fly(seed + 1, "c.csv")
+    assert first == second
+    assert gps_a == gps_b
+    assert gps_a != gps_c

@@ -15,8 +15,8 @@ import sys
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import jsbsim
 
@@ -40,8 +40,38 @@ _MODEL_PARTS = (
 )
 
 
-@dataclass
-class AirframeState:
+_READ = (
+    "position/lat-geod-rad",
+    "position/long-gc-rad",
+    "position/h-sl-meters",
+    "velocities/v-north-fps",
+    "velocities/v-east-fps",
+    "velocities/v-down-fps",
+    "attitude/phi-rad",
+    "attitude/theta-rad",
+    "attitude/psi-rad",
+    "velocities/p-rad_sec",
+    "velocities/q-rad_sec",
+    "velocities/r-rad_sec",
+    "accelerations/Nx",
+    "accelerations/Ny",
+    "accelerations/Nz",
+)
+_WRITE = (
+    "ap/armed",
+    "ap/throttle",
+    "ap/rate-i-reset",
+    "ap/roll-rate-target-rps",
+    "ap/pitch-rate-target-rps",
+    "ap/yaw-rate-target-rps",
+    "external_reactions/tether/magnitude",
+    "external_reactions/tether/x",
+    "external_reactions/tether/y",
+    "external_reactions/tether/z",
+)
+
+
+class AirframeState(NamedTuple):
     """Truth of one airframe, local NED from the world origin."""
 
     pos_ned_m: tuple[float, float, float]
@@ -159,6 +189,54 @@ class Airframe:
             if not fdm.run_ic():
                 raise ModelError(f"JSBSim could not initialise model {model!r}")
         self._attach_z_m = attach_below_cg_m
+        # Bound property accessors: a node call costs a fraction of fdm[name].
+        get = {name: self._node(name).get_double_value for name in _READ}
+        put = {name: self._node(name).set_double_value for name in _WRITE}
+        self._lat, self._lon, self._alt = (
+            get["position/lat-geod-rad"],
+            get["position/long-gc-rad"],
+            get["position/h-sl-meters"],
+        )
+        self._vn, self._ve, self._vd = (
+            get["velocities/v-north-fps"],
+            get["velocities/v-east-fps"],
+            get["velocities/v-down-fps"],
+        )
+        self._phi, self._theta, self._psi = (
+            get["attitude/phi-rad"],
+            get["attitude/theta-rad"],
+            get["attitude/psi-rad"],
+        )
+        self._p, self._q, self._r = (
+            get["velocities/p-rad_sec"],
+            get["velocities/q-rad_sec"],
+            get["velocities/r-rad_sec"],
+        )
+        self._nx, self._ny, self._nz = (
+            get["accelerations/Nx"],
+            get["accelerations/Ny"],
+            get["accelerations/Nz"],
+        )
+        self._set_armed = put["ap/armed"]
+        self._set_throttle = put["ap/throttle"]
+        self._set_reset = put["ap/rate-i-reset"]
+        self._set_rates = (
+            put["ap/roll-rate-target-rps"],
+            put["ap/pitch-rate-target-rps"],
+            put["ap/yaw-rate-target-rps"],
+        )
+        self._set_force = (
+            put["external_reactions/tether/magnitude"],
+            put["external_reactions/tether/x"],
+            put["external_reactions/tether/y"],
+            put["external_reactions/tether/z"],
+        )
+
+    def _node(self, name: str):  # noqa: ANN202 (a JSBSim property node)
+        node = self.fdm.get_property_manager().get_node(name)
+        if node is None:
+            raise ModelError(f"the JSBSim model has no property {name!r}")
+        return node
 
     def set_gains(self, params: CopterParams) -> None:
         """Copy the ATC_RAT_* gains into the JSBSim rate loop."""
@@ -174,43 +252,42 @@ class Airframe:
         rate_targets_frd_rps: tuple[float, float, float],
         reset_integrators: bool,
     ) -> None:
-        fdm = self.fdm
-        fdm["ap/armed"] = 1.0 if armed else 0.0
-        fdm["ap/throttle"] = throttle
-        fdm["ap/rate-i-reset"] = 1.0 if reset_integrators else 0.0
-        fdm["ap/roll-rate-target-rps"] = rate_targets_frd_rps[0]
-        fdm["ap/pitch-rate-target-rps"] = rate_targets_frd_rps[1]
-        fdm["ap/yaw-rate-target-rps"] = rate_targets_frd_rps[2]
+        self._set_armed(1.0 if armed else 0.0)
+        self._set_throttle(throttle)
+        self._set_reset(1.0 if reset_integrators else 0.0)
+        set_p, set_q, set_r = self._set_rates
+        set_p(rate_targets_frd_rps[0])
+        set_q(rate_targets_frd_rps[1])
+        set_r(rate_targets_frd_rps[2])
 
     def apply_force_ned(self, force_ned_n: tuple[float, float, float]) -> None:
         """The tether force at the attach point, in the local NED frame, newtons."""
         fn, fe, fd = force_ned_n
         mag = math.sqrt(fn * fn + fe * fe + fd * fd)
-        fdm = self.fdm
-        fdm["external_reactions/tether/magnitude"] = mag / LBF_N
+        set_mag, set_x, set_y, set_z = self._set_force
+        set_mag(mag / LBF_N)
         if mag > 0.0:
-            fdm["external_reactions/tether/x"] = fn / mag
-            fdm["external_reactions/tether/y"] = fe / mag
-            fdm["external_reactions/tether/z"] = fd / mag
+            set_x(fn / mag)
+            set_y(fe / mag)
+            set_z(fd / mag)
 
     def step(self) -> None:
         self.fdm.run()
 
     def position_ned_m(self) -> tuple[float, float, float]:
-        fdm = self.fdm
         return (
-            (fdm["position/lat-geod-rad"] - self._lat0_rad) * EARTH_RADIUS_M,
-            (fdm["position/long-gc-rad"] - self._lon0_rad) * self._east_m_per_rad,
-            self._alt0_m - fdm["position/h-sl-meters"],
+            (self._lat() - self._lat0_rad) * EARTH_RADIUS_M,
+            (self._lon() - self._lon0_rad) * self._east_m_per_rad,
+            self._alt0_m - self._alt(),
         )
+
+    def velocity_ned_mps(self) -> tuple[float, float, float]:
+        return self._vn() * FT_M, self._ve() * FT_M, self._vd() * FT_M
 
     def attach_point_ned_m(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """Attach point position and velocity, NED (the body's rotation is included)."""
-        fdm = self.fdm
         pn, pe, pd = self.position_ned_m()
-        phi = fdm["attitude/phi-rad"]
-        theta = fdm["attitude/theta-rad"]
-        psi = fdm["attitude/psi-rad"]
+        phi, theta, psi = self._phi(), self._theta(), self._psi()
         z = self._attach_z_m
         # Third column of the body-to-NED rotation, times the offset along body z.
         cphi, sphi = math.cos(phi), math.sin(phi)
@@ -219,31 +296,19 @@ class Airframe:
         on = z * (cphi * sth * cpsi + sphi * spsi)
         oe = z * (cphi * sth * spsi - sphi * cpsi)
         od = z * (cphi * cth)
-        vn = fdm["velocities/v-north-fps"] * FT_M
-        ve = fdm["velocities/v-east-fps"] * FT_M
-        vd = fdm["velocities/v-down-fps"] * FT_M
-        return (pn + on, pe + oe, pd + od), (vn, ve, vd)
+        return (pn + on, pe + oe, pd + od), self.velocity_ned_mps()
 
     def state(self) -> AirframeState:
-        fdm = self.fdm
         return AirframeState(
             pos_ned_m=self.position_ned_m(),
-            vel_ned_mps=(
-                fdm["velocities/v-north-fps"] * FT_M,
-                fdm["velocities/v-east-fps"] * FT_M,
-                fdm["velocities/v-down-fps"] * FT_M,
-            ),
-            roll_rad=fdm["attitude/phi-rad"],
-            pitch_rad=fdm["attitude/theta-rad"],
-            yaw_rad=fdm["attitude/psi-rad"],
-            rates_frd_rps=(
-                fdm["velocities/p-rad_sec"],
-                fdm["velocities/q-rad_sec"],
-                fdm["velocities/r-rad_sec"],
-            ),
+            vel_ned_mps=self.velocity_ned_mps(),
+            roll_rad=self._phi(),
+            pitch_rad=self._theta(),
+            yaw_rad=self._psi(),
+            rates_frd_rps=(self._p(), self._q(), self._r()),
             specific_force_frd_mps2=(
-                fdm["accelerations/Nx"] * G_MPS2,
-                fdm["accelerations/Ny"] * G_MPS2,
-                -fdm["accelerations/Nz"] * G_MPS2,
+                self._nx() * G_MPS2,
+                self._ny() * G_MPS2,
+                -self._nz() * G_MPS2,
             ),
         )

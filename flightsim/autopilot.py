@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 from flightsim.airframe import AirframeState
@@ -59,8 +58,7 @@ class Targets(NamedTuple):
     yaw_rate_rps: float
 
 
-@dataclass(frozen=True)
-class Output:
+class Output(NamedTuple):
     """What the autopilot sends to the rate loop and motors."""
 
     armed: bool

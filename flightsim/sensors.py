@@ -6,7 +6,7 @@ list lookup; the same seed gives the same samples.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -36,8 +36,7 @@ class GaussianBlocks:
         return self._rows[self._next - 1]
 
 
-@dataclass(frozen=True)
-class GpsSample:
+class GpsSample(NamedTuple):
     time_s: float
     fix_type: int
     lat_deg: float
@@ -48,15 +47,13 @@ class GpsSample:
     hdop: float
 
 
-@dataclass(frozen=True)
-class ImuSample:
+class ImuSample(NamedTuple):
     time_s: float
     accel_frd_mps2: tuple[float, float, float]
     gyro_frd_rps: tuple[float, float, float]
 
 
-@dataclass(frozen=True)
-class AttitudeSample:
+class AttitudeSample(NamedTuple):
     time_s: float
     roll_rad: float
     pitch_rad: float

@@ -12,7 +12,7 @@ import numpy as np
 
 from flightsim.airframe import Airframe, AirframeState
 from flightsim.autopilot import Autopilot
-from flightsim.clock import Clock, Lockstep
+from flightsim.clock import Clock
 from flightsim.contacts import Event, TouchSensor
 from flightsim.copter_params import CopterParams
 from flightsim.geo import GeoOrigin
@@ -194,11 +194,11 @@ class World:
 
     def run(self, seconds: float, clock: Clock | None = None) -> None:
         """Advance ``seconds`` of simulated time, paced by ``clock`` (lockstep by default)."""
-        clock = clock or Lockstep()
         end = self.step_count + round(seconds / self.dt_s)
         while self.step_count < end:
             self.step()
-            clock.wait(self.time_s)
+            if clock is not None:
+                clock.wait(self.time_s)
 
     def close(self) -> None:
         if self._truth_log is not None:

@@ -7,7 +7,7 @@ import math
 
 import pytest
 from conftest import HOVER_ALT_M
-from waits import height_m, wait_altitude, wait_disarmed, wait_event, wait_groundspeed
+from waits import height_m, wait_disarmed, wait_event, wait_groundspeed
 
 from flightsim import pattern
 from flightsim.autopilot import Mode
@@ -17,7 +17,9 @@ from flightsim.world import World
 STEP_MPS = 2.0
 
 
-def _send_velocity(world: World, vel_ned_mps: tuple[float, float, float], yaw_rate_rps: float = 0.0):
+def _send_velocity(
+    world: World, vel_ned_mps: tuple[float, float, float], yaw_rate_rps: float = 0.0
+) -> None:
     for v in world.vehicles:
         assert v.autopilot.set_velocity_target(vel_ned_mps, yaw_rate_rps) is None
 
@@ -34,7 +36,9 @@ def test_hover_with_object_holds_altitude(airborne_pair: World) -> None:
     assert world.payload.attached and world.payload.lifted
     # The object hangs below the pair, between them.
     assert -world.payload.pos_ned_m[2] < HOVER_ALT_M - 1.0
-    assert 0.45 * world.vehicles[0].params.MOT_THST_HOVER < world.vehicles[0].autopilot.throttle
+    # MOT_THST_HOVER is the measured hover throttle with the object.
+    for v in world.vehicles:
+        assert abs(v.autopilot.throttle - v.params.MOT_THST_HOVER) < 0.03
 
 
 def test_velocity_step_settles_within_2s_with_little_overshoot(airborne_pair: World) -> None:

@@ -232,7 +232,7 @@ class Airframe:
             put["external_reactions/tether/z"],
         )
 
-    def _node(self, name: str):  # noqa: ANN202 (a JSBSim property node)
+    def _node(self, name: str) -> jsbsim.FGPropertyNode:
         node = self.fdm.get_property_manager().get_node(name)
         if node is None:
             raise ModelError(f"the JSBSim model has no property {name!r}")
@@ -243,7 +243,7 @@ class Airframe:
         fdm = self.fdm
         for axis, name in (("rll", "RLL"), ("pit", "PIT"), ("yaw", "YAW")):
             for term in ("p", "i", "d"):
-                fdm[f"ap/rat-{axis}-{term}"] = params.get(f"ATC_RAT_{name}_{term.upper()}")
+                fdm[f"ap/rat-{axis}-{term}"] = getattr(params, f"ATC_RAT_{name}_{term.upper()}")
 
     def command(
         self,

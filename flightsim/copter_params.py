@@ -65,23 +65,6 @@ class CopterParams:
     LAND_ALT_LOW: float
     GUID_TIMEOUT: float
 
-    def names(self) -> list[str]:
-        """Parameter names in declaration order (the PARAM protocol's index order)."""
-        return [f.name for f in dataclasses.fields(self)]
-
-    def get(self, name: str) -> float:
-        if name not in _NAMES:
-            raise KeyError(name)
-        return float(getattr(self, name))
-
-    def set(self, name: str, value: float) -> None:
-        """Set one parameter; raises KeyError for an unknown name, ValueError for a bad value."""
-        if name not in _NAMES:
-            raise KeyError(name)
-        if not math.isfinite(value):
-            raise ValueError(f"{name} must be finite, not {value!r}")
-        setattr(self, name, float(value))
-
 
 _NAMES = frozenset(f.name for f in dataclasses.fields(CopterParams))
 

@@ -89,6 +89,12 @@ class Autopilot:
         self.nav: AirframeState | None = None
         self.time_s = 0.0
 
+    def reload_params(self) -> None:
+        """Re-derive the gains after a parameter changed."""
+        self.gains = Gains.from_params(self.params)
+        self.pos_ctrl.gains = self.gains
+        self.att_ctrl.gains = self.gains
+
     # --- commands: each returns None when accepted, else the reason it was refused ----------
 
     def arm(self) -> str | None:

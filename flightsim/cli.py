@@ -1,9 +1,12 @@
-"""The ``flightsim`` command: ``demo`` (a short flight of the pair) and ``bench``."""
+"""The ``flightsim`` command: ``demo`` (a short flight of the pair), ``sitl`` and ``bench``."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -12,8 +15,9 @@ from pathlib import Path
 from flightsim import pattern
 from flightsim.copter_params import DEFAULT_PARM, load_parm
 from flightsim.errors import FlightsimError
+from flightsim.sitl import Sitl
 from flightsim.world import World
-from flightsim.world_config import DEFAULT_WORLD, load_world
+from flightsim.world_config import DEFAULT_WORLD, HomeConfig, load_world
 
 DEMO_ALT_M = 5.0
 
@@ -36,6 +40,23 @@ def _parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="take off with the object, fly a box, land; plot it")
     _world_args(demo)
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder")
+    sitl = sub.add_parser(
+        "sitl", help="serve every vehicle over MAVLink, as ArduPilot SITL (Ctrl-C stops)"
+    )
+    _world_args(sitl)
+    sitl.add_argument("--vehicles", type=int, default=2, choices=(1, 2), help="default 2")
+    sitl.add_argument(
+        "--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)"
+    )
+    sitl.add_argument(
+        "--home",
+        type=_home,
+        default=None,
+        metavar="LAT,LON,ALT,HDG",
+        help="home (deg, deg, m AMSL) and the pair's heading (deg); default: world.toml",
+    )
+    sitl.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
+    sitl.add_argument("--truth-log", type=Path, default=None, metavar="FILE", help="truth CSV")
     bench = sub.add_parser("bench", help="measure the lockstep real-time factor")
     _world_args(bench)
     bench.add_argument(
@@ -45,8 +66,53 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _home(text: str) -> tuple[float, float, float, float]:
+    try:
+        lat, lon, alt, hdg = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT,HDG, got {text!r}") from None
+    if not (-89.0 <= lat <= 89.0 and -180.0 <= lon <= 180.0 and math.isfinite(alt + hdg)):
+        raise argparse.ArgumentTypeError(f"home {text!r} is out of range")
+    return lat, lon, alt, hdg
+
+
 def _build_world(args: argparse.Namespace, truth_log: Path | None = None) -> World:
     return World(load_world(args.world), load_parm(args.params), args.seed, truth_log=truth_log)
+
+
+def _sitl(args: argparse.Namespace) -> int:
+    if not args.speedup > 0:
+        raise FlightsimError("--speedup must be positive")
+    config = load_world(args.world)
+    heading = None
+    if args.home is not None:
+        lat, lon, alt, heading = args.home
+        config = dataclasses.replace(config, home=HomeConfig(lat, lon, alt))
+    world = World(
+        config,
+        load_parm(args.params),
+        args.seed,
+        vehicles=args.vehicles,
+        heading_deg=heading,
+        truth_log=args.truth_log,
+    )
+    sim = Sitl(world, args.speedup, args.tlog)
+    stop = lambda *_: sim.stop()  # noqa: E731
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        for ep in sim.endpoints:
+            print(
+                f"vehicle {ep.face.sysid}: connect to tcp:127.0.0.1:{ep.tcp_port} "
+                f"(also sending to udp:127.0.0.1:{ep.udp_port})",
+                flush=True,
+            )
+        print(f"running at {args.speedup:g}x real time; Ctrl-C stops", flush=True)
+        sim.run()
+    finally:
+        sim.close()
+    print("flightsim sitl: stopped, logs flushed", flush=True)
+    return 0
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -110,7 +176,7 @@ def _bench(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"demo": _demo, "bench": _bench}[args.command](args)
+        return {"demo": _demo, "bench": _bench, "sitl": _sitl}[args.command](args)
     except (FlightsimError, pattern.FlightError) as exc:
         print(f"flightsim: error: {exc}", file=sys.stderr)
         return 2

@@ -65,6 +65,10 @@ class CopterParams:
     LAND_ALT_LOW: float
     GUID_TIMEOUT: float
 
+    def names(self) -> list[str]:
+        """Parameter names in declaration order (the PARAM protocol's index order)."""
+        return [f.name for f in dataclasses.fields(self)]
+
 
 _NAMES = frozenset(f.name for f in dataclasses.fields(CopterParams))
 

@@ -59,6 +59,12 @@ class Vehicle:
         self.imu_sample: ImuSample | None = None
         self.attitude: AttitudeSample | None = None
 
+    def set_param(self, name: str, value: float) -> None:
+        """Set one autopilot parameter while running, as PARAM_SET does."""
+        setattr(self.params, name, float(value))
+        self.autopilot.reload_params()
+        self.airframe.set_gains(self.params)
+
     def to_world(self, local_ned_m: Vec3) -> Vec3:
         o = self.offset_ned_m
         return local_ned_m[0] + o[0], local_ned_m[1] + o[1], local_ned_m[2] + o[2]

@@ -1,0 +1,440 @@
+"""The MAVLink face of one simulated vehicle, as ArduCopter shows itself to a companion computer.
+
+``MavlinkVehicle`` turns incoming pymavlink messages into autopilot calls and replies, and
+produces the telemetry streams at their rates. It knows nothing of sockets (see sitl.py).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from flightsim.autopilot import Mode
+from flightsim.geo import wrap_pi
+from flightsim.world import Vehicle, World
+
+COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
+FORCE_DISARM_MAGIC = 21196  # ArduPilot's param2 for a forced arm/disarm
+MAX_TARGET_SPEED_MPS = 20.0  # a velocity target above this is absurd: refused
+MAX_TARGET_RANGE_M = 10_000.0  # likewise for a position target
+MAX_YAW_RATE_RPS = math.radians(360.0)
+
+# Default stream intervals (s), like an ArduCopter SITL serial0 after a GCS asks for streams.
+DEFAULT_INTERVALS_S: dict[int, float] = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 0.2,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.1,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.1,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.1,
+    mavlink.MAVLINK_MSG_ID_RAW_IMU: 0.1,
+    mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.1,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: 0.25,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
+    mavlink.MAVLINK_MSG_ID_SIMSTATE: 0.1,
+}
+
+# REQUEST_DATA_STREAM groups (ArduPilot's SRx_ streams) and the messages they carry.
+STREAM_GROUPS: dict[int, tuple[int, ...]] = {
+    mavlink.MAV_DATA_STREAM_RAW_SENSORS: (
+        mavlink.MAVLINK_MSG_ID_RAW_IMU,
+        mavlink.MAVLINK_MSG_ID_SCALED_IMU,
+    ),
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (
+        mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+        mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+    ),
+    mavlink.MAV_DATA_STREAM_POSITION: (
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    ),
+    mavlink.MAV_DATA_STREAM_EXTRA1: (
+        mavlink.MAVLINK_MSG_ID_ATTITUDE,
+        mavlink.MAVLINK_MSG_ID_SIMSTATE,
+    ),
+    mavlink.MAV_DATA_STREAM_EXTRA2: (mavlink.MAVLINK_MSG_ID_VFR_HUD,),
+    mavlink.MAV_DATA_STREAM_EXTRA3: (mavlink.MAVLINK_MSG_ID_HOME_POSITION,),
+}
+STREAM_GROUPS[mavlink.MAV_DATA_STREAM_ALL] = tuple(
+    msg_id for group in STREAM_GROUPS.values() for msg_id in group
+)
+
+# SET_POSITION_TARGET_LOCAL_NED type masks ArduCopter accepts in GUIDED.
+_IGNORE_POS = 0b111
+_IGNORE_VEL = 0b111 << 3
+_IGNORE_ACC = 0b111 << 6
+_FORCE = 1 << 9
+_IGNORE_YAW = 1 << 10
+_IGNORE_YAW_RATE = 1 << 11
+_LOCAL_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
+
+
+class MavlinkVehicle:
+    """Answers MAVLink for one vehicle of ``world``; sysid is its index + 1."""
+
+    def __init__(self, world: World, index: int) -> None:
+        self.world = world
+        self.vehicle: Vehicle = world.vehicles[index]
+        self.sysid = index + 1
+        self.mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=COMPONENT_ID)
+        self.intervals_s = dict(DEFAULT_INTERVALS_S)
+        self._next_due_s: dict[int, float] = {}
+        self.dropped: Counter[str] = Counter()
+        self._param_names = self.vehicle.params.names()
+
+    # --- incoming ------------------------------------------------------------------------------
+
+    def handle(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        """Act on one incoming message; returns the replies (possibly none)."""
+        if isinstance(msg, mavlink.MAVLink_bad_data):
+            self.dropped["bad frame"] += 1
+            return []
+        target = getattr(msg, "target_system", None)
+        if target is not None and target not in (0, self.sysid):
+            self.dropped["other sysid"] += 1
+            return []
+        component = getattr(msg, "target_component", None)
+        if target is not None and component not in (None, 0, COMPONENT_ID):
+            self.dropped["other compid"] += 1
+            return []
+        kind = msg.get_type()
+        handler = _HANDLERS.get(kind)
+        if handler is not None:
+            return handler(self, msg)
+        if kind.startswith("UNKNOWN"):
+            self.dropped["unknown message id"] += 1
+        elif kind != "HEARTBEAT":  # a ground station's heartbeat needs no answer
+            self.dropped[f"unhandled {kind}"] += 1
+        return []
+
+    def _statustext(self, severity: int, text: str) -> mavlink.MAVLink_message:
+        return self.mav.statustext_encode(severity, text.encode()[:50])
+
+    def _ack(self, command: int, result: int) -> mavlink.MAVLink_message:
+        return self.mav.command_ack_encode(command, result)
+
+    def _command(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        cmd = msg.command
+        p = (msg.param1, msg.param2, msg.param3, msg.param4)
+        ap = self.vehicle.autopilot
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] not in (0.0, 1.0):
+                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+            force = int(p[1]) == FORCE_DISARM_MAGIC
+            reason = ap.arm() if p[0] == 1.0 else ap.disarm(force)
+            if reason is None:
+                return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
+            return [
+                self._statustext(mavlink.MAV_SEVERITY_CRITICAL, reason),
+                self._ack(cmd, mavlink.MAV_RESULT_FAILED),
+            ]
+        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+            alt_m = msg.z if msg.get_type() == "COMMAND_INT" else msg.param7
+            if not math.isfinite(alt_m):
+                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+            reason = ap.takeoff(alt_m)
+            return [self._result(cmd, reason)]
+        if cmd == mavlink.MAV_CMD_NAV_LAND:
+            return [self._result(cmd, ap.set_mode(Mode.LAND))]
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            return [self._set_mode(cmd, int(p[0]), p[1])]
+        if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            msg_id, interval_us = int(p[0]), p[1]
+            if msg_id not in DEFAULT_INTERVALS_S or not math.isfinite(interval_us):
+                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+            self._set_interval(msg_id, interval_us)
+            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
+        if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            built = self.build(int(p[0])) if math.isfinite(p[0]) else None
+            if built is None:
+                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *built]
+        return [self._ack(cmd, mavlink.MAV_RESULT_UNSUPPORTED)]
+
+    def _result(self, cmd: int, reason: str | None) -> mavlink.MAVLink_message:
+        if reason is None:
+            return self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)
+        return self._ack(cmd, mavlink.MAV_RESULT_FAILED)
+
+    def _set_mode(self, cmd: int, base_mode: int, custom_mode: float) -> mavlink.MAVLink_message:
+        if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or not math.isfinite(
+            custom_mode
+        ):
+            return self._ack(cmd, mavlink.MAV_RESULT_DENIED)
+        try:
+            mode = Mode(int(custom_mode))
+        except ValueError:
+            return self._ack(cmd, mavlink.MAV_RESULT_DENIED)
+        return self._result(cmd, self.vehicle.autopilot.set_mode(mode))
+
+    def _set_mode_message(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        return [self._set_mode(mavlink.MAV_CMD_DO_SET_MODE, msg.base_mode, msg.custom_mode)]
+
+    def _set_interval(self, msg_id: int, interval_us: float) -> None:
+        if interval_us < 0:
+            self.intervals_s.pop(msg_id, None)
+        elif interval_us == 0:
+            self.intervals_s[msg_id] = DEFAULT_INTERVALS_S[msg_id]
+        else:
+            self.intervals_s[msg_id] = interval_us / 1e6
+        self._next_due_s.pop(msg_id, None)
+
+    def _request_data_stream(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        group = STREAM_GROUPS.get(msg.req_stream_id)
+        if group is None:
+            self.dropped["unknown stream"] += 1
+            return []
+        for msg_id in group:
+            if msg.start_stop and msg.req_message_rate > 0:
+                self._set_interval(msg_id, 1e6 / msg.req_message_rate)
+            elif not msg.start_stop:
+                self._set_interval(msg_id, -1)
+        return []
+
+    def _position_target(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.yaw, msg.yaw_rate)
+        if not all(math.isfinite(v) for v in values):
+            self.dropped["non-finite setpoint"] += 1
+            return []
+        if msg.coordinate_frame not in _LOCAL_FRAMES:
+            self.dropped["unsupported frame"] += 1
+            return []
+        mask = msg.type_mask
+        use_pos = not mask & _IGNORE_POS
+        use_vel = not mask & _IGNORE_VEL
+        if (mask & _IGNORE_ACC) != _IGNORE_ACC or mask & _FORCE or not (use_pos or use_vel):
+            self.dropped["unsupported type mask"] += 1
+            return []
+        if (
+            math.hypot(msg.vx, msg.vy, msg.vz) > MAX_TARGET_SPEED_MPS
+            or math.hypot(msg.x, msg.y, msg.z) > MAX_TARGET_RANGE_M
+            or abs(msg.yaw_rate) > MAX_YAW_RATE_RPS
+        ):
+            self.dropped["absurd setpoint"] += 1
+            return []
+        nav = self.world.states[self.vehicle.index]
+        pos, vel = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
+        yaw = None if mask & _IGNORE_YAW else msg.yaw
+        if msg.coordinate_frame == mavlink.MAV_FRAME_BODY_OFFSET_NED:
+            c, s = math.cos(nav.yaw_rad), math.sin(nav.yaw_rad)
+            pos = (
+                nav.pos_ned_m[0] + c * pos[0] - s * pos[1],
+                nav.pos_ned_m[1] + s * pos[0] + c * pos[1],
+                nav.pos_ned_m[2] + pos[2],
+            )
+            vel = (c * vel[0] - s * vel[1], s * vel[0] + c * vel[1], vel[2])
+            if yaw is not None:
+                yaw = wrap_pi(nav.yaw_rad + yaw)
+        ap = self.vehicle.autopilot
+        if use_pos:
+            reason = ap.set_position_target(pos, yaw)
+        else:
+            yaw_rate = 0.0 if mask & _IGNORE_YAW_RATE else msg.yaw_rate
+            reason = ap.set_velocity_target(vel, yaw_rate, yaw)
+        if reason is not None:
+            self.dropped["setpoint refused"] += 1
+        return []
+
+    def _param_value(self, index: int) -> mavlink.MAVLink_message:
+        name = self._param_names[index]
+        return self.mav.param_value_encode(
+            name.encode(),
+            float(getattr(self.vehicle.params, name)),
+            mavlink.MAV_PARAM_TYPE_REAL32,
+            len(self._param_names),
+            index,
+        )
+
+    def _param_request_list(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        return [self._param_value(i) for i in range(len(self._param_names))]
+
+    def _param_index(self, param_id: str | bytes) -> int | None:
+        name = param_id.decode(errors="replace") if isinstance(param_id, bytes) else param_id
+        name = name.rstrip("\x00")
+        return self._param_names.index(name) if name in self._param_names else None
+
+    def _param_request_read(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        index = msg.param_index if msg.param_index >= 0 else self._param_index(msg.param_id)
+        if index is None or index >= len(self._param_names):
+            self.dropped["unknown parameter"] += 1
+            return []
+        return [self._param_value(index)]
+
+    def _param_set(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        index = self._param_index(msg.param_id)
+        if index is None:
+            self.dropped["unknown parameter"] += 1
+            return []
+        if not math.isfinite(msg.param_value):
+            self.dropped["non-finite parameter"] += 1
+            return [self._param_value(index)]
+        self.vehicle.set_param(self._param_names[index], msg.param_value)
+        return [self._param_value(index)]
+
+    # --- outgoing ------------------------------------------------------------------------------
+
+    def due(self, now_s: float) -> list[mavlink.MAVLink_message]:
+        """The stream messages due at ``now_s`` (simulated)."""
+        out: list[mavlink.MAVLink_message] = []
+        for msg_id, interval in self.intervals_s.items():
+            if now_s + 1e-9 >= self._next_due_s.get(msg_id, 0.0):
+                self._next_due_s[msg_id] = now_s + interval
+                out += self.build(msg_id) or []
+        return out
+
+    def build(self, msg_id: int) -> list[mavlink.MAVLink_message] | None:
+        """Build one message by id, or None if this vehicle does not send it."""
+        builder = _BUILDERS.get(msg_id)
+        return None if builder is None else [builder(self)]
+
+    def _time_boot_ms(self) -> int:
+        return int(self.world.time_s * 1000.0)
+
+    def heartbeat(self) -> mavlink.MAVLink_message:
+        ap = self.vehicle.autopilot
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if ap.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        status = mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY
+        return self.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_QUADROTOR,
+            mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base,
+            int(ap.mode),
+            status,
+        )
+
+    def sys_status(self) -> mavlink.MAVLink_message:
+        sensors = (
+            mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+            | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+        )
+        return self.mav.sys_status_encode(
+            sensors, sensors, sensors, 200, 12600, -1, -1, 0, 0, 0, 0, 0, 0
+        )
+
+    def gps_raw_int(self) -> mavlink.MAVLink_message:
+        g = self.vehicle.gps_sample
+        vn, ve, _ = g.vel_ned_mps
+        cog = math.degrees(math.atan2(ve, vn)) % 360.0
+        return self.mav.gps_raw_int_encode(
+            int(g.time_s * 1e6),
+            g.fix_type,
+            int(round(g.lat_deg * 1e7)),
+            int(round(g.lon_deg * 1e7)),
+            int(round(g.alt_m * 1000)),
+            int(g.hdop * 100),
+            65535,
+            int(math.hypot(vn, ve) * 100),
+            int(cog * 100),
+            g.satellites,
+        )
+
+    def global_position_int(self) -> mavlink.MAVLink_message:
+        s = self.world.states[self.vehicle.index]
+        lat, lon, alt = self.vehicle.origin.to_geodetic(*s.pos_ned_m)
+        vn, ve, vd = s.vel_ned_mps
+        return self.mav.global_position_int_encode(
+            self._time_boot_ms(),
+            int(round(lat * 1e7)),
+            int(round(lon * 1e7)),
+            int(round(alt * 1000)),
+            int(round(-s.pos_ned_m[2] * 1000)),
+            int(vn * 100),
+            int(ve * 100),
+            int(vd * 100),
+            int(math.degrees(s.yaw_rad) % 360.0 * 100),
+        )
+
+    def local_position_ned(self) -> mavlink.MAVLink_message:
+        s = self.world.states[self.vehicle.index]
+        return self.mav.local_position_ned_encode(
+            self._time_boot_ms(), *s.pos_ned_m, *s.vel_ned_mps
+        )
+
+    def attitude(self) -> mavlink.MAVLink_message:
+        a = self.vehicle.attitude
+        return self.mav.attitude_encode(
+            self._time_boot_ms(), a.roll_rad, a.pitch_rad, a.yaw_rad, *a.rates_frd_rps
+        )
+
+    def _imu_scaled(self) -> tuple[list[int], list[int]]:
+        imu = self.vehicle.imu_sample
+        accel_mg = [int(round(a / 9.80665 * 1000)) for a in imu.accel_frd_mps2]
+        gyro_mrad = [int(round(w * 1000)) for w in imu.gyro_frd_rps]
+        return accel_mg, gyro_mrad
+
+    def raw_imu(self) -> mavlink.MAVLink_message:
+        accel, gyro = self._imu_scaled()
+        return self.mav.raw_imu_encode(int(self.world.time_s * 1e6), *accel, *gyro, 0, 0, 0)
+
+    def scaled_imu(self) -> mavlink.MAVLink_message:
+        accel, gyro = self._imu_scaled()
+        return self.mav.scaled_imu_encode(self._time_boot_ms(), *accel, *gyro, 0, 0, 0)
+
+    def vfr_hud(self) -> mavlink.MAVLink_message:
+        s = self.world.states[self.vehicle.index]
+        speed = math.hypot(s.vel_ned_mps[0], s.vel_ned_mps[1])
+        heading = int(math.degrees(s.yaw_rad) % 360.0)
+        throttle = int(self.vehicle.autopilot.throttle * 100)
+        alt = self.vehicle.origin.alt_m - s.pos_ned_m[2]
+        return self.mav.vfr_hud_encode(speed, speed, heading, throttle, alt, -s.vel_ned_mps[2])
+
+    def home_position(self) -> mavlink.MAVLink_message:
+        o = self.vehicle.origin
+        return self.mav.home_position_encode(
+            int(round(o.lat_deg * 1e7)),
+            int(round(o.lon_deg * 1e7)),
+            int(round(o.alt_m * 1000)),
+            0.0,
+            0.0,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+        )
+
+    def simstate(self) -> mavlink.MAVLink_message:
+        s = self.vehicle.airframe.state()
+        lat, lon, _ = self.vehicle.origin.to_geodetic(*s.pos_ned_m)
+        f = s.specific_force_frd_mps2
+        return self.mav.simstate_encode(
+            s.roll_rad,
+            s.pitch_rad,
+            s.yaw_rad,
+            *f,
+            *s.rates_frd_rps,
+            int(round(lat * 1e7)),
+            int(round(lon * 1e7)),
+        )
+
+
+_HANDLERS = {
+    "COMMAND_LONG": MavlinkVehicle._command,
+    "COMMAND_INT": MavlinkVehicle._command,
+    "SET_MODE": MavlinkVehicle._set_mode_message,
+    "SET_POSITION_TARGET_LOCAL_NED": MavlinkVehicle._position_target,
+    "PARAM_REQUEST_LIST": MavlinkVehicle._param_request_list,
+    "PARAM_REQUEST_READ": MavlinkVehicle._param_request_read,
+    "PARAM_SET": MavlinkVehicle._param_set,
+    "REQUEST_DATA_STREAM": MavlinkVehicle._request_data_stream,
+}
+
+_BUILDERS = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: MavlinkVehicle.heartbeat,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: MavlinkVehicle.sys_status,
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: MavlinkVehicle.gps_raw_int,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: MavlinkVehicle.global_position_int,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: MavlinkVehicle.local_position_ned,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: MavlinkVehicle.attitude,
+    mavlink.MAVLINK_MSG_ID_RAW_IMU: MavlinkVehicle.raw_imu,
+    mavlink.MAVLINK_MSG_ID_SCALED_IMU: MavlinkVehicle.scaled_imu,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: MavlinkVehicle.vfr_hud,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: MavlinkVehicle.home_position,
+    mavlink.MAVLINK_MSG_ID_SIMSTATE: MavlinkVehicle.simstate,
+}

@@ -1,0 +1,213 @@
+"""``flightsim sitl``: every simulated vehicle behind its own MAVLink endpoint, as ArduPilot SITL.
+
+Vehicle i (from 0) has sysid i+1, serves MAVLink 2 on TCP 127.0.0.1:5760+10i to any number of
+clients, and sends its telemetry to UDP 127.0.0.1:14550+10i as well. The world runs at real time
+times ``speedup``; sockets are served while it waits for the wall clock.
+"""
+
+from __future__ import annotations
+
+import selectors
+import socket
+import struct
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from flightsim.clock import RealTime
+from flightsim.errors import FlightsimError
+from flightsim.mavlink_vehicle import MavlinkVehicle
+from flightsim.world import World
+
+TCP_BASE_PORT = 5760
+UDP_BASE_PORT = 14550
+PORT_STRIDE = 10
+MAX_READ_BYTES = 4096  # per client per poll: one client's flood cannot starve the physics
+POLL_EVERY_S = 0.01  # simulated time between socket polls and stream checks
+
+
+class TlogWriter:
+    """A standard tlog: each record is an 8-byte big-endian microsecond timestamp and a frame."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh: BinaryIO = open(path, "wb")  # noqa: SIM115 (closed by close())
+
+    def write(self, frame: bytes) -> None:
+        self._fh.write(struct.pack(">Q", int(time.time() * 1e6)) + frame)
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+@dataclass
+class _Client:
+    sock: socket.socket
+    parser: mavlink.MAVLink = field(default_factory=lambda: _robust_parser())
+
+
+def _robust_parser() -> mavlink.MAVLink:
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return parser
+
+
+class Endpoint:
+    """One vehicle's sockets: a TCP server with its clients, and a UDP sender."""
+
+    def __init__(
+        self,
+        face: MavlinkVehicle,
+        index: int,
+        tlog: TlogWriter | None,
+        selector: selectors.BaseSelector,
+    ) -> None:
+        self.face = face
+        self.selector = selector
+        self.tlog = tlog
+        self.tcp_port = TCP_BASE_PORT + PORT_STRIDE * index
+        self.udp_port = UDP_BASE_PORT + PORT_STRIDE * index
+        self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self.server.bind(("127.0.0.1", self.tcp_port))
+        except OSError as exc:
+            self.server.close()
+            raise FlightsimError(
+                f"cannot listen on TCP 127.0.0.1:{self.tcp_port} ({exc.strerror}); "
+                "is another SITL running?"
+            ) from None
+        self.server.listen(8)
+        self.server.setblocking(False)
+        selector.register(self.server, selectors.EVENT_READ, (self, None))
+        self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.udp.setblocking(False)
+        self.clients: list[_Client] = []
+        self.errors: Counter[str] = Counter()
+
+    def accept(self) -> None:
+        try:
+            sock, _ = self.server.accept()
+        except BlockingIOError:
+            return
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        client = _Client(sock)
+        self.clients.append(client)
+        self.selector.register(sock, selectors.EVENT_READ, (self, client))
+
+    def read(self, client: _Client) -> None:
+        try:
+            data = client.sock.recv(MAX_READ_BYTES)
+        except BlockingIOError:
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self.drop(client)
+            return
+        for msg in client.parser.parse_buffer(data) or []:
+            if self.tlog is not None and not isinstance(msg, mavlink.MAVLink_bad_data):
+                self.tlog.write(msg.get_msgbuf())
+            replies = self.face.handle(msg)
+            self.send(replies, [client])
+
+    def drop(self, client: _Client) -> None:
+        self.selector.unregister(client.sock)
+        client.sock.close()
+        self.clients.remove(client)
+
+    def pack(self, msg: mavlink.MAVLink_message) -> bytes:
+        mav = self.face.mav
+        frame = msg.pack(mav)
+        mav.seq = (mav.seq + 1) % 256
+        if self.tlog is not None:
+            self.tlog.write(frame)
+        return frame
+
+    def _deliver(self, frame: bytes, clients: list[_Client]) -> None:
+        for client in list(clients):
+            try:
+                client.sock.send(frame)
+            except BlockingIOError:
+                self.errors["client too slow: frame skipped"] += 1
+            except OSError:
+                self.drop(client)
+
+    def send(self, messages: list[mavlink.MAVLink_message], clients: list[_Client]) -> None:
+        """Replies, to the clients that asked."""
+        for msg in messages:
+            self._deliver(self.pack(msg), clients)
+
+    def broadcast(self, messages: list[mavlink.MAVLink_message]) -> None:
+        """Streams, to every TCP client and the UDP ground-station port."""
+        for msg in messages:
+            frame = self.pack(msg)
+            self._deliver(frame, self.clients)
+            try:
+                self.udp.sendto(frame, ("127.0.0.1", self.udp_port))
+            except OSError:
+                self.errors["udp send failed"] += 1
+
+    def close(self) -> None:
+        for client in list(self.clients):
+            self.drop(client)
+        self.selector.unregister(self.server)
+        self.server.close()
+        self.udp.close()
+        if self.tlog is not None:
+            self.tlog.close()
+
+
+class Sitl:
+    """Runs ``world`` at ``speedup`` times real time and serves every vehicle's endpoint."""
+
+    def __init__(self, world: World, speedup: float, tlog_dir: Path | None = None) -> None:
+        self.world = world
+        self.clock = RealTime(speedup)
+        self.endpoints: list[Endpoint] = []
+        self.selector = selectors.DefaultSelector()
+        try:
+            for i in range(len(world.vehicles)):
+                tlog = TlogWriter(tlog_dir / f"vehicle{i + 1}.tlog") if tlog_dir else None
+                face = MavlinkVehicle(world, i)
+                self.endpoints.append(Endpoint(face, i, tlog, self.selector))
+        except BaseException:
+            self.close()
+            raise
+        self.stopping = False
+
+    def _serve(self, timeout_s: float) -> None:
+        """Accept and read whatever is ready, waiting at most ``timeout_s``."""
+        for key, _ in self.selector.select(max(timeout_s, 0.0)):
+            ep, client = key.data
+            if client is None:
+                ep.accept()
+            elif client in ep.clients:
+                ep.read(client)
+
+    def run(self, until_s: float | None = None) -> None:
+        """Fly until ``until_s`` (simulated) or until ``stop()``."""
+        world = self.world
+        steps_per_poll = max(1, round(POLL_EVERY_S / world.dt_s))
+        while not self.stopping and (until_s is None or world.time_s < until_s):
+            for _ in range(steps_per_poll):
+                world.step()
+            for ep in self.endpoints:
+                ep.broadcast(ep.face.due(world.time_s))
+            deadline = self.clock.wall_deadline(world.time_s)
+            self._serve(0.0)
+            while not self.stopping and (wait := deadline - time.monotonic()) > 0:
+                self._serve(wait)
+
+    def stop(self) -> None:
+        self.stopping = True
+
+    def close(self) -> None:
+        for ep in self.endpoints:
+            ep.close()
+        self.world.close()

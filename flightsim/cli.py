@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from flightsim import pattern
+from flightsim.contacts import Event
 from flightsim.copter_params import DEFAULT_PARM, load_parm
 from flightsim.errors import FlightsimError
 from flightsim.sitl import Sitl
@@ -96,7 +97,7 @@ def _sitl(args: argparse.Namespace) -> int:
         heading_deg=heading,
         truth_log=args.truth_log,
     )
-    sim = Sitl(world, args.speedup, args.tlog)
+    sim = Sitl(world, args.speedup, args.tlog, on_event=lambda e: print(_describe(e), flush=True))
     stop = lambda *_: sim.stop()  # noqa: E731
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
@@ -111,8 +112,15 @@ def _sitl(args: argparse.Namespace) -> int:
         sim.run()
     finally:
         sim.close()
-    print("flightsim sitl: stopped, logs flushed", flush=True)
+    for line in sim.summary():
+        print(line)
+    print(f"flightsim sitl: stopped at t = {world.time_s:.1f} s (sim), logs flushed", flush=True)
     return 0
+
+
+def _describe(event: Event) -> str:
+    who = "" if event.vehicle is None else f" vehicle {event.vehicle + 1}"
+    return f"t = {event.time_s:6.2f} s  {event.kind}{who} {event.detail}".rstrip()
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -137,8 +145,7 @@ def _demo(args: argparse.Namespace) -> int:
     print(f"hover throttle at the end of the box: {hover_throttle}")
     print(f"object carried through the box: {'yes' if attached else 'NO'}")
     for event in world.events:
-        who = "" if event.vehicle is None else f" vehicle {event.vehicle + 1}"
-        print(f"  t = {event.time_s:6.2f} s  {event.kind}{who} {event.detail}".rstrip())
+        print(f"  {_describe(event)}")
     print(f"truth log: {truth}\npicture:   {png}")
     return 0 if attached else 1
 

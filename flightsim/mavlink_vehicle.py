@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.autopilot import Mode
 from flightsim.geo import wrap_pi
+from flightsim.sensors import GPS_FIX_3D
 from flightsim.world import Vehicle, World
 
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
@@ -81,7 +82,8 @@ class MavlinkVehicle:
         self.mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=COMPONENT_ID)
         self.intervals_s = dict(DEFAULT_INTERVALS_S)
         self._next_due_s: dict[int, float] = {}
-        self.dropped: Counter[str] = Counter()
+        self.dropped: Counter[str] = Counter()  # messages ignored: malformed, misaddressed, bad
+        self.refused: Counter[str] = Counter()  # valid commands the autopilot turned down
         self._param_names = self.vehicle.params.names()
 
     # --- incoming ------------------------------------------------------------------------------
@@ -126,16 +128,26 @@ class MavlinkVehicle:
             reason = ap.arm() if p[0] == 1.0 else ap.disarm(force)
             if reason is None:
                 return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
+            self.refused[reason] += 1
             return [
                 self._statustext(mavlink.MAV_SEVERITY_CRITICAL, reason),
                 self._ack(cmd, mavlink.MAV_RESULT_FAILED),
             ]
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
-            alt_m = msg.z if msg.get_type() == "COMMAND_INT" else msg.param7
+            if msg.get_type() == "COMMAND_INT":
+                if msg.frame != mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT:
+                    return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+                alt_m = msg.z
+            else:
+                alt_m = msg.param7
             if not math.isfinite(alt_m):
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            reason = ap.takeoff(alt_m)
-            return [self._result(cmd, reason)]
+            return [self._result(cmd, ap.takeoff(alt_m))]
+        if cmd == mavlink.MAV_CMD_PREFLIGHT_CALIBRATION:
+            # The simulated sensors need no calibration, but never while armed.
+            if ap.armed:
+                return [self._ack(cmd, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
+            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
         if cmd == mavlink.MAV_CMD_NAV_LAND:
             return [self._result(cmd, ap.set_mode(Mode.LAND))]
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:
@@ -147,15 +159,20 @@ class MavlinkVehicle:
             self._set_interval(msg_id, interval_us)
             return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
         if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
-            built = self.build(int(p[0])) if math.isfinite(p[0]) else None
-            if built is None:
+            msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+            if msg_id not in _BUILDERS:
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+            built = self.build(msg_id)
+            if not built:
+                # Known, but not available yet (HOME_POSITION before the first fix).
+                return [self._ack(cmd, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
             return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *built]
         return [self._ack(cmd, mavlink.MAV_RESULT_UNSUPPORTED)]
 
     def _result(self, cmd: int, reason: str | None) -> mavlink.MAVLink_message:
         if reason is None:
             return self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)
+        self.refused[reason] += 1
         return self._ack(cmd, mavlink.MAV_RESULT_FAILED)
 
     def _set_mode(self, cmd: int, base_mode: int, custom_mode: float) -> mavlink.MAVLink_message:
@@ -234,7 +251,7 @@ class MavlinkVehicle:
             yaw_rate = 0.0 if mask & _IGNORE_YAW_RATE else msg.yaw_rate
             reason = ap.set_velocity_target(vel, yaw_rate, yaw)
         if reason is not None:
-            self.dropped["setpoint refused"] += 1
+            self.refused[reason] += 1
         return []
 
     def _param_value(self, index: int) -> mavlink.MAVLink_message:
@@ -281,13 +298,14 @@ class MavlinkVehicle:
         for msg_id, interval in self.intervals_s.items():
             if now_s + 1e-9 >= self._next_due_s.get(msg_id, 0.0):
                 self._next_due_s[msg_id] = now_s + interval
-                out += self.build(msg_id) or []
+                out += self.build(msg_id)
         return out
 
-    def build(self, msg_id: int) -> list[mavlink.MAVLink_message] | None:
-        """Build one message by id, or None if this vehicle does not send it."""
+    def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:
+        """Build one message by id; empty if it cannot be sent (yet)."""
         builder = _BUILDERS.get(msg_id)
-        return None if builder is None else [builder(self)]
+        msg = None if builder is None else builder(self)
+        return [] if msg is None else [msg]
 
     def _time_boot_ms(self) -> int:
         return int(self.world.time_s * 1000.0)
@@ -384,7 +402,9 @@ class MavlinkVehicle:
         alt = self.vehicle.origin.alt_m - s.pos_ned_m[2]
         return self.mav.vfr_hud_encode(speed, speed, heading, throttle, alt, -s.vel_ned_mps[2])
 
-    def home_position(self) -> mavlink.MAVLink_message:
+    def home_position(self) -> mavlink.MAVLink_message | None:
+        if self.vehicle.gps_sample.fix_type < GPS_FIX_3D:
+            return None  # no home before the first 3D fix
         o = self.vehicle.origin
         return self.mav.home_position_encode(
             int(round(o.lat_deg * 1e7)),

@@ -7,11 +7,13 @@ times ``speedup``; sockets are served while it waits for the wall clock.
 
 from __future__ import annotations
 
+import math
 import selectors
 import socket
 import struct
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
@@ -19,6 +21,7 @@ from typing import BinaryIO
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.clock import RealTime
+from flightsim.contacts import Event
 from flightsim.errors import FlightsimError
 from flightsim.mavlink_vehicle import MavlinkVehicle
 from flightsim.world import World
@@ -26,19 +29,24 @@ from flightsim.world import World
 TCP_BASE_PORT = 5760
 UDP_BASE_PORT = 14550
 PORT_STRIDE = 10
-MAX_READ_BYTES = 4096  # per client per poll: one client's flood cannot starve the physics
+MAX_READ_BYTES = 1024  # per read: small enough to keep a flood's parsing time in check
 POLL_EVERY_S = 0.01  # simulated time between socket polls and stream checks
 
 
 class TlogWriter:
     """A standard tlog: each record is an 8-byte big-endian microsecond timestamp and a frame."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, world: World) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self._fh: BinaryIO = open(path, "wb")  # noqa: SIM115 (closed by close())
+        self._world = world
+        self._epoch_us = int(time.time() * 1e6)
 
     def write(self, frame: bytes) -> None:
-        self._fh.write(struct.pack(">Q", int(time.time() * 1e6)) + frame)
+        """Stamp with the simulated clock, from the wall time at start, so that a log
+        recorded at any speed-up replays at the vehicle's own pace."""
+        stamp_us = self._epoch_us + int(self._world.time_s * 1e6)
+        self._fh.write(struct.pack(">Q", stamp_us) + frame)
 
     def close(self) -> None:
         self._fh.close()
@@ -166,14 +174,21 @@ class Endpoint:
 class Sitl:
     """Runs ``world`` at ``speedup`` times real time and serves every vehicle's endpoint."""
 
-    def __init__(self, world: World, speedup: float, tlog_dir: Path | None = None) -> None:
+    def __init__(
+        self,
+        world: World,
+        speedup: float,
+        tlog_dir: Path | None = None,
+        on_event: Callable[[Event], None] = lambda event: None,
+    ) -> None:
         self.world = world
+        self.on_event = on_event
         self.clock = RealTime(speedup)
         self.endpoints: list[Endpoint] = []
         self.selector = selectors.DefaultSelector()
         try:
             for i in range(len(world.vehicles)):
-                tlog = TlogWriter(tlog_dir / f"vehicle{i + 1}.tlog") if tlog_dir else None
+                tlog = TlogWriter(tlog_dir / f"vehicle{i + 1}.tlog", world) if tlog_dir else None
                 face = MavlinkVehicle(world, i)
                 self.endpoints.append(Endpoint(face, i, tlog, self.selector))
         except BaseException:
@@ -181,31 +196,56 @@ class Sitl:
             raise
         self.stopping = False
 
-    def _serve(self, timeout_s: float) -> None:
-        """Accept and read whatever is ready, waiting at most ``timeout_s``."""
+    def _serve(self, timeout_s: float, stop_at: float = math.inf) -> None:
+        """Accept and read whatever is ready, waiting at most ``timeout_s``; stop reading once
+        the monotonic clock passes ``stop_at``."""
         for key, _ in self.selector.select(max(timeout_s, 0.0)):
             ep, client = key.data
             if client is None:
                 ep.accept()
             elif client in ep.clients:
                 ep.read(client)
+            if time.monotonic() > stop_at:
+                return
 
     def run(self, until_s: float | None = None) -> None:
         """Fly until ``until_s`` (simulated) or until ``stop()``."""
         world = self.world
         steps_per_poll = max(1, round(POLL_EVERY_S / world.dt_s))
+        reported = len(world.events)
         while not self.stopping and (until_s is None or world.time_s < until_s):
+            started = time.monotonic()
             for _ in range(steps_per_poll):
                 world.step()
+            # Reading may take at most as long as the physics did, so that even a flooding
+            # client leaves the simulation at least half of the CPU when it runs behind.
+            read_until = 2.0 * time.monotonic() - started
+            for event in world.events[reported:]:
+                self.on_event(event)
+            reported = len(world.events)
             for ep in self.endpoints:
                 ep.broadcast(ep.face.due(world.time_s))
             deadline = self.clock.wall_deadline(world.time_s)
-            self._serve(0.0)
+            self._serve(0.0, read_until)
             while not self.stopping and (wait := deadline - time.monotonic()) > 0:
                 self._serve(wait)
 
     def stop(self) -> None:
         self.stopping = True
+
+    def summary(self) -> list[str]:
+        """One line per vehicle: what it dropped and what its autopilot refused."""
+
+        def counts(counter: Counter[str]) -> str:
+            total = sum(counter.values())
+            detail = ", ".join(f"{k} {n}" for k, n in sorted(counter.items()))
+            return f"{total}" + (f" ({detail})" if detail else "")
+
+        return [
+            f"vehicle {ep.face.sysid}: dropped {counts(ep.face.dropped)}; "
+            f"refused {counts(ep.face.refused)}; send errors {counts(ep.errors)}"
+            for ep in self.endpoints
+        ]
 
     def close(self) -> None:
         for ep in self.endpoints:

@@ -1,0 +1,133 @@
+"""A pymavlink client of a running ``flightsim sitl``, with waits on the vehicle's own clock.
+
+Simulated time is read from the time_boot_ms of the messages the vehicle sends, so a timeout
+means the same at any speed-up. A wall-clock backstop only guards against a stalled process.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from pymavlink import mavutil
+
+WALL_BACKSTOP_S = 60.0
+
+
+class WaitTimeoutError(AssertionError):
+    """A wait ran out of simulated (or backstop wall) time."""
+
+
+class SimLink:
+    def __init__(self, port: int, sysid: int) -> None:
+        self.sysid = sysid
+        self.conn = mavutil.mavlink_connection(
+            f"tcp:127.0.0.1:{port}", source_system=255, source_component=190, autoreconnect=False
+        )
+        self.sim_time_s = 0.0
+        self.last: dict[str, object] = {}
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def recv(self, wall_timeout_s: float = 5.0):
+        msg = self.conn.recv_match(blocking=True, timeout=wall_timeout_s)
+        if msg is None:
+            raise WaitTimeoutError(f"vehicle {self.sysid} sent nothing for {wall_timeout_s} s")
+        if msg.get_srcSystem() == self.sysid:
+            boot_ms = getattr(msg, "time_boot_ms", None)
+            if boot_ms is not None:
+                self.sim_time_s = boot_ms / 1000.0
+            self.last[msg.get_type()] = msg
+        return msg
+
+    def wait(self, predicate, timeout_s: float, what: str):
+        """Read messages until ``predicate(msg)`` is true; ``timeout_s`` is simulated time."""
+        start_s = self.sim_time_s
+        wall_deadline = time.monotonic() + WALL_BACKSTOP_S
+        while True:
+            msg = self.recv()
+            if msg.get_srcSystem() == self.sysid and predicate(msg):
+                return msg
+            if self.sim_time_s > start_s + timeout_s or time.monotonic() > wall_deadline:
+                raise WaitTimeoutError(
+                    f"vehicle {self.sysid}: timed out after {timeout_s:g} s (sim) "
+                    f"waiting for {what}"
+                )
+
+    def wait_message(self, kind: str, timeout_s: float = 5.0, condition=lambda m: True):
+        return self.wait(lambda m: m.get_type() == kind and condition(m), timeout_s, kind)
+
+    def wait_altitude(self, min_m: float, max_m: float, timeout_s: float):
+        return self.wait_message(
+            "GLOBAL_POSITION_INT", timeout_s, lambda m: min_m <= m.relative_alt / 1000 <= max_m
+        )
+
+    def wait_groundspeed(self, min_mps: float, max_mps: float, timeout_s: float):
+        return self.wait_message(
+            "GLOBAL_POSITION_INT",
+            timeout_s,
+            lambda m: min_mps <= math.hypot(m.vx, m.vy) / 100 <= max_mps,
+        )
+
+    def wait_armed(self, armed: bool, timeout_s: float):
+        flag = mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        return self.wait_message(
+            "HEARTBEAT", timeout_s, lambda m: bool(m.base_mode & flag) == armed
+        )
+
+    def wait_gps_fix(self, timeout_s: float = 10.0):
+        return self.wait_message("GPS_RAW_INT", timeout_s, lambda m: m.fix_type >= 3)
+
+    def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int:
+        """COMMAND_LONG; returns the COMMAND_ACK result."""
+        p = list(params) + [0.0] * (7 - len(params))
+        self.conn.mav.command_long_send(self.sysid, 1, command, 0, *p)
+        ack = self.wait_message("COMMAND_ACK", timeout_s, lambda m: m.command == command)
+        return ack.result
+
+    def set_mode(self, name: str) -> int:
+        mode = mavutil.mode_mapping_bynumber(mavutil.mavlink.MAV_TYPE_QUADROTOR)
+        number = {v: k for k, v in mode.items()}[name]
+        return self.command(
+            mavutil.mavlink.MAV_CMD_DO_SET_MODE,
+            mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            number,
+        )
+
+    def send_velocity(self, vn: float, ve: float, vd: float, yaw_rate: float = 0.0) -> None:
+        self.conn.mav.set_position_target_local_ned_send(
+            0,
+            self.sysid,
+            1,
+            mavutil.mavlink.MAV_FRAME_LOCAL_NED,
+            0b0000_0101_1100_0111,  # velocity + yaw rate
+            0,
+            0,
+            0,
+            vn,
+            ve,
+            vd,
+            0,
+            0,
+            0,
+            0,
+            yaw_rate,
+        )
+
+    def take_off(self, alt_m: float) -> None:
+        take_off_together([self], alt_m)
+
+
+def take_off_together(links: list[SimLink], alt_m: float) -> None:
+    """GUIDED, arm and take off each vehicle, one step at a time for all, so the object lifts
+    evenly."""
+    ok = mavutil.mavlink.MAV_RESULT_ACCEPTED
+    for link in links:
+        link.wait_gps_fix()
+    for link in links:
+        assert link.set_mode("GUIDED") == ok
+    for link in links:
+        assert link.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ok
+    for link in links:
+        assert link.command(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m) == ok

@@ -1,0 +1,312 @@
+"""flightsim sitl driven with pymavlink over real sockets, waiting on simulated time."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import math
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import time
+
+import pytest
+from mav_client import SimLink, take_off_together
+from pymavlink import mavutil
+from sitl_process import SitlProcess
+
+from flightsim.copter_params import load_parm
+
+ML = mavutil.mavlink
+ACCEPTED = ML.MAV_RESULT_ACCEPTED
+
+
+@pytest.fixture
+def sitl(tmp_path):
+    proc = SitlProcess(tmp_path)
+    yield proc
+    proc.stop()
+
+
+@pytest.fixture
+def links(sitl):
+    pair = [SimLink(5760, 1), SimLink(5770, 2)]
+    yield pair
+    for link in pair:
+        link.close()
+
+
+def _truth(path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_banner_says_where_to_connect(sitl) -> None:
+    text = "".join(sitl.banner)
+    assert "tcp:127.0.0.1:5760" in text and "udp:127.0.0.1:14550" in text
+    assert "tcp:127.0.0.1:5770" in text and "udp:127.0.0.1:14560" in text
+
+
+def test_heartbeat_is_an_arducopter_on_the_ground(links) -> None:
+    """pymavlink sees a Copter: its mode mapping, mode names and arming helpers work."""
+    conn = links[0].conn
+    hb = conn.wait_heartbeat(timeout=5)
+    assert hb.type == ML.MAV_TYPE_QUADROTOR and hb.autopilot == ML.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert conn.mode_mapping()["GUIDED"] == 4
+    assert conn.flightmode == "STABILIZE"
+    assert not conn.motors_armed()
+    links[0].wait_gps_fix()
+    conn.set_mode("GUIDED")
+    links[0].wait_message("HEARTBEAT", 5, lambda m: m.custom_mode == 4)
+    conn.arducopter_arm()
+    conn.motors_armed_wait()
+    assert conn.motors_armed()
+
+
+def test_both_take_off_with_the_object_fly_guided_velocity_and_land(sitl, links) -> None:
+    """Take-off of both with the object, GUIDED velocity flight of the pair, LAND, disarm."""
+    take_off_together(links, 5.0)
+    for link in links:
+        link.wait_altitude(4.7, 5.3, 20.0)
+    start_n = [link.last["LOCAL_POSITION_NED"].x for link in links]
+    for _ in range(16):  # 4 s (sim) of 2 m/s north, re-sent at 4 Hz
+        for link in links:
+            link.send_velocity(2.0, 0.0, 0.0)
+        links[0].wait_message("LOCAL_POSITION_NED", 1.0)
+        t0 = links[0].sim_time_s
+        while links[0].sim_time_s < t0 + 0.25:
+            links[0].recv()
+    for link in links:
+        link.wait_groundspeed(1.7, 2.3, 2.0)
+    for link in links:
+        assert link.command(ML.MAV_CMD_NAV_LAND) == ACCEPTED
+    for link in links:
+        link.wait_armed(False, 60.0)
+    for i, link in enumerate(links):
+        moved = link.last["LOCAL_POSITION_NED"].x - start_n[i]
+        assert moved > 5.0, f"vehicle {i + 1} moved {moved:.1f} m north"
+    code, out, _ = sitl.stop()
+    assert code == 0
+    rows = _truth(sitl.truth_log)
+    carried = [r for r in rows if -float(r["payload_d_m"]) > 2.0]
+    assert carried and all(r["payload_attached"] == "1" for r in carried), out
+
+
+def test_guid_timeout_stops_the_vehicle_on_sim_time(links) -> None:
+    """Velocity targets that stop arriving are replaced by a stop after GUID_TIMEOUT."""
+    link = links[0]
+    link.take_off(5.0)
+    link.wait_altitude(4.7, 5.3, 20.0)
+    for _ in range(12):
+        link.send_velocity(0.0, 2.0, 0.0)
+        link.wait_message("ATTITUDE", 1.0)
+        t0 = link.sim_time_s
+        while link.sim_time_s < t0 + 0.25:
+            link.recv()
+    link.wait_groundspeed(1.7, 2.3, 1.0)
+    last_sent = link.sim_time_s
+    timeout_s = load_parm().GUID_TIMEOUT
+    # Still moving just before the timeout ...
+    msg = link.wait_message("GLOBAL_POSITION_INT", 5.0, lambda m: link.sim_time_s > last_sent + 2)
+    assert math.hypot(msg.vx, msg.vy) / 100 > 1.5
+    # ... stopped a few seconds after it.
+    link.wait_groundspeed(0.0, 0.2, timeout_s + 5.0)
+    assert link.sim_time_s > last_sent + timeout_s
+
+
+def test_parameter_round_trip(links) -> None:
+    """PARAM_REQUEST_LIST, PARAM_REQUEST_READ by name and index, PARAM_SET -> PARAM_VALUE."""
+    link = links[1]
+    names = load_parm().names()
+    link.conn.mav.param_request_list_send(2, 1)
+    seen: dict[str, float] = {}
+    while len(seen) < len(names):
+        msg = link.wait_message("PARAM_VALUE", 5.0)
+        assert msg.param_count == len(names)
+        assert msg.param_index == names.index(msg.param_id)
+        seen[msg.param_id] = msg.param_value
+    assert seen["GUID_TIMEOUT"] == 3.0
+    link.conn.mav.param_set_send(2, 1, b"WPNAV_SPEED", 700.0, ML.MAV_PARAM_TYPE_REAL32)
+    msg = link.wait_message("PARAM_VALUE", 5.0, lambda m: m.param_id == "WPNAV_SPEED")
+    assert msg.param_value == 700.0
+    link.conn.mav.param_request_read_send(2, 1, b"WPNAV_SPEED", -1)
+    assert link.wait_message("PARAM_VALUE", 5.0).param_value == 700.0
+    index = names.index("ANGLE_MAX")
+    link.conn.mav.param_request_read_send(2, 1, b"", index)
+    msg = link.wait_message("PARAM_VALUE", 5.0)
+    assert (msg.param_id, msg.param_index) == ("ANGLE_MAX", index)
+    # The other vehicle keeps its own value.
+    links[0].conn.mav.param_request_read_send(1, 1, b"WPNAV_SPEED", -1)
+    assert links[0].wait_message("PARAM_VALUE", 5.0).param_value == 500.0
+
+
+def test_command_acks(links) -> None:
+    """Each command gets the COMMAND_ACK result ArduCopter would give."""
+    link = links[0]
+    # Arming before the GPS fix fails, with a PreArm STATUSTEXT.
+    assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ML.MAV_RESULT_FAILED
+    assert link.last["STATUSTEXT"].text.startswith("PreArm:")  # sent just before the ACK
+    assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 7) == ML.MAV_RESULT_DENIED
+    assert link.command(ML.MAV_CMD_DO_SET_MODE, 1, 99) == ML.MAV_RESULT_DENIED
+    assert link.command(ML.MAV_CMD_DO_FENCE_ENABLE, 1) == ML.MAV_RESULT_UNSUPPORTED
+    assert link.command(ML.MAV_CMD_REQUEST_MESSAGE, ML.MAVLINK_MSG_ID_HOME_POSITION) == (
+        ML.MAV_RESULT_TEMPORARILY_REJECTED
+    )
+    link.wait_gps_fix()
+    assert link.command(ML.MAV_CMD_REQUEST_MESSAGE, ML.MAVLINK_MSG_ID_HOME_POSITION) == ACCEPTED
+    assert link.wait_message("HOME_POSITION", 2.0).latitude != 0
+    # Take-off outside GUIDED fails; calibration while armed is temporarily rejected.
+    assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
+    assert link.command(ML.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5) == ML.MAV_RESULT_FAILED
+    assert link.command(ML.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 1) == (
+        ML.MAV_RESULT_TEMPORARILY_REJECTED
+    )
+    # SET_MESSAGE_INTERVAL changes a stream's rate.
+    assert link.command(ML.MAV_CMD_SET_MESSAGE_INTERVAL, ML.MAVLINK_MSG_ID_SIMSTATE, 1e6) == (
+        ACCEPTED
+    )
+    stamps = []
+    while len(stamps) < 3:
+        link.wait_message("SIMSTATE", 5.0)
+        stamps.append(link.sim_time_s)
+    assert 0.8 <= stamps[2] - stamps[1] <= 1.2
+
+
+def _frame(mav, msg) -> bytes:
+    return msg.pack(mav)
+
+
+def test_bad_input_is_dropped_and_the_vehicle_keeps_flying(sitl, links) -> None:
+    """Garbage, bad CRCs, unknown ids, other sysids and absurd setpoints change nothing."""
+    link, other = links
+    link.take_off(5.0)
+    link.wait_altitude(4.7, 5.3, 20.0)
+    sender = mavutil.mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    bad_crc = bytearray(sender.heartbeat_encode(6, 8, 0, 0, 0).pack(sender))
+    bad_crc[-1] ^= 0xFF
+    unknown_id = bytes([0xFD, 2, 0, 0, 0, 255, 190]) + struct.pack("<I", 60000)[:3] + b"\0\0xx"
+    nan = float("nan")
+    junk = [
+        bytes(bad_crc),
+        unknown_id,
+        # A velocity for another sysid, and one for another component.
+        sender.set_position_target_local_ned_encode(
+            0, 7, 1, 1, 0x5C7, 0, 0, 0, 3, 0, 0, 0, 0, 0, 0, 0
+        ).pack(sender),
+        sender.set_position_target_local_ned_encode(
+            0, 1, 99, 1, 0x5C7, 0, 0, 0, 3, 0, 0, 0, 0, 0, 0, 0
+        ).pack(sender),
+        # NaN, infinite and absurd setpoints.
+        sender.set_position_target_local_ned_encode(
+            0, 1, 1, 1, 0x5C7, 0, 0, 0, nan, 0, 0, 0, 0, 0, 0, 0
+        ).pack(sender),
+        sender.set_position_target_local_ned_encode(
+            0, 1, 1, 1, 0x9F8, math.inf, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0
+        ).pack(sender),
+        sender.set_position_target_local_ned_encode(
+            0, 1, 1, 1, 0x5C7, 0, 0, 0, 900, 0, 0, 0, 0, 0, 0, 0
+        ).pack(sender),
+        # Garbage last: a stray start byte swallows up to a frame's length of what follows, as
+        # on any MAVLink link; the zeros after it carry the parser past that.
+        b"\x00\xfe\xfd garbage \xfd\xfd\xff" * 20 + bytes(300),
+    ]
+    for blob in junk:
+        link.conn.write(blob)
+    # A setpoint in the wrong mode is refused too.
+    assert link.set_mode("LOITER") == ACCEPTED
+    link.send_velocity(3.0, 0.0, 0.0)
+    here = link.wait_message("LOCAL_POSITION_NED", 2.0)
+    t0 = link.sim_time_s
+    while link.sim_time_s < t0 + 5.0:
+        link.recv()
+    there = link.last["LOCAL_POSITION_NED"]
+    assert math.hypot(there.x - here.x, there.y - here.y) < 0.5
+    link.wait_altitude(4.7, 5.3, 1.0)
+    # Still answering, and the other vehicle's client never lost sync.
+    assert link.set_mode("GUIDED") == ACCEPTED
+    other.wait_message("HEARTBEAT", 3.0)
+    assert other.conn.mav.total_receive_errors == 0
+    code, out, _ = sitl.stop()
+    assert code == 0
+    summary = next(line for line in out.splitlines() if line.startswith("vehicle 1: dropped"))
+    for reason in (
+        "bad frame",
+        "unknown message id",
+        "other sysid",
+        "other compid",
+        "non-finite setpoint",
+        "absurd setpoint",
+    ):
+        assert reason in summary, summary
+    assert "Targets need GUIDED mode" in summary
+
+
+def test_a_flood_does_not_starve_the_physics(links) -> None:
+    """One client flooding garbage slows the simulated clock by less than half."""
+    link, other = links
+    other.recv()
+
+    def sim_rate(seconds: float) -> float:
+        t0, w0 = other.sim_time_s, time.monotonic()
+        while time.monotonic() < w0 + seconds:
+            other.recv()
+        return (other.sim_time_s - t0) / (time.monotonic() - w0)
+
+    calm = sim_rate(1.0)
+    flood = socket.create_connection(("127.0.0.1", 5770))
+    flood.setblocking(False)
+    blob = b"\xfd\x09\x00\x00\x00garbage" * 4000
+    end = time.monotonic() + 1.5
+    t0, w0 = other.sim_time_s, time.monotonic()
+    while time.monotonic() < end:
+        with contextlib.suppress(BlockingIOError):
+            flood.send(blob)
+        other.recv()
+    flooded = (other.sim_time_s - t0) / (time.monotonic() - w0)
+    flood.close()
+    assert flooded > 0.5 * calm, f"sim rate {flooded:.1f}x under flood vs {calm:.1f}x calm"
+
+
+def test_clients_come_and_go(sitl) -> None:
+    """Several clients at once; one leaving and coming back does not disturb the others."""
+    a, b = SimLink(5760, 1), SimLink(5760, 1)
+    a.wait_message("HEARTBEAT", 3.0)
+    b.wait_message("HEARTBEAT", 3.0)
+    a.close()
+    b.wait_message("HEARTBEAT", 3.0)
+    again = SimLink(5760, 1)
+    again.wait_message("HEARTBEAT", 3.0)
+    assert b.conn.mav.total_receive_errors == 0
+    again.close()
+    b.close()
+
+
+def test_sigterm_stops_cleanly_and_the_tlog_opens_in_mavlogdump(sitl, links) -> None:
+    """SIGTERM flushes the logs; mavlogdump.py reads the tlog, with messages in and out."""
+    links[0].wait_gps_fix()
+    assert links[0].set_mode("GUIDED") == ACCEPTED
+    links[0].wait_message("HEARTBEAT", 3.0, lambda m: m.custom_mode == 4)
+    code, out, err = sitl.stop(signal.SIGTERM)
+    assert code == 0 and "Traceback" not in err
+    assert "logs flushed" in out
+    tlog = sitl.tlog_dir / "vehicle1.tlog"
+    dump = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pymavlink.tools.mavlogdump",
+            "--types",
+            "HEARTBEAT,COMMAND_LONG",
+            str(tlog),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert dump.returncode == 0, dump.stderr
+    lines = dump.stdout.splitlines()
+    assert any("HEARTBEAT" in line and "custom_mode : 4" in line for line in lines)
+    assert any("COMMAND_LONG" in line for line in lines)  # what the client sent
+    assert len(_truth(sitl.truth_log)) > 10

@@ -34,12 +34,20 @@ class SimLink:
         msg = self.conn.recv_match(blocking=True, timeout=wall_timeout_s)
         if msg is None:
             raise WaitTimeoutError(f"vehicle {self.sysid} sent nothing for {wall_timeout_s} s")
+        self._note(msg)
+        return msg
+
+    def _note(self, msg) -> None:
         if msg.get_srcSystem() == self.sysid:
             boot_ms = getattr(msg, "time_boot_ms", None)
             if boot_ms is not None:
                 self.sim_time_s = boot_ms / 1000.0
             self.last[msg.get_type()] = msg
-        return msg
+
+    def drain(self) -> None:
+        """Read whatever has queued up while nobody was reading (keeps ``last`` up to date)."""
+        while (msg := self.conn.recv_match(blocking=False)) is not None:
+            self._note(msg)
 
     def wait(self, predicate, timeout_s: float, what: str):
         """Read messages until ``predicate(msg)`` is true; ``timeout_s`` is simulated time."""

@@ -310,3 +310,26 @@ def test_sigterm_stops_cleanly_and_the_tlog_opens_in_mavlogdump(sitl, links) -> 
     assert any("HEARTBEAT" in line and "custom_mode : 4" in line for line in lines)
     assert any("COMMAND_LONG" in line for line in lines)  # what the client sent
     assert len(_truth(sitl.truth_log)) > 10
+
+
+def test_position_targets_in_local_and_body_offset_frames(links) -> None:
+    """Position targets are honoured in LOCAL_NED and BODY_OFFSET_NED."""
+    link = links[1]
+    link.take_off(5.0)
+    link.wait_altitude(4.7, 5.3, 20.0)
+    start = link.wait_message("LOCAL_POSITION_NED", 1.0)
+    mask = 0b0000_1001_1111_1000  # position only
+    link.conn.mav.set_position_target_local_ned_send(
+        0, 2, 1, ML.MAV_FRAME_BODY_OFFSET_NED, mask, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0
+    )
+    link.wait_message(
+        "LOCAL_POSITION_NED", 15.0, lambda m: abs(m.x - start.x - 3) < 0.2 and abs(m.vx) < 0.1
+    )
+    link.conn.mav.set_position_target_local_ned_send(
+        0, 2, 1, ML.MAV_FRAME_LOCAL_NED, mask, 0, 1, -7, 0, 0, 0, 0, 0, 0, 0, 0
+    )
+    link.wait_message(
+        "LOCAL_POSITION_NED",
+        20.0,
+        lambda m: math.dist((m.x, m.y, m.z), (0, 1, -7)) < 0.3 and abs(m.vz) < 0.1,
+    )

@@ -10,13 +10,11 @@ from __future__ import annotations
 import math
 import selectors
 import socket
-import struct
 import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -24,6 +22,7 @@ from flightsim.clock import RealTime
 from flightsim.contacts import Event
 from flightsim.errors import FlightsimError
 from flightsim.mavlink_vehicle import MavlinkVehicle
+from flightsim.tlog import TlogWriter
 from flightsim.world import World
 
 TCP_BASE_PORT = 5760
@@ -31,25 +30,6 @@ UDP_BASE_PORT = 14550
 PORT_STRIDE = 10
 MAX_READ_BYTES = 1024  # per read: small enough to keep a flood's parsing time in check
 POLL_EVERY_S = 0.01  # simulated time between socket polls and stream checks
-
-
-class TlogWriter:
-    """A standard tlog: each record is an 8-byte big-endian microsecond timestamp and a frame."""
-
-    def __init__(self, path: Path, world: World) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh: BinaryIO = open(path, "wb")  # noqa: SIM115 (closed by close())
-        self._world = world
-        self._epoch_us = int(time.time() * 1e6)
-
-    def write(self, frame: bytes) -> None:
-        """Stamp with the simulated clock, from the wall time at start, so that a log
-        recorded at any speed-up replays at the vehicle's own pace."""
-        stamp_us = self._epoch_us + int(self._world.time_s * 1e6)
-        self._fh.write(struct.pack(">Q", stamp_us) + frame)
-
-    def close(self) -> None:
-        self._fh.close()
 
 
 @dataclass
@@ -183,12 +163,17 @@ class Sitl:
     ) -> None:
         self.world = world
         self.on_event = on_event
+        self._epoch_us = int(time.time() * 1e6)
         self.clock = RealTime(speedup)
         self.endpoints: list[Endpoint] = []
         self.selector = selectors.DefaultSelector()
         try:
             for i in range(len(world.vehicles)):
-                tlog = TlogWriter(tlog_dir / f"vehicle{i + 1}.tlog", world) if tlog_dir else None
+                tlog = (
+                    TlogWriter(tlog_dir / f"vehicle{i + 1}.tlog", self._tlog_clock)
+                    if tlog_dir
+                    else None
+                )
                 face = MavlinkVehicle(world, i)
                 self.endpoints.append(Endpoint(face, i, tlog, self.selector))
         except BaseException:
@@ -232,6 +217,11 @@ class Sitl:
 
     def stop(self) -> None:
         self.stopping = True
+
+    def _tlog_clock(self) -> int:
+        """Tlog stamps on the simulated clock, from the wall time at start, so that a log
+        recorded at any speed-up replays at the vehicle's own pace."""
+        return self._epoch_us + int(self.world.time_s * 1e6)
 
     def summary(self) -> list[str]:
         """One line per vehicle: what it dropped and what its autopilot refused."""

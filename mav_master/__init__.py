@@ -1,0 +1,1 @@
+"""The master companion computer: estimates both drones, decides for the pair, commands both."""

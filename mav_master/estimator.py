@@ -1,0 +1,166 @@
+"""Each drone's position and velocity from its own telemetry, with filterpy's EKF.
+
+The IMU's specific force, rotated into NED by the autopilot's attitude, drives the prediction;
+GPS position and velocity correct it, unless the Mahalanobis gate rejects them. During a GPS
+dropout the filter coasts on the IMU. The input is pymavlink messages, the same objects from a
+live link as from a tlog.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import ExtendedKalmanFilter
+from filterpy.stats import mahalanobis
+from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
+
+from flightsim.geo import GeoOrigin, wrap_pi
+from mav_master.config import EstimatorConfig
+
+G_MPS2 = 9.80665
+GPS_FIX_3D = 3
+MAX_IMU_GAP_S = 0.5  # a longer gap between IMU samples restarts the prediction clock
+IMU_TYPES = ("SCALED_IMU", "RAW_IMU", "SCALED_IMU2")
+# GPS_RAW_INT measures position and horizontal velocity (it carries no vertical speed).
+_H = np.hstack([np.eye(5), np.zeros((5, 1))])
+
+
+def _h_jacobian(x: np.ndarray) -> np.ndarray:
+    return _H
+
+
+def _hx(x: np.ndarray) -> np.ndarray:
+    return _H @ x
+
+
+class DroneEstimator:
+    """Position and velocity (NED from ``origin``) of one drone."""
+
+    def __init__(self, config: EstimatorConfig, origin: GeoOrigin) -> None:
+        self.config = config
+        self.origin = origin
+        self.ekf = ExtendedKalmanFilter(dim_x=6, dim_z=5)
+        self.ekf.P = np.diag([100.0] * 3 + [25.0] * 3)
+        self.ekf.R = np.diag(
+            [config.gps_pos_noise_m**2] * 2
+            + [config.gps_alt_noise_m**2]
+            + [config.gps_vel_noise_mps**2] * 2
+        )
+        self.initialised = False
+        self.imu_type: str | None = None
+        self.last_imu_s: float | None = None
+        self.attitude_rad: tuple[float, float, float] | None = None
+        self.time_s = 0.0
+        self.gps_accepted = 0
+        self.gps_rejected = 0
+
+    # --- inputs -----------------------------------------------------------------------------
+
+    def feed(self, msg: MAVLink_message) -> None:
+        kind = msg.get_type()
+        if kind == "ATTITUDE":
+            self.attitude_rad = (msg.roll, msg.pitch, msg.yaw)
+        elif kind == "GPS_RAW_INT":
+            self._gps(msg)
+        elif kind in IMU_TYPES and kind == (self.imu_type or kind):
+            self.imu_type = kind
+            self._imu(msg)
+
+    def _imu(self, msg: MAVLink_message) -> None:
+        t = msg.time_boot_ms / 1e3 if hasattr(msg, "time_boot_ms") else msg.time_usec / 1e6
+        if self.attitude_rad is None or not self.initialised:
+            self.last_imu_s = t
+            return
+        dt = t - self.last_imu_s if self.last_imu_s is not None else 0.0
+        self.last_imu_s = t
+        self.time_s = t
+        if not 0.0 < dt <= MAX_IMU_GAP_S:
+            return
+        f_body = np.array([msg.xacc, msg.yacc, msg.zacc]) * (G_MPS2 / 1000.0)  # mG -> m/s/s
+        accel_ned = _body_to_ned(*self.attitude_rad) @ f_body + np.array([0.0, 0.0, G_MPS2])
+        ekf = self.ekf
+        ekf.F = np.block([[np.eye(3), dt * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
+        ekf.B = np.vstack([0.5 * dt * dt * np.eye(3), dt * np.eye(3)])
+        ekf.Q = Q_discrete_white_noise(
+            dim=2, dt=dt, var=self.config.accel_noise_mps2**2, block_size=3, order_by_dim=False
+        )
+        ekf.predict(u=accel_ned)
+
+    def _gps(self, msg: MAVLink_message) -> None:
+        if msg.fix_type < GPS_FIX_3D:
+            return
+        n, e, d = self.origin.to_ned(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3)
+        speed = msg.vel / 100.0 if msg.vel != 65535 else 0.0
+        course = math.radians(msg.cog / 100.0) if msg.cog != 65535 else 0.0
+        z = np.array([n, e, d, speed * math.cos(course), speed * math.sin(course)])
+        if not self.initialised:
+            self.ekf.x = np.append(z, 0.0)
+            self.ekf.P = np.diag([*np.diag(self.ekf.R), 1.0])
+            self.initialised = True
+            return
+        s = _H @ self.ekf.P @ _H.T + self.ekf.R
+        if mahalanobis(z, _hx(self.ekf.x), s) > self.config.gate_sigma:
+            self.gps_rejected += 1
+            return
+        self.ekf.update(z, _h_jacobian, _hx)
+        self.gps_accepted += 1
+
+    # --- outputs ----------------------------------------------------------------------------
+
+    @property
+    def pos_ned_m(self) -> np.ndarray:
+        return self.ekf.x[:3].copy()
+
+    @property
+    def vel_ned_mps(self) -> np.ndarray:
+        return self.ekf.x[3:].copy()
+
+    @property
+    def pos_sigma_m(self) -> float:
+        """1-sigma horizontal position uncertainty."""
+        return math.sqrt(max(self.ekf.P[0, 0], self.ekf.P[1, 1]))
+
+
+def _body_to_ned(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array(
+        [
+            [cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
+            [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
+            [-sp, sr * cp, cr * cp],
+        ]
+    )
+
+
+class PaperState:
+    """The paper's 7-D state of one drone (§II.B.2): [d, x, y, z, dRoll, dPitch, dYaw].
+
+    x, y, z are north, east and up from home (m); d is the distance to the goal (m); the
+    angle changes (rad) are since the previous decision.
+    """
+
+    def __init__(self) -> None:
+        self._previous: tuple[float, float, float] | None = None
+
+    def sample(self, estimator: DroneEstimator, goal_ned_m: np.ndarray) -> np.ndarray:
+        pos = estimator.pos_ned_m
+        attitude = estimator.attitude_rad or (0.0, 0.0, 0.0)
+        previous = self._previous or attitude
+        self._previous = attitude
+        d = float(np.linalg.norm(pos - goal_ned_m))
+        return np.array(
+            [
+                d,
+                pos[0],
+                pos[1],
+                -pos[2],
+                wrap_pi(attitude[0] - previous[0]),
+                wrap_pi(attitude[1] - previous[1]),
+                wrap_pi(attitude[2] - previous[2]),
+            ],
+            dtype=np.float32,
+        )

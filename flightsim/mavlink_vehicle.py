@@ -72,6 +72,13 @@ _IGNORE_YAW_RATE = 1 << 11
 _LOCAL_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
 
 
+def pack_frame(mav: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> bytes:
+    """Encode ``msg`` with ``mav``'s ids and sequence number, and advance the sequence."""
+    frame = msg.pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    return frame
+
+
 class MavlinkVehicle:
     """Answers MAVLink for one vehicle of ``world``; sysid is its index + 1."""
 

@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from flightsim.clock import RealTime
 from flightsim.contacts import Event
 from flightsim.errors import FlightsimError
-from flightsim.mavlink_vehicle import MavlinkVehicle
+from flightsim.mavlink_vehicle import MavlinkVehicle, pack_frame
 from flightsim.tlog import TlogWriter
 from flightsim.world import World
 
@@ -110,9 +110,7 @@ class Endpoint:
         self.clients.remove(client)
 
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
-        mav = self.face.mav
-        frame = msg.pack(mav)
-        mav.seq = (mav.seq + 1) % 256
+        frame = pack_frame(self.face.mav, msg)
         if self.tlog is not None:
             self.tlog.write(frame)
         return frame

@@ -34,12 +34,15 @@ class ActionConfig:
 
 @dataclass(frozen=True)
 class MissionConfig:
+    goal_n_m: float
+    goal_e_m: float
     takeoff_alt_m: float
     goal_radius_m: float
     settle_s: float
     stale_s: float
     ready_timeout_s: float
     ready_pos_sigma_m: float
+    max_flight_s: float
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,8 @@ from mav_master.config import EstimatorConfig
 
 G_MPS2 = 9.80665
 GPS_FIX_3D = 3
-MAX_IMU_GAP_S = 0.5  # a longer gap between IMU samples restarts the prediction clock
+MAX_IMU_GAP_S = 0.5  # a longer gap between IMU samples: the estimate is lost, restart from GPS
+REJECTIONS_BEFORE_RESET = 5  # this many GPS fixes in a row outside the gate: restart from GPS
 IMU_TYPES = ("SCALED_IMU", "RAW_IMU", "SCALED_IMU2")
 # GPS_RAW_INT measures position and horizontal velocity (it carries no vertical speed).
 _H = np.hstack([np.eye(5), np.zeros((5, 1))])
@@ -55,6 +56,8 @@ class DroneEstimator:
         self.time_s = 0.0
         self.gps_accepted = 0
         self.gps_rejected = 0
+        self.resets = 0
+        self._rejected_in_a_row = 0
 
     # --- inputs -----------------------------------------------------------------------------
 
@@ -76,7 +79,10 @@ class DroneEstimator:
         dt = t - self.last_imu_s if self.last_imu_s is not None else 0.0
         self.last_imu_s = t
         self.time_s = t
-        if not 0.0 < dt <= MAX_IMU_GAP_S:
+        if dt > MAX_IMU_GAP_S:
+            self.initialised = False  # coasting this long is guessing: wait for the next fix
+            return
+        if dt <= 0.0:
             return
         f_body = np.array([msg.xacc, msg.yacc, msg.zacc]) * (G_MPS2 / 1000.0)  # mG -> m/s/s
         accel_ned = _body_to_ned(*self.attitude_rad) @ f_body + np.array([0.0, 0.0, G_MPS2])
@@ -96,16 +102,25 @@ class DroneEstimator:
         course = math.radians(msg.cog / 100.0) if msg.cog != 65535 else 0.0
         z = np.array([n, e, d, speed * math.cos(course), speed * math.sin(course)])
         if not self.initialised:
-            self.ekf.x = np.append(z, 0.0)
-            self.ekf.P = np.diag([*np.diag(self.ekf.R), 1.0])
-            self.initialised = True
+            self._start_from(z)
             return
         s = _H @ self.ekf.P @ _H.T + self.ekf.R
         if mahalanobis(z, _hx(self.ekf.x), s) > self.config.gate_sigma:
             self.gps_rejected += 1
+            self._rejected_in_a_row += 1
+            if self._rejected_in_a_row >= REJECTIONS_BEFORE_RESET:
+                self.resets += 1
+                self._start_from(z)  # not an outlier any more: the estimate was wrong
             return
+        self._rejected_in_a_row = 0
         self.ekf.update(z, _h_jacobian, _hx)
         self.gps_accepted += 1
+
+    def _start_from(self, z: np.ndarray) -> None:
+        self.ekf.x = np.append(z, 0.0)
+        self.ekf.P = np.diag([*np.diag(self.ekf.R), 1.0])
+        self.initialised = True
+        self._rejected_in_a_row = 0
 
     # --- outputs ----------------------------------------------------------------------------
 

@@ -1,0 +1,84 @@
+"""The paper's three actions as MAVLink setpoints for the two drones (§II.B.1).
+
+The drones are the two wheels of a vehicle: each moves only forward or backward along the
+pair's heading. *forward*: both forward. *turn right*: the left drone forward, the right one
+backward; *turn left*: the mirror. A turn spins the pair about its midpoint by ``turn_deg`` in
+one action period, and each drone yaws with it so that "forward" stays the pair's heading.
+
+The result is what a real ArduCopter in GUIDED accepts: SET_POSITION_TARGET_LOCAL_NED with a
+velocity + yaw-rate type mask in the LOCAL_NED frame.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mav_master.config import ActionConfig
+
+AUTOPILOT_COMPID = 1
+# Use vx, vy, vz and yaw_rate; ignore position, acceleration and yaw.
+VELOCITY_YAW_RATE_MASK = 0b0000_0101_1100_0111
+
+
+class Action(enum.IntEnum):
+    FORWARD = 0
+    RIGHT = 1
+    LEFT = 2
+
+
+@dataclass(frozen=True)
+class WheelSpeeds:
+    """Forward (+) or backward (-) speed of each drone along the heading, and the yaw rate."""
+
+    left_mps: float
+    right_mps: float
+    yaw_rate_rps: float
+
+
+def wheel_speeds(action: Action, config: ActionConfig) -> WheelSpeeds:
+    yaw_rate = math.radians(config.turn_deg) / config.period_s
+    rim_mps = yaw_rate * config.separation_m / 2.0  # each drone's speed about the midpoint
+    if action == Action.FORWARD:
+        return WheelSpeeds(config.forward_speed_mps, config.forward_speed_mps, 0.0)
+    if action == Action.RIGHT:  # clockwise seen from above: positive yaw rate in NED
+        return WheelSpeeds(rim_mps, -rim_mps, yaw_rate)
+    return WheelSpeeds(-rim_mps, rim_mps, -yaw_rate)
+
+
+HOLD = WheelSpeeds(0.0, 0.0, 0.0)  # both drones hold where they are
+
+
+def setpoints(
+    speeds: WheelSpeeds,
+    heading_rad: float,
+    left_sysid: int,
+    right_sysid: int,
+    time_boot_ms: int = 0,
+) -> list[mavlink.MAVLink_set_position_target_local_ned_message]:
+    """One SET_POSITION_TARGET_LOCAL_NED per drone, left (the master's) first."""
+    cos_h, sin_h = math.cos(heading_rad), math.sin(heading_rad)
+    return [
+        mavlink.MAVLink_set_position_target_local_ned_message(
+            time_boot_ms,
+            sysid,
+            AUTOPILOT_COMPID,
+            mavlink.MAV_FRAME_LOCAL_NED,
+            VELOCITY_YAW_RATE_MASK,
+            0.0,
+            0.0,
+            0.0,
+            speed * cos_h,
+            speed * sin_h,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            speeds.yaw_rate_rps,
+        )
+        for sysid, speed in ((left_sysid, speeds.left_mps), (right_sysid, speeds.right_mps))
+    ]

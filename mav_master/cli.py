@@ -1,0 +1,154 @@
+"""``mav-master``: the companion computer on drone 1, which decides for the pair."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import secrets
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from flightsim.errors import FlightsimError
+from flightsim.mavlink_vehicle import pack_frame
+from flightsim.tlog import TlogWriter
+from mav_master.actions import Action, setpoints, wheel_speeds
+from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
+from mav_master.fly import Mission
+from mav_master.pair_link import PairLink
+from mav_master.policies import Policy, ScriptedPolicy
+from mav_slave.link import load_key, open_link
+
+
+def _goal(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N,E[,ALT] in metres, got {text!r}") from None
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected N,E[,ALT] in metres, got {text!r}")
+    return values
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mav-master",
+        description="The master companion computer: estimates both drones, decides one action "
+        "for the pair, flies its own drone and commands the slave over a signed MAVLink link.",
+    )
+    parser.add_argument("--params", type=Path, default=DEFAULT_MASTER, help="master TOML file")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    mapping = sub.add_parser("map", help="print, offline, the setpoint each drone gets")
+    mapping.add_argument("--action", required=True, choices=[a.name.lower() for a in Action])
+    mapping.add_argument("--heading-deg", type=float, default=0.0, help="formation heading")
+    mapping.add_argument("--json", action="store_true", help="print one JSON object")
+
+    fly = sub.add_parser("fly", help="fly the mission: take off, carry the object, land")
+    fly.add_argument("--policy", default="scripted", help="'scripted' (the geometric oracle)")
+    fly.add_argument("--autopilot", default="tcp:127.0.0.1:5760", help="own autopilot URL")
+    fly.add_argument("--slave", default="udpout:127.0.0.1:14700", help="radio link to the slave")
+    fly.add_argument(
+        "--goal", type=_goal, default=None, help="N,E[,ALT] metres from home (default: params)"
+    )
+    fly.add_argument("--key-file", type=Path, required=True, help="the radio link's signing key")
+    fly.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
+    fly.add_argument("--stats", type=Path, default=None, metavar="FILE", help="JSON summary")
+
+    keygen = sub.add_parser("keygen", help="write a fresh 32-byte signing key (owner-only file)")
+    keygen.add_argument("path", type=Path)
+    return parser
+
+
+def _map(args: argparse.Namespace, config: MasterConfig) -> int:
+    action = Action[args.action.upper()]
+    encoder = mavlink.MAVLink(None, srcSystem=config.link.sysid, srcComponent=config.link.compid)
+    speeds = wheel_speeds(action, config.actions)
+    msgs = setpoints(
+        speeds, math.radians(args.heading_deg), config.link.sysid, config.link.slave_sysid
+    )
+    out = [{**msg.to_dict(), "frame_hex": pack_frame(encoder, msg).hex()} for msg in msgs]
+    if args.json:
+        print(json.dumps({"action": action.name.lower(), "messages": out}))
+        return 0
+    print(f"action {action.name.lower()} at heading {args.heading_deg:g} deg:")
+    for role, m in zip(("left, master", "right, slave"), out, strict=True):
+        print(
+            f"  drone {m['target_system']} ({role}): {m['mavpackettype']} frame "
+            f"{m['coordinate_frame']} (LOCAL_NED) mask {m['type_mask']:#06x} "
+            f"vx={m['vx']:+.3f} vy={m['vy']:+.3f} vz={m['vz']:+.3f} m/s "
+            f"yaw_rate={m['yaw_rate']:+.4f} rad/s"
+        )
+        print(f"    frame {m['frame_hex']}")
+    return 0
+
+
+def load_policy(name: str) -> Policy:
+    if name == "scripted":
+        return ScriptedPolicy()
+    raise FlightsimError(f"unknown policy {name!r}: use 'scripted'")
+
+
+def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
+    key = load_key(args.key_file)
+    policy = load_policy(args.policy)
+    mission_cfg = config.mission
+    goal = args.goal or (mission_cfg.goal_n_m, mission_cfg.goal_e_m)
+    alt = goal[2] if len(goal) == 3 else mission_cfg.takeoff_alt_m
+    goal_ned = np.array([goal[0], goal[1], -alt])
+    sysid, compid = config.link.sysid, config.link.compid
+    own = open_link(args.autopilot, sysid, compid, "autopilot")
+    radio = open_link(args.slave, sysid, compid, "radio")
+    tlogs = {}
+    if args.tlog is not None:
+        tlogs = {
+            "autopilot": TlogWriter(args.tlog / "master-autopilot.tlog"),
+            "radio": TlogWriter(args.tlog / "master-radio.tlog"),
+        }
+    link = PairLink(config, own, radio, key, tlogs)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    try:
+        log = Mission(config, link, policy, goal_ned, lambda line: print(line, flush=True)).run()
+    finally:
+        for tlog in tlogs.values():
+            tlog.close()
+    summary = log.as_dict(link)
+    if args.stats is not None:
+        args.stats.write_text(json.dumps(summary, indent=2))
+    brief = {k: v for k, v in summary.items() if k != "actions"}
+    print(f"mav-master: {json.dumps(brief)}", flush=True)
+    return 0 if log.delivered else 3
+
+
+def _keygen(args: argparse.Namespace, config: MasterConfig) -> int:
+    path: Path = args.path
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.touch(mode=0o600, exist_ok=False)
+        path.write_text(secrets.token_hex(32) + "\n")
+    except FileExistsError:
+        raise FlightsimError(f"{path} exists already; not overwriting a key") from None
+    print(f"wrote a 32-byte signing key to {path} (mode 600)")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        config = load_master(args.params)
+        return {"map": _map, "fly": _fly, "keygen": _keygen}[args.command](args, config)
+    except FlightsimError as exc:
+        print(f"mav-master: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mav-master: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

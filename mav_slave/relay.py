@@ -1,0 +1,225 @@
+"""The slave's relay: telemetry up unprocessed, the master's checked commands down, failsafe.
+
+Only MAVLink-2-signed messages from the master's sysid and compid pass, and only those on the
+allow-list with finite values inside the limits; everything else is dropped and counted. If
+nothing valid arrives from the master for FS_TIMEOUT (the autopilot's simulated clock), the
+relay holds its drone in BRAKE, and lands it after ``land_after_s`` more.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from flightsim.autopilot import Mode
+from flightsim.tlog import TlogWriter
+from mav_slave.config import SlaveConfig
+from mav_slave.link import rejection_reason
+
+AUTOPILOT_COMPID = 1
+_IGNORE_POS_ACC = 0b111 | (0b111 << 6)
+_ALLOWED_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.BRAKE, Mode.LAND})
+_ALLOWED_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+        mavlink.MAV_CMD_NAV_TAKEOFF,
+        mavlink.MAV_CMD_NAV_LAND,
+        mavlink.MAV_CMD_DO_SET_MODE,
+        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+    }
+)
+
+
+@dataclass
+class RelayStats:
+    relayed: Counter[str] = field(default_factory=Counter)
+    dropped: Counter[str] = field(default_factory=Counter)
+    telemetry_up: int = 0
+    cpu_s: float = 0.0  # process time spent checking and relaying the master's commands
+    commands: int = 0
+    failsafe: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "relayed": dict(self.relayed),
+            "dropped": dict(self.dropped),
+            "telemetry_up": self.telemetry_up,
+            "commands": self.commands,
+            "cpu_per_command_us": 1e6 * self.cpu_s / self.commands if self.commands else None,
+            "failsafe": self.failsafe,
+        }
+
+
+class Relay:
+    def __init__(
+        self,
+        config: SlaveConfig,
+        autopilot: mavutil.mavfile,
+        radio: mavutil.mavfile,
+        key: bytes,
+        tlogs: dict[str, TlogWriter] | None = None,
+        on_failsafe: Callable[[str], None] = lambda line: None,
+    ) -> None:
+        self.config = config
+        self.on_failsafe = on_failsafe
+        self.autopilot = autopilot
+        self.radio = radio
+        self.key = key
+        radio.setup_signing(key, sign_outgoing=False)
+        self.tlogs = tlogs or {}
+        self.stats = RelayStats()
+        self.time_s: float | None = None  # the autopilot's clock
+        self.armed = False
+        self.last_master_s: float | None = None
+        self.holding_since_s: float | None = None
+        self.landing = False
+
+    # --- the loop ---------------------------------------------------------------------------
+
+    def poll(self) -> None:
+        """Handle everything waiting on both links, then check the failsafe."""
+        while (msg := self.autopilot.recv_msg()) is not None:
+            self._from_autopilot(msg)
+        while (msg := self.radio.recv_msg()) is not None:
+            self._from_radio(msg)
+        self._failsafe()
+
+    def _log(self, link: str, frame: bytes) -> None:
+        tlog = self.tlogs.get(link)
+        if tlog is not None:
+            tlog.write(frame)
+
+    def _from_autopilot(self, msg: mavlink.MAVLink_message) -> None:
+        if msg.get_type() == "BAD_DATA":
+            return
+        frame = bytes(msg.get_msgbuf())
+        self._log("autopilot", frame)
+        if msg.get_srcSystem() == self.config.link.sysid:
+            boot_ms = getattr(msg, "time_boot_ms", None)
+            if boot_ms is not None:
+                self.time_s = boot_ms / 1000.0
+            if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID:
+                self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        # Up the radio link, unprocessed.
+        self.radio.write(frame)
+        self._log("radio", frame)
+        self.stats.telemetry_up += 1
+
+    def _from_radio(self, msg: mavlink.MAVLink_message) -> None:
+        if msg.get_type() == "BAD_DATA":
+            reason = getattr(msg, "reason", "")
+            if "signature" in reason:
+                self.stats.dropped[rejection_reason(bytes(msg.data), self.key)] += 1
+            else:
+                self.stats.dropped["bad frame"] += 1
+            return
+        self._log("radio", bytes(msg.get_msgbuf()))
+        started = time.process_time()
+        reason = self._check(msg)
+        if reason is not None:
+            self.stats.dropped[reason] += 1
+            return
+        self.last_master_s = self.time_s
+        self.holding_since_s = None
+        self.landing = False
+        if msg.get_type() != "HEARTBEAT":
+            self.autopilot.mav.send(msg)
+            self._log("autopilot", bytes(msg.get_msgbuf()))
+            self.stats.relayed[msg.get_type()] += 1
+            self.stats.commands += 1
+            self.stats.cpu_s += time.process_time() - started
+
+    def _check(self, msg: mavlink.MAVLink_message) -> str | None:
+        """None if ``msg`` may pass, else why not."""
+        link, limits = self.config.link, self.config.limits
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != (link.master_sysid, link.master_compid):
+            return "other sender"
+        if not msg.get_signed():
+            return "unsigned"
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            return None
+        if getattr(msg, "target_system", None) != link.sysid:
+            return "not for this drone"
+        values = [v for v in msg.to_dict().values() if isinstance(v, float)]
+        if not all(math.isfinite(v) for v in values):
+            return "non-finite value"
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            if msg.type_mask & _IGNORE_POS_ACC != _IGNORE_POS_ACC:
+                return "setpoint not velocity-only"
+            if math.hypot(msg.vx, msg.vy, msg.vz) > limits.max_speed_mps:
+                return "speed over limit"
+            if abs(math.degrees(msg.yaw_rate)) > limits.max_yaw_rate_dps:
+                return "yaw rate over limit"
+            return None
+        if kind == "SET_MODE":
+            return None if _mode_allowed(msg.custom_mode) else "mode not allowed"
+        if kind == "COMMAND_LONG":
+            return self._check_command(msg)
+        return "not on the allow-list"
+
+    def _check_command(self, msg: mavlink.MAVLink_message) -> str | None:
+        cmd = msg.command
+        if cmd not in _ALLOWED_COMMANDS:
+            return "command not on the allow-list"
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 not in (0.0, 1.0):
+            return "bad arm parameter"
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param2 != 0.0:
+            return "forced arming refused"
+        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF and not (
+            0.0 < msg.param7 <= self.config.limits.max_takeoff_alt_m
+        ):
+            return "take-off altitude over limit"
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE and not _mode_allowed(msg.param2):
+            return "mode not allowed"
+        return None
+
+    # --- failsafe ---------------------------------------------------------------------------
+
+    def _failsafe(self) -> None:
+        fs = self.config.failsafe
+        if self.time_s is None or self.last_master_s is None or not self.armed:
+            return
+        silent_s = self.time_s - self.last_master_s
+        if silent_s <= fs.fs_timeout_s:
+            return
+        if self.holding_since_s is None:
+            self.holding_since_s = self.time_s
+            self._set_mode(Mode.BRAKE)
+            self._report(f"t = {self.time_s:.1f} s: master silent, holding")
+        elif not self.landing and self.time_s - self.holding_since_s > fs.land_after_s:
+            self.landing = True
+            self._set_mode(Mode.LAND)
+            self._report(f"t = {self.time_s:.1f} s: master still silent, landing")
+
+    def _report(self, line: str) -> None:
+        self.stats.failsafe.append(line)
+        self.on_failsafe(line)
+
+    def _set_mode(self, mode: Mode) -> None:
+        self.autopilot.mav.command_long_send(
+            self.config.link.sysid,
+            AUTOPILOT_COMPID,
+            mavlink.MAV_CMD_DO_SET_MODE,
+            0,
+            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            int(mode),
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
+
+
+def _mode_allowed(custom_mode: float) -> bool:
+    try:
+        return Mode(int(custom_mode)) in _ALLOWED_MODES
+    except ValueError:
+        return False

@@ -1,0 +1,139 @@
+"""The master's EKF in a flightsim flight, through MAVLink frames as on a live link."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from flightsim import pattern
+from flightsim.autopilot import Mode
+from flightsim.world import World
+from mav_master.config import load_master
+from mav_master.estimator import DroneEstimator, PaperState
+from mav_master.sim_bus import SimBus
+
+FAST_STREAMS = {mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.02, mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.02}
+
+
+class Flight:
+    """Fly the pair through a box, feeding vehicle 1's telemetry to an estimator."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.bus = SimBus(world, FAST_STREAMS)
+        self.estimator = DroneEstimator(load_master().estimator, world.vehicles[0].origin)
+        self.ekf_err: list[np.ndarray] = []
+        self.gps_err: list[np.ndarray] = []
+        self.drop_gps = False
+
+    def fly(self, seconds: float) -> None:
+        """Feed each message as it is sent, so that truth is compared at the same instant."""
+        for _ in range(round(seconds / 0.01)):
+            for msg in self.bus.run(0.01):
+                self._feed(msg)
+
+    def _feed(self, msg: mavlink.MAVLink_message) -> None:
+        if msg.get_srcSystem() == 1:
+            if msg.get_type() == "GPS_RAW_INT" and self.drop_gps:
+                return
+            self.estimator.feed(msg)
+            if msg.get_type() == "GPS_RAW_INT" and msg.fix_type >= 3 and self.world.time_s > 10:
+                truth = np.array(self.world.states[0].pos_ned_m)
+                gps = self.world.vehicles[0].origin.to_ned(
+                    msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3
+                )
+                self.gps_err.append(np.array(gps) - truth)
+                self.ekf_err.append(self.estimator.pos_ned_m - truth)
+
+    def error_m(self) -> float:
+        return float(
+            np.linalg.norm(self.estimator.pos_ned_m - np.array(self.world.states[0].pos_ned_m))
+        )
+
+
+def _rms(errors: list[np.ndarray]) -> float:
+    return float(np.sqrt(np.mean([e @ e for e in errors])))
+
+
+@pytest.fixture
+def flight(pair: World) -> Flight:
+    """Airborne at 5 m, the estimator having listened since power-on."""
+    f = Flight(pair)
+    f.fly(4.0)
+    for v in pair.vehicles:
+        assert v.autopilot.set_mode(Mode.GUIDED) is None
+        assert v.autopilot.arm() is None
+        assert v.autopilot.takeoff(5.0) is None
+    f.fly(8.0)
+    return f
+
+
+def test_ekf_error_is_at_most_half_the_raw_gps_error(flight: Flight) -> None:
+    for leg in pattern.BOX:
+        for v in flight.world.vehicles:
+            v.autopilot.set_velocity_target(leg.vel_ned_mps, leg.yaw_rate_rps)
+        for _ in range(int(leg.duration_s / 0.5)):
+            for v in flight.world.vehicles:
+                v.autopilot.set_velocity_target(leg.vel_ned_mps, leg.yaw_rate_rps)
+            flight.fly(0.5)
+    ekf, gps = _rms(flight.ekf_err), _rms(flight.gps_err)
+    assert len(flight.ekf_err) > 100
+    assert ekf <= 0.5 * gps, f"EKF RMS {ekf:.2f} m vs GPS RMS {gps:.2f} m"
+
+
+def test_a_5s_gps_dropout_coasts_on_the_imu(flight: Flight) -> None:
+    flight.fly(3.0)
+    before = flight.error_m()
+    flight.drop_gps = True
+    for _ in range(10):
+        for v in flight.world.vehicles:
+            v.autopilot.set_velocity_target((1.0, 0.5, 0.0))
+        flight.fly(0.5)
+    coasted = flight.error_m()
+    assert coasted < before + 1.5, f"error grew from {before:.2f} to {coasted:.2f} m in 5 s"
+    flight.drop_gps = False
+    flight.fly(3.0)
+    assert flight.error_m() < 1.0
+    assert flight.estimator.gps_rejected == 0 and flight.estimator.resets == 0
+
+
+def test_after_losing_its_inputs_the_estimator_restarts_from_gps(flight: Flight) -> None:
+    """Telemetry that stops for a while (a link outage) does not leave the filter stuck."""
+    for v in flight.world.vehicles:
+        v.autopilot.set_position_target((6.0, 3.0, -7.0), None)
+    flight.bus.run(8.0)  # the messages of these 8 s are lost
+    flight.fly(3.0)
+    assert flight.error_m() < 1.0
+
+
+def test_the_gate_rejects_a_gps_outlier(flight: Flight) -> None:
+    flight.fly(2.0)
+    est = flight.estimator
+    before = est.pos_ned_m
+    lat, lon, alt = est.origin.to_geodetic(before[0] + 40.0, before[1], before[2])
+    outlier = mavlink.MAVLink_gps_raw_int_message(
+        0, 3, int(lat * 1e7), int(lon * 1e7), int(alt * 1000), 80, 65535, 0, 0, 12
+    )
+    est.feed(outlier)
+    assert est.gps_rejected == 1
+    assert np.linalg.norm(est.pos_ned_m - before) < 0.01
+
+
+def test_the_paper_state_has_seven_values_per_drone(flight: Flight) -> None:
+    flight.fly(1.0)
+    goal = np.array([10.0, 0.0, -5.0])
+    state = PaperState()
+    first = state.sample(flight.estimator, goal)
+    for v in flight.world.vehicles:
+        v.autopilot.set_velocity_target((0.0, 0.0, 0.0), math.radians(20.0))
+    flight.fly(1.0)
+    second = state.sample(flight.estimator, goal)
+    assert first.shape == (7,) and first.dtype == np.float32
+    pos = flight.estimator.pos_ned_m
+    assert second[0] == pytest.approx(np.linalg.norm(pos - goal), abs=1e-4)
+    assert second[1:4] == pytest.approx([pos[0], pos[1], -pos[2]], abs=1e-4)
+    assert first[4:] == pytest.approx([0.0, 0.0, 0.0])  # no previous decision yet
+    assert math.degrees(second[6]) == pytest.approx(20.0, abs=5.0)  # the yaw change

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from mav_client import SimLink
-from sitl_process import SitlProcess
+from processes import SitlProcess
 
 from flightsim.copter_params import load_parm
 

@@ -14,8 +14,8 @@ import time
 
 import pytest
 from mav_client import SimLink, take_off_together
+from processes import SitlProcess
 from pymavlink import mavutil
-from sitl_process import SitlProcess
 
 from flightsim.copter_params import load_parm
 

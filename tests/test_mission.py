@@ -1,0 +1,167 @@
+"""The three processes over real sockets: flightsim sitl, mav-slave and mav-master fly."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import signal
+import subprocess
+import sys
+
+import pytest
+from mav_client import SimLink
+from processes import SitlProcess, make_key, master_fly, slave
+from pymavlink import mavutil
+
+from mav_master.config import load_master
+from mav_slave.link import load_key, open_link
+
+ML = mavutil.mavlink
+GOAL = (8.0, 4.0)
+
+
+def _truth(path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture
+def stack(tmp_path):
+    """The SITL and the slave, running; yields (workdir, key file, sitl, slave)."""
+    key = make_key(tmp_path)
+    sim = SitlProcess(tmp_path)
+    relay = slave(tmp_path, key)
+    yield tmp_path, key, sim, relay
+    relay.stop()
+    sim.stop()
+
+
+@pytest.mark.slow
+def test_the_scripted_master_delivers_the_object_to_the_goal(stack) -> None:
+    """The object reaches the goal within the goal radius by the truth log; every link logs."""
+    workdir, key, sim, relay = stack
+    master = master_fly(workdir, key, "--goal", f"{GOAL[0]},{GOAL[1]}")
+    assert master.wait(180) == 0, "".join(master.lines) + master.proc.stderr.read()
+    code, out, _ = relay.stop()
+    assert code == 0
+    sim.stop()
+    radius = load_master().mission.goal_radius_m
+    rows = _truth(sim.truth_log)
+    carried = [r for r in rows if r["payload_attached"] == "1" and -float(r["payload_d_m"]) > 1.0]
+    best = min(
+        math.hypot(float(r["payload_n_m"]) - GOAL[0], float(r["payload_e_m"]) - GOAL[1])
+        for r in carried
+    )
+    assert best < radius, f"the object came within {best:.2f} m of the goal"
+    assert rows[-1]["v1_armed"] == "0" and rows[-1]["v2_armed"] == "0"
+    for name in (
+        "vehicle1",
+        "vehicle2",
+        "master-autopilot",
+        "master-radio",
+        "slave-autopilot",
+        "slave-radio",
+    ):
+        tlog = workdir / "tlogs" / f"{name}.tlog"
+        log = mavutil.mavlink_connection(str(tlog))
+        assert log.recv_match(type="HEARTBEAT") is not None, name
+    master_stats = json.loads((workdir / "master.json").read_text())
+    slave_stats = json.loads((workdir / "slave.json").read_text())
+    assert master_stats["delivered"] and master_stats["decisions"] > 5
+    assert master_stats["cpu_per_decision_us"] > 0 and slave_stats["cpu_per_command_us"] > 0
+    assert slave_stats["relayed"]["SET_POSITION_TARGET_LOCAL_NED"] > 10
+    assert slave_stats["dropped"] == {}
+
+
+def _velocity(mav, sysid: int = 2) -> None:
+    mav.set_position_target_local_ned_send(
+        0, sysid, 1, ML.MAV_FRAME_LOCAL_NED, 0x5C7, 0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0
+    )
+
+
+def test_a_forged_or_unsigned_command_does_not_move_drone_2(stack) -> None:
+    workdir, key, _, relay = stack
+    drone2 = SimLink(5770, 2)
+    drone2.take_off(5.0)
+    drone2.wait_altitude(4.7, 5.3, 20.0)
+    assert drone2.command(ML.MAV_CMD_DO_SET_MODE, 1, 4) == ML.MAV_RESULT_ACCEPTED
+    right_key = load_key(key)
+
+    def radio(sysid: int, compid: int, key_bytes: bytes | None):
+        link = open_link("udpout:127.0.0.1:14700", sysid, compid, "forger")
+        if key_bytes is not None:
+            link.setup_signing(key_bytes, sign_outgoing=True)
+        return link
+
+    unsigned = radio(1, 191, None)
+    wrong_key = radio(1, 191, bytes(32))
+    other_sender = radio(7, 191, right_key)
+    genuine = radio(1, 191, right_key)
+    genuine.mav.heartbeat_send(18, 8, 0, 0, 0)
+
+    def pause(seconds: float) -> None:
+        """Let simulated time pass, the genuine master's heartbeat keeping the failsafe off."""
+        t0 = drone2.sim_time_s
+        next_beat = t0
+        while drone2.sim_time_s < t0 + seconds:
+            if drone2.sim_time_s >= next_beat:
+                genuine.mav.heartbeat_send(18, 8, 0, 0, 0)
+                next_beat = drone2.sim_time_s + 0.5
+            drone2.recv()
+
+    recorded = genuine.mav.set_position_target_local_ned_encode(
+        0, 2, 1, ML.MAV_FRAME_LOCAL_NED, 0x5C7, 0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0
+    )
+    recorded_frame = recorded.pack(genuine.mav)  # signed with the right key
+    genuine.write(recorded_frame)  # accepted once: the drone moves until GUID_TIMEOUT stops it
+    drone2.wait_groundspeed(1.5, 2.5, 3.0)
+    pause(12.0)  # stopped, and the stop's overshoot and the object's swing settled
+    start = drone2.wait_message("LOCAL_POSITION_NED", 2.0)
+    for _ in range(8):
+        for forger in (unsigned, wrong_key, other_sender):
+            _velocity(forger.mav)
+        genuine.write(recorded_frame)  # the same signed frame again: a replay
+        pause(0.5)
+    here = drone2.last["LOCAL_POSITION_NED"]
+    assert math.hypot(here.x - start.x, here.y - start.y) < 0.5, "a forged command moved it"
+    # The genuine master, signing afresh, does move it: the test can tell.
+    for _ in range(8):
+        _velocity(genuine.mav)
+        pause(0.5)
+    there = drone2.last["LOCAL_POSITION_NED"]
+    assert there.x - here.x > 3.0
+    _, out, _ = relay.stop()
+    dropped = json.loads((workdir / "slave.json").read_text())["dropped"]
+    assert dropped.get("unsigned", 0) >= 8
+    assert dropped.get("wrong key", 0) >= 8
+    assert dropped.get("other sender", 0) >= 8
+    assert dropped.get("replayed or stale timestamp", 0) >= 8
+
+
+@pytest.mark.slow
+def test_killing_the_master_makes_the_slave_hold_then_land(stack) -> None:
+    workdir, key, _, relay = stack
+    master = master_fly(workdir, key, "--goal", "30,0")
+    master.expect("t = ", 120.0)  # the first decision: both airborne
+    watcher = SimLink(5770, 2)
+    master.proc.send_signal(signal.SIGKILL)
+    master.wait(10)
+    watcher.drain()
+    fs = load_master().mission  # the slave's FS_TIMEOUT is a few seconds; give it room
+    brake = watcher.wait_message("HEARTBEAT", 15.0, lambda m: m.custom_mode == 17)
+    assert brake is not None
+    watcher.wait_message("HEARTBEAT", 20.0, lambda m: m.custom_mode == 9)
+    watcher.wait_armed(False, 60.0 + fs.takeoff_alt_m / 0.5)
+    _, out, _ = relay.stop()
+    assert "master silent, holding" in out and "landing" in out
+
+
+def test_the_slave_never_imports_torch() -> None:
+    code = (
+        "import sys, mav_slave.cli, mav_slave.relay, mav_slave.link, mav_slave.config\n"
+        "assert 'torch' not in sys.modules, 'torch was imported'\n"
+        "print('ok')"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr

@@ -137,10 +137,10 @@ def _demo(args: argparse.Namespace) -> int:
         pattern.land(world)
     finally:
         world.close()
-    from flightsim.plot import plot_tracks
+    from flightsim.plot import plot_tracks, truth_tracks  # matplotlib only when it is needed
 
     png = args.out / "track.png"
-    plot_tracks(truth, png)
+    plot_tracks(truth_tracks(truth), png)
     print(f"flight over at t = {world.time_s:.1f} s (sim)")
     print(f"hover throttle at the end of the box: {hover_throttle}")
     print(f"object carried through the box: {'yes' if attached else 'NO'}")

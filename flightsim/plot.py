@@ -1,14 +1,26 @@
-"""Pictures of a flight from its truth log: tracks seen from above and from the side."""
+"""Pictures of a flight: tracks seen from above and heights over time."""
 
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
+
+
+@dataclass
+class Track:
+    """One thing's path, local NED in metres."""
+
+    label: str
+    t_s: list[float]
+    n_m: list[float]
+    e_m: list[float]
+    d_m: list[float]
 
 
 def read_truth(path: Path) -> dict[str, list[float]]:
@@ -24,22 +36,24 @@ def read_truth(path: Path) -> dict[str, list[float]]:
     }
 
 
-def plot_tracks(
-    truth_csv: Path, out_png: Path, goal_ne_m: tuple[float, float] | None = None
-) -> None:
+def truth_tracks(truth_csv: Path) -> list[Track]:
     t = read_truth(truth_csv)
-    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5.5))
-    series = [
-        ("v1", "drone 1 (master, left)", "tab:blue"),
-        ("v2", "drone 2 (slave, right)", "tab:orange"),
+    names = [("v1", "drone 1 (master, left)"), ("v2", "drone 2 (slave, right)")]
+    names.append(("payload", "object"))
+    return [
+        Track(label, t["t_s"], t[f"{p}_n_m"], t[f"{p}_e_m"], t[f"{p}_d_m"])
+        for p, label in names
+        if f"{p}_n_m" in t
     ]
-    series.append(("payload", "object", "tab:green"))
-    for prefix, label, colour in series:
-        if f"{prefix}_n_m" not in t:
-            continue
-        n, e, d = t[f"{prefix}_n_m"], t[f"{prefix}_e_m"], t[f"{prefix}_d_m"]
-        top.plot(e, n, color=colour, label=label)
-        side.plot(t["t_s"], [-x for x in d], color=colour, label=label)
+
+
+def plot_tracks(
+    tracks: list[Track], out_png: Path, goal_ne_m: tuple[float, float] | None = None
+) -> None:
+    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5.5))
+    for track in tracks:
+        (line,) = top.plot(track.e_m, track.n_m, label=track.label)
+        side.plot(track.t_s, [-d for d in track.d_m], color=line.get_color(), label=track.label)
     if goal_ne_m is not None:
         top.plot(goal_ne_m[1], goal_ne_m[0], "r*", markersize=14, label="goal")
     top.set_xlabel("east (m)")

@@ -22,6 +22,7 @@ from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
 from mav_master.fly import Mission
 from mav_master.pair_link import PairLink
 from mav_master.policies import Policy, ScriptedPolicy
+from mav_master.replay import replay
 from mav_slave.link import load_key, open_link
 
 
@@ -59,6 +60,14 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--key-file", type=Path, required=True, help="the radio link's signing key")
     fly.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
     fly.add_argument("--stats", type=Path, default=None, metavar="FILE", help="JSON summary")
+
+    rep = sub.add_parser("replay", help="run the estimator over tlogs: 7-D states and a plot")
+    rep.add_argument("logs", nargs="+", type=Path, metavar="LOG.tlog", help="one or more tlogs")
+    rep.add_argument("--policy", default=None, help="compare its actions with the recorded ones")
+    rep.add_argument("--out", type=Path, default=Path("runs/replay"), help="output folder")
+    rep.add_argument(
+        "--goal", type=_goal, default=None, help="N,E[,ALT] metres from home (default: home)"
+    )
 
     keygen = sub.add_parser("keygen", help="write a fresh 32-byte signing key (owner-only file)")
     keygen.add_argument("path", type=Path)
@@ -125,6 +134,29 @@ def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
     return 0 if log.delivered else 3
 
 
+def _replay(args: argparse.Namespace, config: MasterConfig) -> int:
+    policy = load_policy(args.policy) if args.policy else None
+    result = replay(args.logs, config, args.out, args.goal, policy)
+    result.plot(args.out / "trajectory.png")
+    print(
+        f"read {result.frames} frames ({result.bad_frames} bad"
+        f"{', truncated' if result.truncated else ''}); vehicles {result.vehicles}"
+    )
+    for sysid, (accepted, rejected) in sorted(result.per_vehicle_gps.items()):
+        print(f"  vehicle {sysid}: {accepted} GPS fixes fused, {rejected} rejected by the gate")
+    print(f"wrote {result.rows} states to {args.out / 'states.csv'}")
+    print(f"and the tracks to {args.out / 'trajectory.png'}")
+    if policy is not None:
+        if result.agreement is None:
+            print("no recorded setpoints of a pair to compare the policy with")
+        else:
+            print(
+                f"policy {policy.name} agrees with {result.agreement:.1%} of "
+                f"{result.compared} recorded setpoints"
+            )
+    return 0
+
+
 def _keygen(args: argparse.Namespace, config: MasterConfig) -> int:
     path: Path = args.path
     try:
@@ -141,7 +173,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         config = load_master(args.params)
-        return {"map": _map, "fly": _fly, "keygen": _keygen}[args.command](args, config)
+        command = {"map": _map, "fly": _fly, "replay": _replay, "keygen": _keygen}
+        return command[args.command](args, config)
     except FlightsimError as exc:
         print(f"mav-master: error: {exc}", file=sys.stderr)
         return 2

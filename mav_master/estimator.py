@@ -8,6 +8,7 @@ live link as from a tlog.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -73,12 +74,12 @@ class DroneEstimator:
 
     def _imu(self, msg: MAVLink_message) -> None:
         t = msg.time_boot_ms / 1e3 if hasattr(msg, "time_boot_ms") else msg.time_usec / 1e6
+        self.time_s = t
         if self.attitude_rad is None or not self.initialised:
             self.last_imu_s = t
             return
         dt = t - self.last_imu_s if self.last_imu_s is not None else 0.0
         self.last_imu_s = t
-        self.time_s = t
         if dt > MAX_IMU_GAP_S:
             self.initialised = False  # coasting this long is guessing: wait for the next fix
             return
@@ -87,12 +88,18 @@ class DroneEstimator:
         f_body = np.array([msg.xacc, msg.yacc, msg.zacc]) * (G_MPS2 / 1000.0)  # mG -> m/s/s
         accel_ned = _body_to_ned(*self.attitude_rad) @ f_body + np.array([0.0, 0.0, G_MPS2])
         ekf = self.ekf
-        ekf.F = np.block([[np.eye(3), dt * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
-        ekf.B = np.vstack([0.5 * dt * dt * np.eye(3), dt * np.eye(3)])
-        ekf.Q = Q_discrete_white_noise(
+        ekf.F, ekf.B, ekf.Q = self._transition(round(dt, 4))
+        ekf.predict(u=accel_ned)
+
+    @functools.lru_cache(maxsize=64)  # noqa: B019 (one estimator per drone, few distinct steps)
+    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """F, B and Q of a constant-acceleration step of ``dt`` (IMU samples come evenly)."""
+        f = np.block([[np.eye(3), dt * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
+        b = np.vstack([0.5 * dt * dt * np.eye(3), dt * np.eye(3)])
+        q = Q_discrete_white_noise(
             dim=2, dt=dt, var=self.config.accel_noise_mps2**2, block_size=3, order_by_dim=False
         )
-        ekf.predict(u=accel_ned)
+        return f, b, q
 
     def _gps(self, msg: MAVLink_message) -> None:
         if msg.fix_type < GPS_FIX_3D:

@@ -7,7 +7,6 @@ telemetry goes stale, or anything is refused, hold both in BRAKE, then land them
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -18,9 +17,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from flightsim.autopilot import Mode
 from mav_master.actions import HOLD, Action, WheelSpeeds, setpoints, wheel_speeds
 from mav_master.config import MasterConfig
-from mav_master.estimator import PaperState
+from mav_master.estimator import DroneEstimator, PaperState
 from mav_master.pair_link import MissionError, PairLink
-from mav_master.policies import Policy, Situation
+from mav_master.policies import Policy, Situation, formation_heading
 
 ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort
 LAND_TIMEOUT_S = 120.0
@@ -54,12 +53,6 @@ class FlightLog:
             ),
             "actions": [{"t_s": t, "action": a, "d_m": d} for t, a, d in self.actions],
         }
-
-
-def formation_heading(link: PairLink) -> float:
-    """The pair's heading: the circular mean of both drones' yaw (each yaws with the pair)."""
-    yaws = [link.estimators[s].attitude_rad[2] for s in (link.master_sysid, link.slave_sysid)]
-    return math.atan2(sum(math.sin(y) for y in yaws), sum(math.cos(y) for y in yaws))
 
 
 class Mission:
@@ -136,15 +129,7 @@ class Mission:
         )
 
     def situation(self) -> Situation:
-        p1, p2 = self.link.positions_ned_m()
-        mid = (p1 + p2) / 2.0
-        return Situation(
-            (float(mid[0]), float(mid[1])),
-            formation_heading(self.link),
-            (float(self.goal_ned_m[0]), float(self.goal_ned_m[1])),
-            self.config.mission.goal_radius_m,
-            math.radians(self.config.actions.turn_deg),
-        )
+        return Situation.of(self._estimators(), self.goal_ned_m, self.config)
 
     def _to_goal(self) -> None:
         link, cfg = self.link, self.config
@@ -180,7 +165,7 @@ class Mission:
         self.report(f"goal reached at t = {link.time_s:.1f} s; holding {cfg.mission.settle_s:g} s")
         until = link.time_s + cfg.mission.settle_s
         while link.time_s < until:
-            self._send(HOLD, formation_heading(link))
+            self._send(HOLD, formation_heading(self._estimators()))
             link.sleep(resend)
             self._check_links()
 
@@ -219,6 +204,9 @@ class Mission:
             self.both, setpoints(speeds, heading_rad, *self.both, ms), strict=True
         ):
             self.link.send(sysid, msg)
+
+    def _estimators(self) -> list[DroneEstimator]:
+        return [self.link.estimators[s] for s in self.both]
 
     def _check_links(self) -> None:
         stale = self.link.stale()

@@ -10,6 +10,8 @@ import numpy as np
 
 from flightsim.geo import wrap_pi
 from mav_master.actions import Action
+from mav_master.config import MasterConfig
+from mav_master.estimator import DroneEstimator
 
 
 @dataclass(frozen=True)
@@ -32,6 +34,26 @@ class Situation:
     @property
     def distance_m(self) -> float:
         return math.dist(self.midpoint_ne_m, self.goal_ne_m)
+
+    @classmethod
+    def of(
+        cls, estimators: list[DroneEstimator], goal_ned_m: np.ndarray, config: MasterConfig
+    ) -> Situation:
+        """The pair's situation from the left and right drones' estimates."""
+        mid = (estimators[0].pos_ned_m + estimators[1].pos_ned_m) / 2.0
+        return cls(
+            (float(mid[0]), float(mid[1])),
+            formation_heading(estimators),
+            (float(goal_ned_m[0]), float(goal_ned_m[1])),
+            config.mission.goal_radius_m,
+            math.radians(config.actions.turn_deg),
+        )
+
+
+def formation_heading(estimators: list[DroneEstimator]) -> float:
+    """The pair's heading: the circular mean of the drones' yaw (each yaws with the pair)."""
+    yaws = [e.attitude_rad[2] for e in estimators]
+    return math.atan2(sum(math.sin(y) for y in yaws), sum(math.cos(y) for y in yaws))
 
 
 class Policy(Protocol):

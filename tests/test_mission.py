@@ -14,6 +14,7 @@ from mav_client import SimLink
 from processes import SitlProcess, make_key, master_fly, slave
 from pymavlink import mavutil
 
+from mav_master.cli import main as master_main
 from mav_master.config import load_master
 from mav_slave.link import load_key, open_link
 
@@ -72,6 +73,15 @@ def test_the_scripted_master_delivers_the_object_to_the_goal(stack) -> None:
     assert master_stats["cpu_per_decision_us"] > 0 and slave_stats["cpu_per_command_us"] > 0
     assert slave_stats["relayed"]["SET_POSITION_TARGET_LOCAL_NED"] > 10
     assert slave_stats["dropped"] == {}
+    # Replaying the master's own logs re-derives its decisions from the same telemetry.
+    logs = [str(workdir / "tlogs" / f"master-{link}.tlog") for link in ("autopilot", "radio")]
+    out = workdir / "replay"
+    args = ["replay", *logs, "--policy", "scripted", "--goal", f"{GOAL[0]},{GOAL[1]}"]
+    assert master_main([*args, "--out", str(out)]) == 0
+    with open(out / "states.csv", newline="") as fh:
+        states = list(csv.DictReader(fh))
+    assert {r["sysid"] for r in states} == {"1", "2"}
+    assert min(float(r["d_m"]) for r in states) < 1.5
 
 
 def _velocity(mav, sysid: int = 2) -> None:

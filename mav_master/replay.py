@@ -1,0 +1,193 @@
+"""``mav-master replay``: the master's estimator run over recorded tlogs.
+
+Every vehicle in the logs (any sysid whose autopilot sends GPS_RAW_INT) gets its own EKF. The
+paper's 7-D state is sampled once per action period of the vehicle's own clock into
+``states.csv``, with x, y, z north, east and up from home (the midpoint of the vehicles'
+homes), and the estimated tracks are drawn into ``trajectory.png``. With a policy and two
+vehicles, each recorded decision of the first vehicle is compared with the action the policy
+picks from the same estimate.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from flightsim.errors import FlightsimError
+from flightsim.geo import GeoOrigin
+from flightsim.plot import Track, plot_tracks
+from mav_master.actions import Action
+from mav_master.config import MasterConfig
+from mav_master.estimator import GPS_FIX_3D, DroneEstimator, PaperState
+from mav_master.policies import Policy, Situation
+from mav_master.tlog_reader import read_tlog
+
+AUTOPILOT_COMPID = 1
+STATE_COLUMNS = ["t_s", "sysid", "d_m", "x_m", "y_m", "z_m", "droll_rad", "dpitch_rad", "dyaw_rad"]
+WANTED = (
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+    mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+)
+# One IMU stream feeds the estimator; the first of these a log holds.
+IMU_PREFERENCE = (
+    mavlink.MAVLINK_MSG_ID_SCALED_IMU,
+    mavlink.MAVLINK_MSG_ID_RAW_IMU,
+    mavlink.MAVLINK_MSG_ID_SCALED_IMU2,
+)
+
+
+@dataclass
+class ReplayResult:
+    frames: int
+    bad_frames: int
+    truncated: bool
+    vehicles: list[int]
+    rows: int
+    agreement: float | None = None
+    compared: int = 0
+    per_vehicle_gps: dict[int, tuple[int, int]] = field(default_factory=dict)
+    tracks: list[Track] = field(default_factory=list)
+    goal_ne_m: tuple[float, float] = (0.0, 0.0)
+
+    def plot(self, out_png: Path) -> None:
+        plot_tracks(self.tracks, out_png, self.goal_ne_m)
+
+
+def recorded_action(msg: mavlink.MAVLink_message, heading_rad: float) -> Action | None:
+    """The action a recorded setpoint of the left (master's) drone stands for; None if it
+    holds still."""
+    if abs(msg.yaw_rate) > 1e-3:
+        return Action.RIGHT if msg.yaw_rate > 0 else Action.LEFT
+    along = msg.vx * math.cos(heading_rad) + msg.vy * math.sin(heading_rad)
+    return Action.FORWARD if along > 1e-3 else None
+
+
+def replay(
+    logs: list[Path],
+    config: MasterConfig,
+    out_dir: Path,
+    goal_ne_alt: tuple[float, ...] | None = None,
+    policy: Policy | None = None,
+) -> ReplayResult:
+    messages: list[tuple[float, mavlink.MAVLink_message]] = []
+    frames = bad = 0
+    truncated = False
+    for log in logs:
+        contents = read_tlog(log)
+        present = contents.message_ids()
+        imu = [msg_id for msg_id in IMU_PREFERENCE if msg_id in present][:1]
+        messages += contents.decode((*WANTED, *imu))
+        frames += contents.frames
+        bad += contents.bad_frames
+        truncated |= contents.truncated
+    messages.sort(key=lambda tm: tm[0])
+    origin, vehicles = _origin(messages, logs)
+    goal = np.zeros(3)
+    if goal_ne_alt is not None:
+        goal = np.array(
+            [goal_ne_alt[0], goal_ne_alt[1], -(goal_ne_alt[2] if len(goal_ne_alt) > 2 else 0.0)]
+        )
+    estimators = {s: DroneEstimator(config.estimator, origin) for s in vehicles}
+    states = {s: PaperState() for s in vehicles}
+    next_sample = {s: -math.inf for s in vehicles}
+    tracks: dict[int, Track] = {s: Track(f"vehicle {s}", [], [], [], []) for s in vehicles}
+    rows: list[list[float]] = []
+    matches = compared = 0
+    period = config.actions.period_s
+    pair = vehicles[:2] if policy is not None and len(vehicles) >= 2 else None
+    last_decision_s = -math.inf
+    for _, msg in messages:
+        sysid = msg.get_srcSystem()
+        if pair and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            # Decisions come once a period; the setpoints between them are re-sends.
+            decided_s = msg.time_boot_ms / 1000.0
+            if msg.target_system != pair[0] or decided_s < last_decision_s + 0.9 * period:
+                continue
+            if all(estimators[s].initialised for s in pair):
+                last_decision_s = decided_s
+                situation = Situation.of([estimators[s] for s in pair], goal, config)
+                recorded = recorded_action(msg, situation.heading_rad)
+                if recorded is not None:
+                    chosen = policy.act(np.zeros(14, dtype=np.float32), situation)
+                    compared += 1
+                    matches += chosen == recorded
+            continue
+        est = estimators.get(sysid)
+        if est is None or msg.get_srcComponent() != AUTOPILOT_COMPID:
+            continue
+        est.feed(msg)
+        if not est.initialised:
+            continue
+        t = est.time_s  # the vehicle's own clock (tlog stamps may run at another pace)
+        if msg.get_type() == "GPS_RAW_INT":
+            p = est.pos_ned_m
+            track = tracks[sysid]
+            track.t_s.append(t)
+            track.n_m.append(float(p[0]))
+            track.e_m.append(float(p[1]))
+            track.d_m.append(float(p[2]))
+        if t >= next_sample[sysid] and est.attitude_rad is not None:
+            next_sample[sysid] = t + period
+            rows.append([round(t, 3), sysid, *[float(v) for v in states[sysid].sample(est, goal)]])
+    _write_states(out_dir, rows)
+    return ReplayResult(
+        frames,
+        bad,
+        truncated,
+        vehicles,
+        len(rows),
+        matches / compared if compared else None,
+        compared,
+        {s: (e.gps_accepted, e.gps_rejected) for s, e in estimators.items()},
+        [tracks[s] for s in vehicles],
+        (float(goal[0]), float(goal[1])),
+    )
+
+
+def _origin(
+    messages: list[tuple[float, mavlink.MAVLink_message]], logs: list[Path]
+) -> tuple[GeoOrigin, list[int]]:
+    """Home of each vehicle (HOME_POSITION, else its first 3D fix); the origin is their mean."""
+    homes: dict[int, tuple[float, float, float]] = {}
+    first_fix: dict[int, tuple[float, float, float]] = {}
+    gps_senders: set[int] = set()
+    for _, msg in messages:
+        if msg.get_srcComponent() != AUTOPILOT_COMPID:
+            continue
+        kind, sysid = msg.get_type(), msg.get_srcSystem()
+        if kind == "HOME_POSITION" and sysid not in homes:
+            homes[sysid] = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1e3)
+        elif kind == "GPS_RAW_INT":
+            gps_senders.add(sysid)
+            if msg.fix_type >= GPS_FIX_3D and sysid not in first_fix:
+                first_fix[sysid] = (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3)
+    names = ", ".join(str(p) for p in logs)
+    if not gps_senders:
+        raise FlightsimError(f"no vehicle in {names} sends GPS_RAW_INT: nothing to estimate")
+    vehicles = sorted(s for s in gps_senders if s in first_fix)
+    if not vehicles:
+        raise FlightsimError(
+            f"no GPS fix in {names}: the vehicles' GPS never reported a 3D fix, so their "
+            "positions cannot be estimated"
+        )
+    places = [homes.get(s, first_fix[s]) for s in vehicles]
+    lat, lon, alt = (sum(p[i] for p in places) / len(places) for i in range(3))
+    return GeoOrigin(lat, lon, alt), vehicles
+
+
+def _write_states(out_dir: Path, rows: list[list[float]]) -> None:
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with open(out_dir / "states.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(STATE_COLUMNS)
+            writer.writerows(rows)
+    except OSError as exc:
+        raise FlightsimError(f"cannot write into {out_dir}: {exc.strerror}") from None

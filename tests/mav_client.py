@@ -26,6 +26,7 @@ class SimLink:
         )
         self.sim_time_s = 0.0
         self.last: dict[str, object] = {}
+        self._seen: dict[str, list[object]] = {}
 
     def close(self) -> None:
         self.conn.close()
@@ -43,6 +44,11 @@ class SimLink:
             if boot_ms is not None:
                 self.sim_time_s = boot_ms / 1000.0
             self.last[msg.get_type()] = msg
+            self._seen.setdefault(msg.get_type(), []).append(msg)
+
+    def seen(self, kind: str) -> list[object]:
+        """Every message of ``kind`` from this vehicle read so far."""
+        return self._seen.get(kind, [])
 
     def drain(self) -> None:
         """Read whatever has queued up while nobody was reading (keeps ``last`` up to date)."""

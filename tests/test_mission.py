@@ -167,6 +167,23 @@ def test_killing_the_master_makes_the_slave_hold_then_land(stack) -> None:
     assert "master silent, holding" in out and "landing" in out
 
 
+@pytest.mark.slow
+def test_stale_telemetry_from_the_slave_aborts_to_a_hold_then_a_landing(stack) -> None:
+    """Killing the slave silences drone 2: the master holds its own drone, lands it, exits 3."""
+    workdir, key, _, relay = stack
+    master = master_fly(workdir, key, "--goal", "30,0")
+    master.expect("t = ", 120.0)
+    watcher = SimLink(5760, 1)
+    relay.proc.send_signal(signal.SIGKILL)
+    assert master.wait(120) == 3
+    out = "".join(master.lines)
+    assert "abort: telemetry from drone 2 is stale" in out
+    watcher.drain()
+    watcher.wait_armed(False, 60.0)
+    modes = {m.custom_mode for m in watcher.seen("HEARTBEAT")}
+    assert {17, 9} <= modes, f"drone 1 went through modes {modes}, not BRAKE then LAND"
+
+
 def test_the_slave_never_imports_torch() -> None:
     code = (
         "import sys, mav_slave.cli, mav_slave.relay, mav_slave.link, mav_slave.config\n"

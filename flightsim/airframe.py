@@ -144,7 +144,8 @@ def _wrapper_aircraft_dir(model: str, attach_below_cg_m: float) -> Path:
 
 
 class Airframe:
-    """A JSBSim F450 standing on the ground at ``origin``, facing ``heading_rad``.
+    """A JSBSim F450 above ``origin`` by ``start_height_m`` (its centre of gravity; on the
+    ground, the gear height), facing ``heading_rad``.
 
     Positions are local NED from ``origin``.
     """
@@ -156,6 +157,7 @@ class Airframe:
         heading_rad: float,
         dt_s: float,
         attach_below_cg_m: float,
+        start_height_m: float,
     ) -> None:
         aircraft_dir = _wrapper_aircraft_dir(model, attach_below_cg_m)
         root = jsbsim.get_default_root_dir()
@@ -183,7 +185,7 @@ class Airframe:
         fdm["ic/lat-geod-deg"] = origin.lat_deg
         fdm["ic/long-gc-deg"] = origin.lon_deg
         fdm["ic/terrain-elevation-ft"] = origin.alt_m / FT_M
-        fdm["ic/h-agl-ft"] = 0.16 / FT_M
+        fdm["ic/h-agl-ft"] = start_height_m / FT_M
         fdm["ic/psi-true-deg"] = math.degrees(heading_rad)
         with _native_output_captured():
             if not fdm.run_ic():

@@ -151,6 +151,18 @@ class Autopilot:
         self.att_ctrl.reset(nav.yaw_rad)
         return None
 
+    def start_airborne(self, nav: AirframeState) -> None:
+        """Begin armed and flying in GUIDED, holding ``nav``'s position (a world that starts
+        in the air)."""
+        self.mode = Mode.GUIDED
+        self.armed = True
+        self.landed = False
+        self.landed_since_s = None
+        self.nav = nav
+        self._hold_here(nav)
+        self.pos_ctrl.reset(nav.vel_ned_mps)
+        self.att_ctrl.reset(nav.yaw_rad)
+
     def set_position_target(
         self, pos_ned_m: tuple[float, float, float], yaw_rad: float | None
     ) -> str | None:

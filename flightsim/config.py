@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
-import types
 import typing
 from pathlib import Path
 from typing import Any, TypeVar
@@ -23,6 +22,11 @@ PARAMS_DIR = Path(__file__).resolve().parent.parent / "params"
 
 
 def _check_value(where: str, expected: Any, value: Any) -> Any:
+    if typing.get_origin(expected) is tuple:
+        if not isinstance(value, list) or not value:
+            raise ConfigError(f"{where} must be a non-empty list")
+        (item,) = {a for a in typing.get_args(expected) if a is not Ellipsis}
+        return tuple(_check_value(f"{where}[{i}]", item, v) for i, v in enumerate(value))
     if dataclasses.is_dataclass(expected):
         if not isinstance(value, dict):
             raise ConfigError(f"{where} must be a table")
@@ -63,8 +67,6 @@ def from_mapping(cls: type[T], data: dict[str, Any], where: str) -> T:
     values = {}
     for name in fields:
         expected = hints[name]
-        if isinstance(expected, types.GenericAlias):
-            raise TypeError(f"unsupported config field type {expected!r}")
         values[name] = _check_value(f"{where}.{name}", expected, data[name])
     try:
         return cls(**values)

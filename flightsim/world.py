@@ -35,6 +35,7 @@ class Vehicle:
         offset_ne_m: tuple[float, float],
         heading_rad: float,
         rng: np.random.Generator,
+        start_height_m: float,
     ) -> None:
         home = world.home
         self.index = index
@@ -48,6 +49,7 @@ class Vehicle:
             heading_rad,
             1.0 / world.physics.rate_hz,
             world.airframe.attach_below_cg_m,
+            start_height_m,
         )
         self.params = params
         self.airframe.set_gains(params)
@@ -81,7 +83,10 @@ class World:
         vehicles: int = 2,
         heading_deg: float | None = None,
         truth_log: Path | None = None,
+        airborne_alt_m: float | None = None,
     ) -> None:
+        """``airborne_alt_m`` starts both drones hovering there in GUIDED, the object hanging
+        below them: a shortcut past the take-off for training."""
         self.config = config
         rate = config.physics.rate_hz
         check_divides(rate, {"SCHED_LOOP_RATE": params.SCHED_LOOP_RATE})
@@ -100,6 +105,8 @@ class World:
         sep = config.formation.separation_m
         right = (-math.sin(heading), math.cos(heading))
         self.vehicles: list[Vehicle] = []
+        gear_m = config.airframe.gear_height_m
+        start_height_m = gear_m if airborne_alt_m is None else airborne_alt_m
         for i in range(vehicles):
             # Side by side across the heading, centred on home: vehicle 1 on the left.
             k = (i - (vehicles - 1) / 2.0) * sep
@@ -111,15 +118,27 @@ class World:
                     (k * right[0], k * right[1]),
                     heading,
                     rngs[i],
+                    start_height_m,
                 )
             )
-        self.payload = Payload(config.payload, (0.0, 0.0, 0.0)) if vehicles == 2 else None
+        self.payload: Payload | None = None
+        if vehicles == 2:
+            hang_m = 0.0
+            if airborne_alt_m is not None:
+                p = config.payload
+                below_m = math.sqrt(max(p.tether_length_m**2 - (sep / 2.0) ** 2, 0.0))
+                hang_m = airborne_alt_m - config.airframe.attach_below_cg_m - below_m
+            self.payload = Payload(config.payload, (0.0, 0.0, -hang_m))
+            self.payload.lifted = airborne_alt_m is not None
         self.touch = TouchSensor(config.contacts, config.airframe.gear_height_m, vehicles)
         self.events: list[Event] = []
         self.step_count = 0
         self.time_s = 0.0
         self._states: list[AirframeState] = [v.airframe.state() for v in self.vehicles]
         self._truth_log = TruthLog(truth_log, vehicles) if truth_log else None
+        if airborne_alt_m is not None:
+            for v, state in zip(self.vehicles, self._states, strict=True):
+                v.autopilot.start_airborne(state)
         self._sample(0)
 
     @property

@@ -19,11 +19,18 @@ from flightsim.mavlink_vehicle import pack_frame
 from flightsim.tlog import TlogWriter
 from mav_master.actions import Action, setpoints, wheel_speeds
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
+from mav_master.evaluate import evaluate
 from mav_master.fly import Mission
+from mav_master.learner_config import DEFAULT_LEARNER, load_learner
+from mav_master.learners import LEARNERS
 from mav_master.pair_link import PairLink
-from mav_master.policies import Policy, ScriptedPolicy
+from mav_master.policies import LearnedPolicy, Policy, ScriptedPolicy
 from mav_master.replay import replay
+from mav_master.train import train
 from mav_slave.link import load_key, open_link
+
+DEFAULT_POLICY_ARG = "default"
+SHIPPED_POLICY = Path(__file__).resolve().parent / "policy" / "default.pt"
 
 
 def _goal(text: str) -> tuple[float, ...]:
@@ -51,7 +58,11 @@ def _parser() -> argparse.ArgumentParser:
     mapping.add_argument("--json", action="store_true", help="print one JSON object")
 
     fly = sub.add_parser("fly", help="fly the mission: take off, carry the object, land")
-    fly.add_argument("--policy", default="scripted", help="'scripted' (the geometric oracle)")
+    fly.add_argument(
+        "--policy",
+        default=DEFAULT_POLICY_ARG,
+        help="'default' (the shipped policy), 'scripted' (the geometric oracle) or a file",
+    )
     fly.add_argument("--autopilot", default="tcp:127.0.0.1:5760", help="own autopilot URL")
     fly.add_argument("--slave", default="udpout:127.0.0.1:14700", help="radio link to the slave")
     fly.add_argument(
@@ -60,6 +71,26 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--key-file", type=Path, required=True, help="the radio link's signing key")
     fly.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
     fly.add_argument("--stats", type=Path, default=None, metavar="FILE", help="JSON summary")
+
+    tr = sub.add_parser("train", help="learn the master's policy with Double DQN")
+    tr.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
+    tr.add_argument("--episodes", type=int, default=None, help="default: the config's")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder")
+    tr.add_argument("--resume", action="store_true", help="continue from --out's checkpoint")
+    tr.add_argument(
+        "--learner",
+        choices=sorted(LEARNERS),
+        default="master",
+        help="master (the paper's) or independent (two separate agents)",
+    )
+
+    ev = sub.add_parser("eval", help="a policy over seeded episodes of the default scenario")
+    ev.add_argument("--policy", default=DEFAULT_POLICY_ARG, help="'scripted' or a policy file")
+    ev.add_argument("--episodes", type=int, default=50)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
 
     rep = sub.add_parser("replay", help="run the estimator over tlogs: 7-D states and a plot")
     rep.add_argument("logs", nargs="+", type=Path, metavar="LOG.tlog", help="one or more tlogs")
@@ -98,14 +129,55 @@ def _map(args: argparse.Namespace, config: MasterConfig) -> int:
 
 
 def load_policy(name: str) -> Policy:
+    """'scripted', 'default' (the shipped policy) or the path of a policy file."""
     if name == "scripted":
         return ScriptedPolicy()
-    raise FlightsimError(f"unknown policy {name!r}: use 'scripted'")
+    path = SHIPPED_POLICY if name == DEFAULT_POLICY_ARG else Path(name)
+    if not path.is_file():
+        raise FlightsimError(f"no policy file {path}: use 'scripted', 'default' or a path")
+    return LearnedPolicy(path)
+
+
+def _train(args: argparse.Namespace, config: MasterConfig) -> int:
+    learner_config = load_learner(args.config)
+    episodes = args.episodes if args.episodes is not None else learner_config.train.episodes
+    result = train(learner_config, args.out, episodes, args.seed, args.learner, args.resume)
+    last = result.history[-1] if result.history else {}
+    print(
+        f"trained {result.episodes} episodes; moving success {last.get('moving_success', 0):.0%}"
+        f"; policy {args.out / 'policy.pt'}, log {args.out / 'log.csv'}, "
+        f"curve {args.out / 'rewards.png'}"
+    )
+    return 0
+
+
+def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
+    policy = load_policy(args.policy)
+    report = evaluate(policy, args.episodes, args.seed, load_learner(args.config), not args.json)
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    print(f"policy {report['policy']} over {args.episodes} episodes (seed {args.seed}):")
+    for key in (
+        "success_rate",
+        "mean_time_to_goal_s",
+        "path_efficiency",
+        "mean_truth_miss_m",
+        "peak_swing_m",
+        "drops",
+        "collisions",
+        "outcomes",
+    ):
+        value = report[key]
+        print(f"  {key:22s} {value:.3f}" if isinstance(value, float) else f"  {key:22s} {value}")
+    return 0
 
 
 def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
     key = load_key(args.key_file)
     policy = load_policy(args.policy)
+    if policy.action_mode != "master":
+        raise FlightsimError(f"{policy.name} is an independent learners' policy: the master flies")
     mission_cfg = config.mission
     goal = args.goal or (mission_cfg.goal_n_m, mission_cfg.goal_e_m)
     alt = goal[2] if len(goal) == 3 else mission_cfg.takeoff_alt_m
@@ -173,7 +245,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         config = load_master(args.params)
-        command = {"map": _map, "fly": _fly, "replay": _replay, "keygen": _keygen}
+        command = {
+            "map": _map,
+            "fly": _fly,
+            "train": _train,
+            "eval": _eval,
+            "replay": _replay,
+            "keygen": _keygen,
+        }
         return command[args.command](args, config)
     except FlightsimError as exc:
         print(f"mav-master: error: {exc}", file=sys.stderr)

@@ -1,16 +1,21 @@
-"""Who picks the action: the scripted oracle here; the learned DDQN policy loads the same way."""
+"""Who picks the action: the scripted oracle, or a policy trained with Double DQN."""
 
 from __future__ import annotations
 
 import math
+import pickle
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+import torch
 
+from flightsim.errors import FlightsimError
 from flightsim.geo import wrap_pi
 from mav_master.actions import Action
 from mav_master.config import MasterConfig
+from mav_master.ddqn import QNetwork, RunningNorm
 from mav_master.estimator import DroneEstimator
 
 
@@ -58,8 +63,9 @@ def formation_heading(estimators: list[DroneEstimator]) -> float:
 
 class Policy(Protocol):
     name: str
+    action_mode: str  # "master": returns an Action; "wheels": each drone's forward/backward
 
-    def act(self, observation: np.ndarray, situation: Situation) -> Action:
+    def act(self, observation: np.ndarray, situation: Situation) -> Action | np.ndarray:
         """The action for the paper's 14-D observation, in ``situation``."""
 
 
@@ -71,6 +77,7 @@ class ScriptedPolicy:
     """
 
     name = "scripted"
+    action_mode = "master"
 
     def act(self, observation: np.ndarray, situation: Situation) -> Action:
         error = situation.bearing_error_rad
@@ -79,3 +86,46 @@ class ScriptedPolicy:
         if off_course and (miss_m > situation.goal_radius_m / 2.0 or abs(error) > math.pi / 2):
             return Action.RIGHT if error > 0 else Action.LEFT
         return Action.FORWARD
+
+
+class LearnedPolicy:
+    """A trained policy file: each agent's online network and its normalisation statistics.
+
+    A master policy picks the pair's action from the 14-D state; an independent one lets each
+    drone's agent pick its own forward/backward from its own 7-D state.
+    """
+
+    def __init__(self, path: Path) -> None:
+        try:
+            state = torch.load(path, weights_only=False)
+            self.learner = state["learner"]
+            self.agents = [
+                self._agent(a, obs_dim)
+                for a, obs_dim in zip(
+                    state["agents"], (14,) if state["learner"] == "master" else (7, 7), strict=True
+                )
+            ]
+        except (OSError, KeyError, ValueError, RuntimeError, pickle.UnpicklingError) as exc:
+            raise FlightsimError(
+                f"{path} is not a policy file this project wrote ({exc})"
+            ) from None
+        self.name = str(path)
+        self.action_mode = "master" if self.learner == "master" else "wheels"
+
+    @staticmethod
+    def _agent(state: dict, obs_dim: int) -> tuple[QNetwork, RunningNorm]:
+        net = QNetwork(obs_dim, int(state["n_actions"]), int(state["hidden"]))
+        net.load_state_dict(state["online"])
+        net.eval()
+        norm = RunningNorm(obs_dim)
+        norm.load_state_dict(state["norm"])
+        return net, norm
+
+    def act(self, observation: np.ndarray, situation: Situation) -> Action | np.ndarray:
+        parts = [observation] if self.learner == "master" else [observation[:7], observation[7:]]
+        choices = []
+        with torch.no_grad():
+            for (net, norm), part in zip(self.agents, parts, strict=True):
+                q = net(torch.as_tensor(norm(part)).unsqueeze(0))
+                choices.append(int(q.argmax(dim=1).item()))
+        return Action(choices[0]) if self.learner == "master" else np.array(choices)

@@ -1,0 +1,92 @@
+"""The learner's configuration (``params/learner.toml``), checked on load."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from flightsim.config import PARAMS_DIR, load_toml, require
+
+DEFAULT_LEARNER = PARAMS_DIR / "learner.toml"
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    start: str
+    start_alt_m: float
+    goal_distance_min_m: float
+    goal_distance_max_m: float
+    goal_bearing_max_deg: float
+    start_heading_max_deg: float
+    area_radius_m: float
+    max_steps: int
+
+    def __post_init__(self) -> None:
+        require(self.start in ("ground", "airborne"), "scenario.start is 'ground' or 'airborne'")
+        require(
+            0 < self.goal_distance_min_m <= self.goal_distance_max_m,
+            "scenario.goal_distance_min_m must be positive and at most goal_distance_max_m",
+        )
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    mode: str
+    goal_radius_m: float
+    goal_reward: float
+    band_d_max_m: tuple[float, ...]
+    band_growth: tuple[float, ...]
+    band_base: tuple[float, ...]
+    band_total: tuple[float, ...]
+    beyond_per_m: float
+    closer_twice: float
+    farther_twice: float
+    collision: float
+
+    def __post_init__(self) -> None:
+        require(self.mode in ("table", "formula"), "reward.mode is 'table' or 'formula'")
+        n = len(self.band_d_max_m)
+        require(
+            len(self.band_growth) == len(self.band_base) == len(self.band_total) == n,
+            "reward.band_* lists must be of one length",
+        )
+        require(list(self.band_d_max_m) == sorted(self.band_d_max_m), "reward.band_d_max_m rises")
+
+
+@dataclass(frozen=True)
+class DdqnConfig:
+    hidden: int
+    learning_rate: float
+    gamma: float
+    batch_size: int
+    buffer_size: int
+    learning_starts: int
+    epsilon_start: float
+    epsilon_end: float
+    epsilon_decay_episodes: int
+    target_update_episodes: int
+    updates_per_step: float
+    per_step_updates: bool
+    huber_delta: float
+    max_grad_norm: float
+    reward_scale: float
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    episodes: int
+    checkpoint_every: int
+    eval_episodes: int
+    success_window: int
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    scenario: ScenarioConfig
+    reward: RewardConfig
+    ddqn: DdqnConfig
+    train: TrainConfig
+
+
+def load_learner(path: Path = DEFAULT_LEARNER) -> LearnerConfig:
+    return load_toml(LearnerConfig, Path(path))

@@ -1,0 +1,45 @@
+"""Who learns: the master alone (the paper's method), or two independent agents (its foil).
+
+The master sees the 14-D state and picks one of three actions for the pair. Each independent
+agent sees its own drone's 7-D state and picks forward or backward for its own drone only;
+both get the same team reward and the same budget.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mav_master.ddqn import DdqnAgent
+from mav_master.learner_config import DdqnConfig
+
+
+class MasterLearner:
+    name = "master"
+    env_action_mode = "master"
+
+    def __init__(self, config: DdqnConfig) -> None:
+        self.agents = [DdqnAgent(14, 3, config)]
+
+    def split(self, obs: np.ndarray) -> list[np.ndarray]:
+        return [obs]
+
+    def join(self, actions: list[int]) -> int:
+        return actions[0]
+
+
+class IndependentLearner:
+    name = "independent"
+    env_action_mode = "wheels"
+
+    def __init__(self, config: DdqnConfig) -> None:
+        self.agents = [DdqnAgent(7, 2, config), DdqnAgent(7, 2, config)]
+
+    def split(self, obs: np.ndarray) -> list[np.ndarray]:
+        return [obs[:7], obs[7:]]
+
+    def join(self, actions: list[int]) -> np.ndarray:
+        return np.array(actions)
+
+
+Learner = MasterLearner | IndependentLearner
+LEARNERS: dict[str, type[Learner]] = {"master": MasterLearner, "independent": IndependentLearner}

@@ -1,0 +1,66 @@
+"""MasterSlaveCarry-v0: Gymnasium's checker, determinism, and a solvable default scenario."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from mav_master.env import ENV_ID, MasterSlaveCarryEnv
+from mav_master.evaluate import evaluate
+from mav_master.learner_config import load_learner
+from mav_master.policies import ScriptedPolicy
+
+
+def test_the_env_passes_gymnasiums_checker() -> None:
+    env = gymnasium.make(ENV_ID)
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.observation_space.shape == (14,)
+    assert env.action_space == gymnasium.spaces.Discrete(3)
+
+
+def _rollout(seed: int, actions: list[int]) -> list[np.ndarray]:
+    env = MasterSlaveCarryEnv(start="airborne")
+    obs, _ = env.reset(seed=seed)
+    seen = [obs]
+    for a in actions:
+        obs, *_ = env.step(a)
+        seen.append(obs)
+    return seen
+
+
+def test_the_same_seed_gives_the_same_episode() -> None:
+    actions = [0, 1, 0, 2, 0]
+    first, second = _rollout(11, actions), _rollout(11, actions)
+    assert all(np.array_equal(a, b) for a, b in zip(first, second, strict=True))
+    other = _rollout(12, actions)
+    assert not np.array_equal(first[0], other[0])
+
+
+def test_the_episode_takes_off_from_the_ground_and_info_carries_the_truth() -> None:
+    env = MasterSlaveCarryEnv()  # the default start: the ground, as in the paper
+    obs, info = env.reset(seed=3)
+    assert obs[3] > 4.0 and obs[10] > 4.0  # z (up) of both drones after the take-off
+    assert info["payload_attached"] and -info["payload_ned_m"][2] > 1.0
+    _, reward, terminated, truncated, info = env.step(0)
+    assert not terminated and not truncated and reward > 0
+    assert {"truth_midpoint_ne_m", "truth_distance_m", "events", "goal_ned_m"} <= set(info)
+
+
+def test_independent_agents_drive_one_wheel_each() -> None:
+    env = MasterSlaveCarryEnv(action_mode="wheels", start="airborne")
+    env.reset(seed=5)
+    assert env.action_space == gymnasium.spaces.MultiDiscrete([2, 2])
+    before = env.situation().midpoint_ne_m
+    for _ in range(3):
+        env.step(np.array([1, 1]))  # both backward: a move the master cannot make
+    after = env.situation().midpoint_ne_m
+    assert np.hypot(after[0] - before[0], after[1] - before[1]) > 2.0
+
+
+@pytest.mark.slow
+def test_the_scripted_oracle_solves_the_default_scenario() -> None:
+    report = evaluate(ScriptedPolicy(), 40, seed=1, config=load_learner())
+    assert report["success_rate"] >= 0.95, report
+    assert report["drops"] == 0 and report["collisions"] == 0

@@ -1,0 +1,106 @@
+"""mav-master train and eval: a smoke run, determinism, resume after a kill."""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from mav_master.cli import main
+from mav_master.learner_config import DEFAULT_LEARNER
+
+TINY = {
+    'start = "ground"': 'start = "airborne"',
+    "max_steps = 60 ": "max_steps = 12 ",
+    "learning_starts = 500 ": "learning_starts = 20 ",
+    "checkpoint_every = 25": "checkpoint_every = 2",
+    "epsilon_decay_episodes = 100 ": "epsilon_decay_episodes = 4 ",
+}
+
+
+@pytest.fixture
+def tiny_config(tmp_path) -> Path:
+    text = DEFAULT_LEARNER.read_text()
+    for old, new in TINY.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / "tiny.toml"
+    path.write_text(text)
+    return path
+
+
+def _train(config: Path, out: Path, episodes: int, *extra: str) -> None:
+    args = ["train", "--config", str(config), "--episodes", str(episodes), "--seed", "7"]
+    assert main([*args, "--out", str(out), *extra]) == 0
+
+
+def _log(out: Path) -> list[dict[str, str]]:
+    with open(out / "log.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _weights(out: Path) -> list[torch.Tensor]:
+    state = torch.load(out / "policy.pt", weights_only=False)
+    return [t for agent in state["agents"] for t in agent["online"].values()]
+
+
+def test_a_tiny_training_run_writes_everything(tiny_config, tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    _train(tiny_config, out, 3)
+    assert "trained 3 episodes" in capsys.readouterr().out
+    rows = _log(out)
+    assert [int(r["episode"]) for r in rows] == [1, 2, 3]
+    assert all(0 < int(r["steps"]) <= 12 for r in rows)
+    assert float(rows[-1]["loss"]) > 0  # updates happened after the episodes
+    assert (out / "rewards.png").read_bytes()[:4] == b"\x89PNG"
+    assert any((out / "tensorboard").iterdir())
+    report_args = ["eval", "--policy", str(out / "policy.pt"), "--episodes", "2"]
+    assert main([*report_args, "--config", str(tiny_config), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["episodes"] == 2 and 0.0 <= report["success_rate"] <= 1.0
+    assert {"mean_time_to_goal_s", "path_efficiency", "peak_swing_m", "drops"} <= set(report)
+
+
+def test_the_same_seed_gives_the_same_run(tiny_config, tmp_path) -> None:
+    _train(tiny_config, tmp_path / "a", 3)
+    _train(tiny_config, tmp_path / "b", 3)
+    assert _log(tmp_path / "a") == _log(tmp_path / "b")
+    for x, y in zip(_weights(tmp_path / "a"), _weights(tmp_path / "b"), strict=True):
+        assert torch.equal(x, y)
+
+
+def test_a_run_killed_and_resumed_ends_where_an_uninterrupted_one_does(
+    tiny_config, tmp_path
+) -> None:
+    whole = tmp_path / "whole"
+    _train(tiny_config, whole, 6)
+    killed = tmp_path / "killed"
+    args = [sys.executable, "-m", "mav_master.cli", "train", "--config", str(tiny_config)]
+    args += ["--episodes", "6", "--seed", "7", "--out", str(killed)]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # wait for the checkpoint after episode 2, then one more
+        if (killed / "log.csv").exists() and len(_log(killed)) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert len(_log(killed)) < 6, "the run finished before it could be killed"
+    _train(tiny_config, killed, 6, "--resume")
+    assert _log(killed) == _log(whole)
+    for x, y in zip(_weights(killed), _weights(whole), strict=True):
+        assert torch.equal(x, y)
+
+
+def test_a_second_run_into_the_same_folder_is_refused(tiny_config, tmp_path, capsys) -> None:
+    _train(tiny_config, tmp_path / "a", 2)
+    args = ["train", "--config", str(tiny_config), "--episodes", "2", "--out", str(tmp_path / "a")]
+    assert main(args) == 2
+    assert "use --resume" in capsys.readouterr().err

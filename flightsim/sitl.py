@@ -7,7 +7,6 @@ times ``speedup``; sockets are served while it waits for the wall clock.
 
 from __future__ import annotations
 
-import math
 import selectors
 import socket
 import time
@@ -28,7 +27,7 @@ from flightsim.world import World
 TCP_BASE_PORT = 5760
 UDP_BASE_PORT = 14550
 PORT_STRIDE = 10
-MAX_READ_BYTES = 1024  # per read: small enough to keep a flood's parsing time in check
+MAX_READ_BYTES = 512  # per read: small enough to keep a flood's parsing time in check
 POLL_EVERY_S = 0.01  # simulated time between socket polls and stream checks
 
 
@@ -179,17 +178,15 @@ class Sitl:
             raise
         self.stopping = False
 
-    def _serve(self, timeout_s: float, stop_at: float = math.inf) -> None:
-        """Accept and read whatever is ready, waiting at most ``timeout_s``; stop reading once
-        the monotonic clock passes ``stop_at``."""
+    def _serve(self, timeout_s: float) -> None:
+        """Waiting at most ``timeout_s``, give every ready socket one turn: an accept, or one
+        read of at most MAX_READ_BYTES. No client can take another's turn."""
         for key, _ in self.selector.select(max(timeout_s, 0.0)):
             ep, client = key.data
             if client is None:
                 ep.accept()
             elif client in ep.clients:
                 ep.read(client)
-            if time.monotonic() > stop_at:
-                return
 
     def run(self, until_s: float | None = None) -> None:
         """Fly until ``until_s`` (simulated) or until ``stop()``."""
@@ -197,19 +194,17 @@ class Sitl:
         steps_per_poll = max(1, round(POLL_EVERY_S / world.dt_s))
         reported = len(world.events)
         while not self.stopping and (until_s is None or world.time_s < until_s):
-            started = time.monotonic()
             for _ in range(steps_per_poll):
                 world.step()
-            # Reading may take at most as long as the physics did, so that even a flooding
-            # client leaves the simulation at least half of the CPU when it runs behind.
-            read_until = 2.0 * time.monotonic() - started
             for event in world.events[reported:]:
                 self.on_event(event)
             reported = len(world.events)
             for ep in self.endpoints:
                 ep.broadcast(ep.face.due(world.time_s))
             deadline = self.clock.wall_deadline(world.time_s)
-            self._serve(0.0, read_until)
+            # One turn each even when running behind; more only while ahead of the clock. So a
+            # flooding client costs the physics at most one short read per poll.
+            self._serve(0.0)
             while not self.stopping and (wait := deadline - time.monotonic()) > 0:
                 self._serve(wait)
 

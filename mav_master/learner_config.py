@@ -61,6 +61,7 @@ class DdqnConfig:
     batch_size: int
     buffer_size: int
     learning_starts: int
+    demo_episodes: int
     epsilon_start: float
     epsilon_end: float
     epsilon_decay_episodes: int

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mav_master.actions import Action
 from mav_master.ddqn import DdqnAgent
 from mav_master.learner_config import DdqnConfig
 
@@ -26,6 +27,10 @@ class MasterLearner:
     def join(self, actions: list[int]) -> int:
         return actions[0]
 
+    def own_actions(self, action: Action) -> list[int]:
+        """Each agent's share of a pair action (for demonstrations)."""
+        return [int(action)]
+
 
 class IndependentLearner:
     name = "independent"
@@ -39,6 +44,11 @@ class IndependentLearner:
 
     def join(self, actions: list[int]) -> np.ndarray:
         return np.array(actions)
+
+    def own_actions(self, action: Action) -> list[int]:
+        """Each drone's forward (0) or backward (1) in a pair action (for demonstrations)."""
+        left, right = {Action.FORWARD: (0, 0), Action.RIGHT: (0, 1), Action.LEFT: (1, 0)}[action]
+        return [left, right]
 
 
 Learner = MasterLearner | IndependentLearner

@@ -23,6 +23,7 @@ from flightsim.errors import FlightsimError
 from mav_master.env import MasterSlaveCarryEnv
 from mav_master.learner_config import LearnerConfig
 from mav_master.learners import LEARNERS, Learner
+from mav_master.policies import ScriptedPolicy
 
 LOG_COLUMNS = [
     "episode",
@@ -90,6 +91,8 @@ def train(
         start, history = _restore(out_dir / CHECKPOINT, learner, rng, seed, learner_name)
     elif (out_dir / CHECKPOINT).exists():
         raise FlightsimError(f"{out_dir} holds a run already: use --resume, or another --out")
+    else:
+        _demonstrate(env, learner, config.ddqn.demo_episodes, seed)
     _rewrite_log(out_dir / "log.csv", history)
     from torch.utils.tensorboard import SummaryWriter  # the heavy import, once it is needed
 
@@ -171,6 +174,27 @@ def _episode(
         "epsilon": round(epsilon, 4),
         "loss": round(float(np.mean(losses)), 6) if losses else 0.0,
     }
+
+
+def _demonstrate(env: MasterSlaveCarryEnv, learner: Learner, episodes: int, seed: int) -> None:
+    """Put ``episodes`` of the scripted oracle's flying into every agent's replay buffer."""
+    oracle = ScriptedPolicy()
+    for k in range(episodes):
+        obs, _ = env.reset(seed=episode_seed(seed, -1 - k))
+        parts = learner.split(obs)
+        for agent, part in zip(learner.agents, parts, strict=True):
+            agent.norm.update(part)
+        done = False
+        while not done:
+            own = learner.own_actions(oracle.act(obs, env.situation()))
+            obs, reward, terminated, truncated, _ = env.step(learner.join(own))
+            next_parts = learner.split(obs)
+            for agent, part, action, nxt in zip(
+                learner.agents, parts, own, next_parts, strict=True
+            ):
+                agent.buffer.add(part, action, reward, nxt, terminated)
+                agent.norm.update(nxt)
+            parts, done = next_parts, terminated or truncated
 
 
 def _learn(

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.autopilot import Mode
 from flightsim.tlog import TlogWriter
-from mav_slave.config import SlaveConfig
+from mav_slave.config import LimitsConfig, SlaveConfig
 from mav_slave.link import rejection_reason
 
 AUTOPILOT_COMPID = 1
@@ -121,7 +121,7 @@ class Relay:
             return
         self._log("radio", bytes(msg.get_msgbuf()))
         started = time.process_time()
-        reason = self._check(msg)
+        reason = check(msg, self.config)
         if reason is not None:
             self.stats.dropped[reason] += 1
             return
@@ -134,51 +134,6 @@ class Relay:
             self.stats.relayed[msg.get_type()] += 1
             self.stats.commands += 1
             self.stats.cpu_s += time.process_time() - started
-
-    def _check(self, msg: mavlink.MAVLink_message) -> str | None:
-        """None if ``msg`` may pass, else why not."""
-        link, limits = self.config.link, self.config.limits
-        if (msg.get_srcSystem(), msg.get_srcComponent()) != (link.master_sysid, link.master_compid):
-            return "other sender"
-        if not msg.get_signed():
-            return "unsigned"
-        kind = msg.get_type()
-        if kind == "HEARTBEAT":
-            return None
-        if getattr(msg, "target_system", None) != link.sysid:
-            return "not for this drone"
-        values = [v for v in msg.to_dict().values() if isinstance(v, float)]
-        if not all(math.isfinite(v) for v in values):
-            return "non-finite value"
-        if kind == "SET_POSITION_TARGET_LOCAL_NED":
-            if msg.type_mask & _IGNORE_POS_ACC != _IGNORE_POS_ACC:
-                return "setpoint not velocity-only"
-            if math.hypot(msg.vx, msg.vy, msg.vz) > limits.max_speed_mps:
-                return "speed over limit"
-            if abs(math.degrees(msg.yaw_rate)) > limits.max_yaw_rate_dps:
-                return "yaw rate over limit"
-            return None
-        if kind == "SET_MODE":
-            return None if _mode_allowed(msg.custom_mode) else "mode not allowed"
-        if kind == "COMMAND_LONG":
-            return self._check_command(msg)
-        return "not on the allow-list"
-
-    def _check_command(self, msg: mavlink.MAVLink_message) -> str | None:
-        cmd = msg.command
-        if cmd not in _ALLOWED_COMMANDS:
-            return "command not on the allow-list"
-        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 not in (0.0, 1.0):
-            return "bad arm parameter"
-        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param2 != 0.0:
-            return "forced arming refused"
-        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF and not (
-            0.0 < msg.param7 <= self.config.limits.max_takeoff_alt_m
-        ):
-            return "take-off altitude over limit"
-        if cmd == mavlink.MAV_CMD_DO_SET_MODE and not _mode_allowed(msg.param2):
-            return "mode not allowed"
-        return None
 
     # --- failsafe ---------------------------------------------------------------------------
 
@@ -216,6 +171,51 @@ class Relay:
             0,
             0,
         )
+
+
+def check(msg: mavlink.MAVLink_message, config: SlaveConfig) -> str | None:
+    """None if ``msg`` from the radio link may pass to the autopilot, else why not."""
+    link, limits = config.link, config.limits
+    if (msg.get_srcSystem(), msg.get_srcComponent()) != (link.master_sysid, link.master_compid):
+        return "other sender"
+    if not msg.get_signed():
+        return "unsigned"
+    kind = msg.get_type()
+    if kind == "HEARTBEAT":
+        return None
+    if getattr(msg, "target_system", None) != link.sysid:
+        return "not for this drone"
+    values = [v for v in msg.to_dict().values() if isinstance(v, float)]
+    if not all(math.isfinite(v) for v in values):
+        return "non-finite value"
+    if kind == "SET_POSITION_TARGET_LOCAL_NED":
+        if msg.type_mask & _IGNORE_POS_ACC != _IGNORE_POS_ACC:
+            return "setpoint not velocity-only"
+        if math.hypot(msg.vx, msg.vy, msg.vz) > limits.max_speed_mps:
+            return "speed over limit"
+        if abs(math.degrees(msg.yaw_rate)) > limits.max_yaw_rate_dps:
+            return "yaw rate over limit"
+        return None
+    if kind == "SET_MODE":
+        return None if _mode_allowed(msg.custom_mode) else "mode not allowed"
+    if kind == "COMMAND_LONG":
+        return _check_command(msg, limits)
+    return "not on the allow-list"
+
+
+def _check_command(msg: mavlink.MAVLink_message, limits: LimitsConfig) -> str | None:
+    cmd = msg.command
+    if cmd not in _ALLOWED_COMMANDS:
+        return "command not on the allow-list"
+    if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 not in (0.0, 1.0):
+        return "bad arm parameter"
+    if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param2 != 0.0:
+        return "forced arming refused"
+    if cmd == mavlink.MAV_CMD_NAV_TAKEOFF and not 0.0 < msg.param7 <= limits.max_takeoff_alt_m:
+        return "take-off altitude over limit"
+    if cmd == mavlink.MAV_CMD_DO_SET_MODE and not _mode_allowed(msg.param2):
+        return "mode not allowed"
+    return None
 
 
 def _mode_allowed(custom_mode: float) -> bool:

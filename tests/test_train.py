@@ -19,7 +19,8 @@ from mav_master.learner_config import DEFAULT_LEARNER
 TINY = {
     'start = "ground"': 'start = "airborne"',
     "max_steps = 60 ": "max_steps = 12 ",
-    "learning_starts = 500 ": "learning_starts = 20 ",
+    "learning_starts = 200 ": "learning_starts = 20 ",
+    "demo_episodes = 20 ": "demo_episodes = 1 ",
     "checkpoint_every = 25": "checkpoint_every = 2",
     "epsilon_decay_episodes = 100 ": "epsilon_decay_episodes = 4 ",
 }

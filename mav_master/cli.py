@@ -18,6 +18,7 @@ from flightsim.errors import FlightsimError
 from flightsim.mavlink_vehicle import pack_frame
 from flightsim.tlog import TlogWriter
 from mav_master.actions import Action, setpoints, wheel_speeds
+from mav_master.compare import compare
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
 from mav_master.evaluate import evaluate
 from mav_master.fly import Mission
@@ -91,6 +92,13 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+
+    cmp_ = sub.add_parser("compare", help="train both learners on several seeds; compare them")
+    cmp_.add_argument("--seeds", type=int, default=5)
+    cmp_.add_argument("--out", type=Path, default=Path("docs/results"), help="figures and summary")
+    cmp_.add_argument("--work", type=Path, default=Path("runs/compare"), help="training runs")
+    cmp_.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
+    cmp_.add_argument("--workers", type=int, default=2, help="training runs at once")
 
     rep = sub.add_parser("replay", help="run the estimator over tlogs: 7-D states and a plot")
     rep.add_argument("logs", nargs="+", type=Path, metavar="LOG.tlog", help="one or more tlogs")
@@ -229,6 +237,25 @@ def _replay(args: argparse.Namespace, config: MasterConfig) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
+    learner_config = load_learner(args.config)
+    print(
+        f"training {args.seeds} seeds x 2 learners x {learner_config.train.episodes} episodes "
+        f"on {args.workers} workers; runs in {args.work}",
+        flush=True,
+    )
+    summary = compare(learner_config, args.seeds, args.out, args.work, args.workers)
+    for name, s in summary["learners"].items():
+        mean, half = s["eval_success_mean_ci95"]
+        print(
+            f"  {name:12s} reached 80 % in {s['reached']}/{args.seeds} seeds "
+            f"(episodes {s['episodes_to_80']}); final eval success {mean:.0%} +- {half:.0%}"
+        )
+    print(f"  processing per step (us): {summary['processing_us']}")
+    print(f"wrote {args.out / 'summary.json'} and {args.out / 'learning_curves.png'}")
+    return 0
+
+
 def _keygen(args: argparse.Namespace, config: MasterConfig) -> int:
     path: Path = args.path
     try:
@@ -251,6 +278,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "train": _train,
             "eval": _eval,
             "replay": _replay,
+            "compare": _compare,
             "keygen": _keygen,
         }
         return command[args.command](args, config)

@@ -63,6 +63,7 @@ class DdqnConfig:
     learning_starts: int
     demo_episodes: int
     epsilon_start: float
+    guided_exploration: float
     epsilon_end: float
     epsilon_decay_episodes: int
     target_update_episodes: int

@@ -36,6 +36,7 @@ LOG_COLUMNS = [
     "loss",
 ]
 CHECKPOINT = "checkpoint.pt"
+DEMO_SEED_OFFSET = 500_000  # demonstration episodes are seeded apart from training ones
 POLICY = "policy.pt"
 
 
@@ -144,8 +145,14 @@ def _episode(
     total, steps, losses, owed = 0.0, 0, [], 0.0
     done = False
     info: dict[str, object] = {}
+    oracle = ScriptedPolicy()
     while not done:
-        actions = [a.act(p, epsilon, rng) for a, p in zip(learner.agents, parts, strict=True)]
+        if rng.random() < epsilon * c.guided_exploration:
+            # A guided exploring step: the oracle's action, as each agent's share of it.
+            actions = learner.own_actions(oracle.act(obs, env.situation()))
+        else:
+            explore = epsilon * (1.0 - c.guided_exploration)
+            actions = [a.act(p, explore, rng) for a, p in zip(learner.agents, parts, strict=True)]
         obs, reward, terminated, truncated, info = env.step(learner.join(actions))
         next_parts = learner.split(obs)
         for agent, part, action, nxt in zip(
@@ -180,7 +187,7 @@ def _demonstrate(env: MasterSlaveCarryEnv, learner: Learner, episodes: int, seed
     """Put ``episodes`` of the scripted oracle's flying into every agent's replay buffer."""
     oracle = ScriptedPolicy()
     for k in range(episodes):
-        obs, _ = env.reset(seed=episode_seed(seed, -1 - k))
+        obs, _ = env.reset(seed=episode_seed(seed, DEMO_SEED_OFFSET + k))
         parts = learner.split(obs)
         for agent, part in zip(learner.agents, parts, strict=True):
             agent.norm.update(part)

@@ -22,6 +22,8 @@ TINY = {
     "learning_starts = 200 ": "learning_starts = 20 ",
     "demo_episodes = 20 ": "demo_episodes = 1 ",
     "checkpoint_every = 25": "checkpoint_every = 2",
+    "episodes = 300": "episodes = 3",
+    "eval_episodes = 20 ": "eval_episodes = 2 ",
     "epsilon_decay_episodes = 100 ": "epsilon_decay_episodes = 4 ",
 }
 
@@ -105,3 +107,18 @@ def test_a_second_run_into_the_same_folder_is_refused(tiny_config, tmp_path, cap
     args = ["train", "--config", str(tiny_config), "--episodes", "2", "--out", str(tmp_path / "a")]
     assert main(args) == 2
     assert "use --resume" in capsys.readouterr().err
+
+
+def test_compare_trains_both_learners_and_summarises_them(tiny_config, tmp_path, capsys) -> None:
+    out, work = tmp_path / "results", tmp_path / "work"
+    args = ["compare", "--seeds", "2", "--config", str(tiny_config), "--out", str(out)]
+    assert main([*args, "--work", str(work)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert {r["learner"] for r in summary["runs"]} == {"master", "independent"}
+    assert len(summary["runs"]) == 4
+    for name in ("master", "independent"):
+        assert len(summary["learners"][name]["episodes_to_80"]) == 2
+    cpu = summary["processing_us"]
+    assert cpu["master_decision"] > 0 and cpu["slave_command"] > 0
+    assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert "reached 80 %" in capsys.readouterr().out

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import secrets
 import signal
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -27,6 +29,7 @@ from mav_master.learners import LEARNERS
 from mav_master.pair_link import PairLink
 from mav_master.policies import LearnedPolicy, Policy, ScriptedPolicy
 from mav_master.replay import replay
+from mav_master.session import run_session
 from mav_master.train import train
 from mav_slave.link import load_key, open_link
 
@@ -93,12 +96,19 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
 
+    ses = sub.add_parser("session", help="the whole mission: SITL, slave and master, one command")
+    ses.add_argument("--speedup", type=float, default=10.0, help="simulation speed (default 10)")
+    ses.add_argument("--goal", type=_goal, default=None, help="N,E metres from home")
+    ses.add_argument("--policy", default=DEFAULT_POLICY_ARG, help="'default', 'scripted' or a file")
+    ses.add_argument("--out", type=Path, default=None, help="run folder (default runs/session-*)")
+
     cmp_ = sub.add_parser("compare", help="train both learners on several seeds; compare them")
     cmp_.add_argument("--seeds", type=int, default=5)
     cmp_.add_argument("--out", type=Path, default=Path("docs/results"), help="figures and summary")
     cmp_.add_argument("--work", type=Path, default=Path("runs/compare"), help="training runs")
     cmp_.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
     cmp_.add_argument("--workers", type=int, default=2, help="training runs at once")
+    cmp_.add_argument("--episodes", type=int, default=None, help="per run (default: the config's)")
 
     rep = sub.add_parser("replay", help="run the estimator over tlogs: 7-D states and a plot")
     rep.add_argument("logs", nargs="+", type=Path, metavar="LOG.tlog", help="one or more tlogs")
@@ -239,6 +249,10 @@ def _replay(args: argparse.Namespace, config: MasterConfig) -> int:
 
 def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
     learner_config = load_learner(args.config)
+    if args.episodes is not None:
+        learner_config = dataclasses.replace(
+            learner_config, train=dataclasses.replace(learner_config.train, episodes=args.episodes)
+        )
     print(
         f"training {args.seeds} seeds x 2 learners x {learner_config.train.episodes} episodes "
         f"on {args.workers} workers; runs in {args.work}",
@@ -254,6 +268,29 @@ def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
     print(f"  processing per step (us): {summary['processing_us']}")
     print(f"wrote {args.out / 'summary.json'} and {args.out / 'learning_curves.png'}")
     return 0
+
+
+def _session(args: argparse.Namespace, config: MasterConfig) -> int:
+    if not args.speedup > 0:
+        raise FlightsimError("--speedup must be positive")
+    load_policy(args.policy)  # a bad policy stops here, before any process starts
+    goal = args.goal or (config.mission.goal_n_m, config.mission.goal_e_m)
+    out = args.out or Path("runs") / time.strftime("session-%Y%m%d-%H%M%S")
+    print(f"session in {out}: SITL at {args.speedup:g}x, goal {goal[0]:g} N, {goal[1]:g} E")
+    print("watch live: mavproxy.py --master udpin:0.0.0.0:14550 (drone 1), 14560 (drone 2)")
+    signal.signal(signal.SIGTERM, _interrupt)  # stop the children as on Ctrl-C
+    summary = run_session(
+        out, args.speedup, goal, args.policy, lambda line: print(line, flush=True)
+    )
+    print("summary:")
+    for key, value in summary.items():
+        print(f"  {key:28s} {value:.3f}" if isinstance(value, float) else f"  {key:28s} {value}")
+    print(f"run folder: {out} (summary.json, tracks.png, truth.csv, tlogs/)")
+    return 0 if summary["success"] else 1
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def _keygen(args: argparse.Namespace, config: MasterConfig) -> int:
@@ -279,6 +316,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "eval": _eval,
             "replay": _replay,
             "compare": _compare,
+            "session": _session,
             "keygen": _keygen,
         }
         return command[args.command](args, config)

@@ -47,6 +47,7 @@ class PairLink:
         self.master_sysid = config.link.sysid
         self.slave_sysid = config.link.slave_sysid
         self.time_s = 0.0
+        self.clock_known = False
         self.last_seen_s: dict[int, float] = {}
         self._own_heard_wall = time.monotonic()
         self.homes: dict[int, tuple[float, float, float]] = {}
@@ -99,6 +100,7 @@ class PairLink:
         kind = msg.get_type()
         if sysid == self.master_sysid and hasattr(msg, "time_boot_ms"):
             self.time_s = msg.time_boot_ms / 1000.0
+            self.clock_known = True
         self.last_seen_s[sysid] = self.time_s
         if kind == "COMMAND_ACK":
             self._acks[(sysid, msg.command)] = msg.result
@@ -132,6 +134,8 @@ class PairLink:
 
     def wait_until(self, done: Callable[[], bool], timeout_s: float, what: str) -> None:
         """Poll until ``done()``; raise MissionError after ``timeout_s`` of simulated time."""
+        while not self.clock_known:  # the clock is the own autopilot's, once it has spoken
+            self.poll()
         start = self.time_s
         while not done():
             self.poll()

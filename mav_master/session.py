@@ -1,0 +1,253 @@
+"""``mav-master session``: the whole mission in one command.
+
+It starts ``flightsim sitl``, ``mav-slave`` and ``mav-master fly`` as separate processes on
+their usual ports, with a fresh signing key shared through an owner-only file; shows the
+mission's progress; stops every process at the end, on Ctrl-C, or as soon as one of them
+dies; and leaves a run folder with the tlogs, the truth log, ``summary.json`` and a picture.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import queue
+import secrets
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from flightsim.errors import FlightsimError
+from flightsim.plot import plot_tracks, read_truth, truth_tracks
+
+STOP_WAIT_S = 20.0  # wall seconds a child gets to stop after SIGINT before it is killed
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen
+    lines: queue.Queue[str]
+
+    @classmethod
+    def start(cls, name: str, module: str, args: list[str], log: Path) -> Child:
+        proc = subprocess.Popen(
+            [sys.executable, "-u", "-m", module, *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        lines: queue.Queue[str] = queue.Queue()
+
+        def pump() -> None:
+            with open(log, "w") as fh:
+                for line in proc.stdout:
+                    fh.write(line)
+                    fh.flush()
+                    lines.put(line.rstrip("\n"))
+
+        threading.Thread(target=pump, daemon=True).start()
+        return cls(name, proc, lines)
+
+    def wait_for(self, prefix: str, timeout_s: float) -> None:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if self.proc.poll() is not None and self.lines.empty():
+                raise FlightsimError(f"{self.name} exited ({self.proc.returncode}) while starting")
+            try:
+                if self.lines.get(timeout=0.1).startswith(prefix):
+                    return
+            except queue.Empty:
+                continue
+        raise FlightsimError(f"{self.name} did not start within {timeout_s:g} s")
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(STOP_WAIT_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        return self.proc.returncode
+
+
+def _write_key(path: Path) -> None:
+    """32 fresh random bytes as hex, in a file only its owner can read."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(secrets.token_hex(32) + "\n")
+
+
+def run_session(
+    out_dir: Path,
+    speedup: float,
+    goal: tuple[float, ...],
+    policy: str,
+    report: Callable[[str], None] = print,
+) -> dict[str, object]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    key = out_dir / "radio.key"
+    _write_key(key)
+    tlogs = out_dir / "tlogs"
+    goal_arg = ",".join(f"{g:g}" for g in goal)
+    children: list[Child] = []
+    outcome = "interrupted"
+    try:
+        sitl = Child.start(
+            "flightsim sitl",
+            "flightsim.cli",
+            [
+                "sitl",
+                "--speedup",
+                f"{speedup:g}",
+                "--tlog",
+                str(tlogs),
+                "--truth-log",
+                str(out_dir / "truth.csv"),
+            ],
+            out_dir / "sitl.log",
+        )
+        children.append(sitl)
+        sitl.wait_for("running at", 60.0)
+        slave = Child.start(
+            "mav-slave",
+            "mav_slave.cli",
+            ["--key-file", str(key), "--tlog", str(tlogs), "--stats", str(out_dir / "slave.json")],
+            out_dir / "slave.log",
+        )
+        children.append(slave)
+        slave.wait_for("mav-slave: relaying", 60.0)
+        master = Child.start(
+            "mav-master fly",
+            "mav_master.cli",
+            [
+                "fly",
+                "--policy",
+                policy,
+                "--goal",
+                goal_arg,
+                "--key-file",
+                str(key),
+                "--tlog",
+                str(tlogs),
+                "--stats",
+                str(out_dir / "master.json"),
+            ],
+            out_dir / "master.log",
+        )
+        children.append(master)
+        outcome = _follow(master, [sitl, slave], report)
+    except KeyboardInterrupt:
+        report("interrupted: stopping every process")
+    finally:
+        codes = {c.name: c.stop() for c in reversed(children)}
+    summary = _summary(out_dir, goal, outcome, codes)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    if (out_dir / "truth.csv").exists():
+        plot_tracks(truth_tracks(out_dir / "truth.csv"), out_dir / "tracks.png", goal[:2])
+    return summary
+
+
+def _follow(master: Child, others: list[Child], report: Callable[[str], None]) -> str:
+    """Show the master's progress until it exits; stop early if another process dies."""
+    phase = "starting"
+    while True:
+        for other in others:
+            if other.proc.poll() is not None:
+                report(f"{other.name} died (exit {other.proc.returncode}): stopping the mission")
+                return f"{other.name} died"
+        try:
+            line = master.lines.get(timeout=0.2)
+        except queue.Empty:
+            if master.proc.poll() is not None and master.lines.empty():
+                return "delivered" if master.proc.returncode == 0 else "aborted"
+            continue
+        if line.startswith("t = "):
+            phase = "flying"
+        elif line.startswith("GUIDED"):
+            phase = "take-off"
+        elif line.startswith("goal reached"):
+            phase = "at the goal"
+        elif line.startswith("landing"):
+            phase = "landing"
+        elif line.startswith("abort"):
+            phase = "abort"
+        if not line.startswith("mav-master: {"):
+            report(f"[{phase:11s}] {line}")
+
+
+def _summary(
+    out_dir: Path, goal: tuple[float, ...], outcome: str, codes: dict[str, int]
+) -> dict[str, object]:
+    summary: dict[str, object] = {"outcome": outcome, "exit_codes": codes, "goal_ne_m": goal[:2]}
+    master = _json(out_dir / "master.json")
+    slave = _json(out_dir / "slave.json")
+    truth_path = out_dir / "truth.csv"
+    if truth_path.exists():
+        t = read_truth(truth_path)
+        flying = [i for i, a in enumerate(t["v1_armed"]) if a == 1.0]
+        mid_n = [(a + b) / 2 for a, b in zip(t["v1_n_m"], t["v2_n_m"], strict=True)]
+        mid_e = [(a + b) / 2 for a, b in zip(t["v1_e_m"], t["v2_e_m"], strict=True)]
+        path = sum(
+            math.dist((mid_n[i], mid_e[i]), (mid_n[i + 1], mid_e[i + 1]))
+            for i in range(len(mid_n) - 1)
+        )
+        straight = math.dist((mid_n[0], mid_e[0]), goal[:2])
+        swing = (
+            max(
+                math.hypot(t["payload_n_m"][i] - mid_n[i], t["payload_e_m"][i] - mid_e[i])
+                for i in range(len(mid_n))
+                if t["payload_attached"][i] == 1.0 and -t["payload_d_m"][i] > 0.5
+            )
+            if any(t["payload_attached"])
+            else math.nan
+        )
+        miss = (
+            min(
+                math.hypot(t["payload_n_m"][i] - goal[0], t["payload_e_m"][i] - goal[1])
+                for i in range(len(mid_n))
+                if t["payload_attached"][i] == 1.0
+            )
+            if any(t["payload_attached"])
+            else math.nan
+        )
+        summary.update(
+            {
+                "mission_time_s": (t["t_s"][flying[-1]] - t["t_s"][flying[0]]) if flying else None,
+                "path_length_m": path,
+                "straight_line_m": straight,
+                "path_efficiency": straight / path if path > 0 else None,
+                "peak_object_swing_m": swing,
+                "object_closest_to_goal_m": miss,
+            }
+        )
+    summary["success"] = outcome == "delivered" and bool(master and master.get("delivered"))
+    summary["cpu_per_decision_master_us"] = master.get("cpu_per_decision_us") if master else None
+    summary["cpu_per_command_slave_us"] = slave.get("cpu_per_command_us") if slave else None
+    summary["radio_dropped"] = slave.get("dropped") if slave else None
+    summary["sitl_links"] = [
+        line
+        for line in _lines(out_dir / "sitl.log")
+        if line.startswith("vehicle ") and "dropped" in line
+    ]
+    return summary
+
+
+def _json(path: Path) -> dict[str, object] | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _lines(path: Path) -> list[str]:
+    try:
+        return path.read_text().splitlines()
+    except OSError:
+        return []

@@ -1,0 +1,80 @@
+"""mav-master session: the whole mission in one command, and its clean stops."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+from processes import Proc
+
+
+def _children(pattern: str) -> list[int]:
+    found = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True)
+    return [int(p) for p in found.stdout.split()]
+
+
+def _port_free(port: int) -> bool:
+    """Nobody listens on ``port`` (connections left in TIME_WAIT do not count)."""
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+@pytest.mark.slow
+def test_a_short_session_delivers_and_leaves_a_complete_run_folder(tmp_path) -> None:
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "mav_master.cli", "session", "--policy", "scripted"]
+    args += ["--speedup", "20", "--goal", "6,3", "--out", str(out)]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "[flying     ]" in done.stdout and "summary:" in done.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["success"] is True and summary["outcome"] == "delivered"
+    assert summary["object_closest_to_goal_m"] < 0.4
+    assert 0.5 < summary["path_efficiency"] <= 1.05
+    assert summary["cpu_per_decision_master_us"] > 0 and summary["cpu_per_command_slave_us"] > 0
+    assert summary["radio_dropped"] == {}
+    for name in ("vehicle1", "vehicle2", "master-autopilot", "master-radio", "slave-autopilot"):
+        assert (out / "tlogs" / f"{name}.tlog").stat().st_size > 1000
+    assert (out / "truth.csv").exists() and (out / "tracks.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "radio.key").stat().st_mode & 0o777 == 0o600
+    assert _port_free(5760) and _port_free(5770)
+
+
+@pytest.mark.slow
+def test_when_one_process_dies_the_session_stops_the_others(tmp_path) -> None:
+    session = Proc(
+        [
+            "mav_master.cli",
+            "session",
+            "--policy",
+            "scripted",
+            "--speedup",
+            "20",
+            "--goal",
+            "30,0",
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
+    session.expect("[flying     ]", 120.0)
+    (sitl,) = _children(f"flightsim.cli sitl --speedup 20 --tlog {tmp_path}")
+    os.kill(sitl, signal.SIGKILL)
+    assert session.wait(60) != 0
+    out = "".join(session.lines)
+    assert "died" in out or "abort" in out
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and _children(str(tmp_path)):
+        time.sleep(0.2)
+    assert _children(str(tmp_path)) == [], "a child outlived the session"
+    assert _port_free(5760) and _port_free(5770)

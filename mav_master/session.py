@@ -199,23 +199,24 @@ def _summary(
             for i in range(len(mid_n) - 1)
         )
         straight = math.dist((mid_n[0], mid_e[0]), goal[:2])
-        swing = (
-            max(
+        carried = [
+            i
+            for i in range(len(mid_n))
+            if t["payload_attached"][i] == 1.0 and -t["payload_d_m"][i] > 0.5
+        ]
+        swing = max(
+            (
                 math.hypot(t["payload_n_m"][i] - mid_n[i], t["payload_e_m"][i] - mid_e[i])
-                for i in range(len(mid_n))
-                if t["payload_attached"][i] == 1.0 and -t["payload_d_m"][i] > 0.5
-            )
-            if any(t["payload_attached"])
-            else math.nan
+                for i in carried
+            ),
+            default=None,
         )
-        miss = (
-            min(
+        miss = min(
+            (
                 math.hypot(t["payload_n_m"][i] - goal[0], t["payload_e_m"][i] - goal[1])
-                for i in range(len(mid_n))
-                if t["payload_attached"][i] == 1.0
-            )
-            if any(t["payload_attached"])
-            else math.nan
+                for i in carried
+            ),
+            default=None,
         )
         summary.update(
             {

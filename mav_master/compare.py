@@ -14,16 +14,23 @@ import math
 import multiprocessing
 import statistics
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.plot import plt
+from mav_master.actions import setpoints, wheel_speeds
+from mav_master.config import load_master
 from mav_master.evaluate import evaluate
 from mav_master.learner_config import LearnerConfig
 from mav_master.policies import LearnedPolicy
 from mav_master.train import train
+from mav_slave.config import load_slave
+from mav_slave.relay import check
 
 LEARNER_NAMES = ("master", "independent")
 SUCCESS_TARGET = 0.8
@@ -151,19 +158,12 @@ def processing_per_step(
 ) -> dict[str, float]:
     """CPU time (µs) of one decision on the master, one relayed command on the slave, and one
     decision of each independent drone's own agent."""
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-    from mav_master.actions import setpoints, wheel_speeds
-    from mav_master.config import load_master
-    from mav_slave.config import load_slave
-    from mav_slave.relay import check
-
     master_cfg = load_master()
     obs = np.zeros(14, dtype=np.float32)
     master = LearnedPolicy(master_policy)
     independent = LearnedPolicy(independent_policy)
 
-    def cpu_us(fn) -> float:  # noqa: ANN001
+    def cpu_us(fn: Callable[[], None]) -> float:
         start = time.process_time()
         for _ in range(n):
             fn()
@@ -176,8 +176,6 @@ def processing_per_step(
     net, norm = independent.agents[1]
 
     def independent_drone() -> None:
-        import torch
-
         with torch.no_grad():
             net(torch.as_tensor(norm(obs[7:])).unsqueeze(0)).argmax()
 

@@ -75,9 +75,10 @@ def ci95(values: list[float]) -> tuple[float, float]:
     return mean, t * statistics.stdev(values) / math.sqrt(len(values))
 
 
-def episodes_to(target: float, moving_success: list[float]) -> int | None:
+def episodes_to(target: float, moving_success: list[float], window: int) -> int | None:
+    """The first episode whose full window of ``window`` episodes reached ``target``."""
     for i, value in enumerate(moving_success):
-        if value >= target:
+        if i + 1 >= window and value >= target:
             return i + 1
     return None
 
@@ -112,8 +113,8 @@ def compare(
     return summary
 
 
-def _learner_summary(runs: list[dict[str, object]]) -> dict[str, object]:
-    reached = [episodes_to(SUCCESS_TARGET, r["moving_success"]) for r in runs]
+def _learner_summary(runs: list[dict[str, object]], window: int) -> dict[str, object]:
+    reached = [episodes_to(SUCCESS_TARGET, r["moving_success"], window) for r in runs]
     hit = [e for e in reached if e is not None]
     success = [r["eval"]["success_rate"] for r in runs]
     return {

@@ -12,8 +12,10 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
+# The main job: the whole mission, three processes. It flies the scripted oracle because the
+# shipped learned policy does not deliver yet (docs/results.md).
 demo: $(STAMP)
-	$(VENV)/bin/flightsim demo --out runs/demo
+	$(VENV)/bin/mav-master session --policy scripted --out runs/session
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

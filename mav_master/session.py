@@ -78,7 +78,9 @@ class Child:
 
 
 def _write_key(path: Path) -> None:
-    """32 fresh random bytes as hex, in a file only its owner can read."""
+    """32 fresh random bytes as hex, in a file only its owner can read (a previous run's key
+    in the same folder is replaced, never reused)."""
+    path.unlink(missing_ok=True)
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     with os.fdopen(fd, "w") as fh:
         fh.write(secrets.token_hex(32) + "\n")

@@ -139,9 +139,7 @@ def _episode(
     c = config.ddqn
     epsilon = epsilon_at(episode, config)
     obs, _ = env.reset(seed=episode_seed(seed, episode))
-    parts = learner.split(obs)
-    for agent, part in zip(learner.agents, parts, strict=True):
-        agent.norm.update(part)
+    parts = _first_observation(learner, obs)
     total, steps, losses, owed = 0.0, 0, [], 0.0
     done = False
     info: dict[str, object] = {}
@@ -154,13 +152,8 @@ def _episode(
             explore = epsilon * (1.0 - c.guided_exploration)
             actions = [a.act(p, explore, rng) for a, p in zip(learner.agents, parts, strict=True)]
         obs, reward, terminated, truncated, info = env.step(learner.join(actions))
-        next_parts = learner.split(obs)
-        for agent, part, action, nxt in zip(
-            learner.agents, parts, actions, next_parts, strict=True
-        ):
-            agent.buffer.add(part, action, reward, nxt, terminated)
-            agent.norm.update(nxt)
-        parts, total, steps = next_parts, total + reward, steps + 1
+        parts = _record(learner, parts, actions, reward, obs, terminated)
+        total, steps = total + reward, steps + 1
         done = terminated or truncated
         if c.per_step_updates:
             owed += c.updates_per_step
@@ -188,20 +181,36 @@ def _demonstrate(env: MasterSlaveCarryEnv, learner: Learner, episodes: int, seed
     oracle = ScriptedPolicy()
     for k in range(episodes):
         obs, _ = env.reset(seed=episode_seed(seed, DEMO_SEED_OFFSET + k))
-        parts = learner.split(obs)
-        for agent, part in zip(learner.agents, parts, strict=True):
-            agent.norm.update(part)
+        parts = _first_observation(learner, obs)
         done = False
         while not done:
             own = learner.own_actions(oracle.act(obs, env.situation()))
             obs, reward, terminated, truncated, _ = env.step(learner.join(own))
-            next_parts = learner.split(obs)
-            for agent, part, action, nxt in zip(
-                learner.agents, parts, own, next_parts, strict=True
-            ):
-                agent.buffer.add(part, action, reward, nxt, terminated)
-                agent.norm.update(nxt)
-            parts, done = next_parts, terminated or truncated
+            parts = _record(learner, parts, own, reward, obs, terminated)
+            done = terminated or truncated
+
+
+def _first_observation(learner: Learner, obs: np.ndarray) -> list[np.ndarray]:
+    parts = learner.split(obs)
+    for agent, part in zip(learner.agents, parts, strict=True):
+        agent.norm.update(part)
+    return parts
+
+
+def _record(
+    learner: Learner,
+    parts: list[np.ndarray],
+    actions: list[int],
+    reward: float,
+    obs: np.ndarray,
+    terminated: bool,
+) -> list[np.ndarray]:
+    """Store each agent's transition to ``obs``; returns each agent's share of ``obs``."""
+    next_parts = learner.split(obs)
+    for agent, part, action, nxt in zip(learner.agents, parts, actions, next_parts, strict=True):
+        agent.buffer.add(part, action, reward, nxt, terminated)
+        agent.norm.update(nxt)
+    return next_parts
 
 
 def _learn(

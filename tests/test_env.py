@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from mav_master.cli import SHIPPED_POLICY, load_policy
 from mav_master.env import ENV_ID, MasterSlaveCarryEnv
 from mav_master.evaluate import evaluate
 from mav_master.learner_config import load_learner
@@ -64,3 +65,11 @@ def test_the_scripted_oracle_solves_the_default_scenario() -> None:
     report = evaluate(ScriptedPolicy(), 40, seed=1, config=load_learner())
     assert report["success_rate"] >= 0.95, report
     assert report["drops"] == 0 and report["collisions"] == 0
+
+
+def test_the_shipped_policy_loads_and_picks_actions() -> None:
+    policy = load_policy("default")
+    assert policy.name == str(SHIPPED_POLICY) and policy.action_mode == "master"
+    env = MasterSlaveCarryEnv(start="airborne")
+    obs, _ = env.reset(seed=2)
+    assert policy.act(obs, env.situation()) in (0, 1, 2)

@@ -24,7 +24,7 @@ TINY = {
     "checkpoint_every = 25": "checkpoint_every = 2",
     "episodes = 300": "episodes = 3",
     "eval_episodes = 20 ": "eval_episodes = 2 ",
-    "epsilon_decay_episodes = 100 ": "epsilon_decay_episodes = 4 ",
+    "epsilon_decay_episodes = 120 ": "epsilon_decay_episodes = 4 ",
 }
 
 

@@ -97,11 +97,14 @@ def compare(
         runs = pool.map(_run, [(job, config) for job in jobs], chunksize=1)
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = {
+        "success_window": config.train.success_window,
         "seeds": seeds,
         "episodes": episodes,
         "runs": runs,
         "learners": {
-            name: _learner_summary([r for r in runs if r["learner"] == name])
+            name: _learner_summary(
+                [r for r in runs if r["learner"] == name], config.train.success_window
+            )
             for name in LEARNER_NAMES
         },
         "processing_us": processing_per_step(

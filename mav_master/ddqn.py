@@ -193,9 +193,15 @@ class DdqnAgent:
 
     def policy_state(self) -> dict[str, object]:
         """What a flight needs: the online network and the normalisation statistics."""
+        norm = self.norm.state_dict()
         return {
             "online": self.online.state_dict(),
-            "norm": self.norm.state_dict(),
+            # Plain lists, so that the file loads with torch.load(weights_only=True).
+            "norm": {
+                "mean": norm["mean"].tolist(),
+                "m2": norm["m2"].tolist(),
+                "count": norm["count"],
+            },
             "hidden": self.config.hidden,
             "n_actions": self.n_actions,
         }

@@ -97,7 +97,7 @@ class LearnedPolicy:
 
     def __init__(self, path: Path) -> None:
         try:
-            state = torch.load(path, weights_only=False)
+            state = torch.load(path, weights_only=True)  # tensors and plain values only
             self.learner = state["learner"]
             self.agents = [
                 self._agent(a, obs_dim)

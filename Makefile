@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The main job: the whole mission, three processes. It flies the scripted oracle because the
-# shipped learned policy does not deliver yet (docs/results.md).
+# shipped learned policy reaches the goal in only 62 % of episodes (docs/results.md).
 demo: $(STAMP)
 	$(VENV)/bin/mav-master session --policy scripted --out runs/session
 

@@ -28,6 +28,7 @@ TCP_BASE_PORT = 5760
 UDP_BASE_PORT = 14550
 PORT_STRIDE = 10
 MAX_READ_BYTES = 512  # per read: small enough to keep a flood's parsing time in check
+MAX_OUTBOX_BYTES = 256 * 1024  # frames queued for a client that does not read, at most
 POLL_EVERY_S = 0.01  # simulated time between socket polls and stream checks
 
 
@@ -35,6 +36,7 @@ POLL_EVERY_S = 0.01  # simulated time between socket polls and stream checks
 class _Client:
     sock: socket.socket
     parser: mavlink.MAVLink = field(default_factory=lambda: _robust_parser())
+    outbox: bytearray = field(default_factory=bytearray)  # whole frames not yet sent
 
 
 def _robust_parser() -> mavlink.MAVLink:
@@ -115,13 +117,28 @@ class Endpoint:
         return frame
 
     def _deliver(self, frame: bytes, clients: list[_Client]) -> None:
+        """Queue ``frame`` for each client and send what its socket takes. A client too slow
+        to keep up loses whole frames, never parts of one, so its stream stays in sync."""
         for client in list(clients):
-            try:
-                client.sock.send(frame)
-            except BlockingIOError:
+            if client.outbox:
+                self.flush(client)  # what is queued goes first
+            if client not in self.clients:
+                continue
+            if len(client.outbox) + len(frame) > MAX_OUTBOX_BYTES:
                 self.errors["client too slow: frame skipped"] += 1
-            except OSError:
-                self.drop(client)
+                continue
+            client.outbox += frame
+            self.flush(client)
+
+    def flush(self, client: _Client) -> None:
+        try:
+            sent = client.sock.send(client.outbox)
+        except BlockingIOError:
+            return
+        except OSError:
+            self.drop(client)
+            return
+        del client.outbox[:sent]
 
     def send(self, messages: list[mavlink.MAVLink_message], clients: list[_Client]) -> None:
         """Replies, to the clients that asked."""

@@ -55,8 +55,15 @@ class SimLink:
         while (msg := self.conn.recv_match(blocking=False)) is not None:
             self._note(msg)
 
-    def wait(self, predicate, timeout_s: float, what: str):
-        """Read messages until ``predicate(msg)`` is true; ``timeout_s`` is simulated time."""
+    def wait(self, predicate, timeout_s: float, what: str, fresh: bool = True):
+        """Read messages until ``predicate(msg)`` is true; ``timeout_s`` is simulated time.
+
+        ``fresh`` first reads away whatever queued up, so that the timeout runs from the
+        vehicle's present even when this client has fallen behind; a wait for the answer
+        to something just sent passes False, since the answer may already be queued.
+        """
+        if fresh:
+            self.drain()
         start_s = self.sim_time_s
         wall_deadline = time.monotonic() + WALL_BACKSTOP_S
         while True:
@@ -69,8 +76,10 @@ class SimLink:
                     f"waiting for {what}"
                 )
 
-    def wait_message(self, kind: str, timeout_s: float = 5.0, condition=lambda m: True):
-        return self.wait(lambda m: m.get_type() == kind and condition(m), timeout_s, kind)
+    def wait_message(
+        self, kind: str, timeout_s: float = 5.0, condition=lambda m: True, fresh: bool = True
+    ):
+        return self.wait(lambda m: m.get_type() == kind and condition(m), timeout_s, kind, fresh)
 
     def wait_altitude(self, min_m: float, max_m: float, timeout_s: float):
         return self.wait_message(
@@ -96,8 +105,11 @@ class SimLink:
     def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int:
         """COMMAND_LONG; returns the COMMAND_ACK result."""
         p = list(params) + [0.0] * (7 - len(params))
+        self.drain()
         self.conn.mav.command_long_send(self.sysid, 1, command, 0, *p)
-        ack = self.wait_message("COMMAND_ACK", timeout_s, lambda m: m.command == command)
+        ack = self.wait_message(
+            "COMMAND_ACK", timeout_s, lambda m: m.command == command, fresh=False
+        )
         return ack.result
 
     def set_mode(self, name: str) -> int:

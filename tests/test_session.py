@@ -34,7 +34,7 @@ def _port_free(port: int) -> bool:
 def test_a_short_session_delivers_and_leaves_a_complete_run_folder(tmp_path) -> None:
     out = tmp_path / "run"
     args = [sys.executable, "-m", "mav_master.cli", "session", "--policy", "scripted"]
-    args += ["--speedup", "20", "--goal", "6,3", "--out", str(out)]
+    args += ["--speedup", "10", "--goal", "6,3", "--out", str(out)]
     done = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "[flying     ]" in done.stdout and "summary:" in done.stdout

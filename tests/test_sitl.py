@@ -120,26 +120,31 @@ def test_parameter_round_trip(links) -> None:
     """PARAM_REQUEST_LIST, PARAM_REQUEST_READ by name and index, PARAM_SET -> PARAM_VALUE."""
     link = links[1]
     names = load_parm().names()
+    link.drain()  # at the present, so that the reply's timeout runs from now
     link.conn.mav.param_request_list_send(2, 1)
     seen: dict[str, float] = {}
     while len(seen) < len(names):
-        msg = link.wait_message("PARAM_VALUE", 5.0)
+        msg = link.wait_message("PARAM_VALUE", 5.0, fresh=False)
         assert msg.param_count == len(names)
         assert msg.param_index == names.index(msg.param_id)
         seen[msg.param_id] = msg.param_value
     assert seen["GUID_TIMEOUT"] == 3.0
+    link.drain()
     link.conn.mav.param_set_send(2, 1, b"WPNAV_SPEED", 700.0, ML.MAV_PARAM_TYPE_REAL32)
-    msg = link.wait_message("PARAM_VALUE", 5.0, lambda m: m.param_id == "WPNAV_SPEED")
+    msg = link.wait_message("PARAM_VALUE", 5.0, lambda m: m.param_id == "WPNAV_SPEED", fresh=False)
     assert msg.param_value == 700.0
+    link.drain()
     link.conn.mav.param_request_read_send(2, 1, b"WPNAV_SPEED", -1)
-    assert link.wait_message("PARAM_VALUE", 5.0).param_value == 700.0
+    assert link.wait_message("PARAM_VALUE", 5.0, fresh=False).param_value == 700.0
     index = names.index("ANGLE_MAX")
+    link.drain()
     link.conn.mav.param_request_read_send(2, 1, b"", index)
-    msg = link.wait_message("PARAM_VALUE", 5.0)
+    msg = link.wait_message("PARAM_VALUE", 5.0, fresh=False)
     assert (msg.param_id, msg.param_index) == ("ANGLE_MAX", index)
     # The other vehicle keeps its own value.
+    links[0].drain()
     links[0].conn.mav.param_request_read_send(1, 1, b"WPNAV_SPEED", -1)
-    assert links[0].wait_message("PARAM_VALUE", 5.0).param_value == 500.0
+    assert links[0].wait_message("PARAM_VALUE", 5.0, fresh=False).param_value == 500.0
 
 
 def test_command_acks(links) -> None:
@@ -156,7 +161,7 @@ def test_command_acks(links) -> None:
     )
     link.wait_gps_fix()
     assert link.command(ML.MAV_CMD_REQUEST_MESSAGE, ML.MAVLINK_MSG_ID_HOME_POSITION) == ACCEPTED
-    assert link.wait_message("HOME_POSITION", 2.0).latitude != 0
+    assert link.wait_message("HOME_POSITION", 2.0, fresh=False).latitude != 0
     # Take-off outside GUIDED fails; calibration while armed is temporarily rejected.
     assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
     assert link.command(ML.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5) == ML.MAV_RESULT_FAILED
@@ -169,7 +174,7 @@ def test_command_acks(links) -> None:
     )
     stamps = []
     while len(stamps) < 3:
-        link.wait_message("SIMSTATE", 5.0)
+        link.wait_message("SIMSTATE", 5.0, fresh=False)
         stamps.append(link.sim_time_s)
     assert 0.8 <= stamps[2] - stamps[1] <= 1.2
 

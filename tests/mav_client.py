@@ -25,8 +25,8 @@ class SimLink:
             f"tcp:127.0.0.1:{port}", source_system=255, source_component=190, autoreconnect=False
         )
         self.sim_time_s = 0.0
+        self.clock_at: float | None = None  # None until a timestamped message arrives
         self.last: dict[str, object] = {}
-        self._seen: dict[str, list[object]] = {}
 
     def close(self) -> None:
         self.conn.close()
@@ -43,12 +43,8 @@ class SimLink:
             boot_ms = getattr(msg, "time_boot_ms", None)
             if boot_ms is not None:
                 self.sim_time_s = boot_ms / 1000.0
+                self.clock_at = self.sim_time_s
             self.last[msg.get_type()] = msg
-            self._seen.setdefault(msg.get_type(), []).append(msg)
-
-    def seen(self, kind: str) -> list[object]:
-        """Every message of ``kind`` from this vehicle read so far."""
-        return self._seen.get(kind, [])
 
     def drain(self) -> None:
         """Read whatever has queued up while nobody was reading (keeps ``last`` up to date)."""
@@ -64,13 +60,15 @@ class SimLink:
         """
         if fresh:
             self.drain()
-        start_s = self.sim_time_s
+        start_s = self.clock_at  # None on a new link: its clock starts with the first stamp
         wall_deadline = time.monotonic() + WALL_BACKSTOP_S
         while True:
             msg = self.recv()
             if msg.get_srcSystem() == self.sysid and predicate(msg):
                 return msg
-            if self.sim_time_s > start_s + timeout_s or time.monotonic() > wall_deadline:
+            if start_s is None:
+                start_s = self.clock_at
+            elif self.sim_time_s > start_s + timeout_s or time.monotonic() > wall_deadline:
                 raise WaitTimeoutError(
                     f"vehicle {self.sysid}: timed out after {timeout_s:g} s (sim) "
                     f"waiting for {what}"

@@ -170,18 +170,22 @@ def test_killing_the_master_makes_the_slave_hold_then_land(stack) -> None:
 @pytest.mark.slow
 def test_stale_telemetry_from_the_slave_aborts_to_a_hold_then_a_landing(stack) -> None:
     """Killing the slave silences drone 2: the master holds its own drone, lands it, exits 3."""
-    workdir, key, _, relay = stack
+    workdir, key, sim, relay = stack
     master = master_fly(workdir, key, "--goal", "30,0")
     master.expect("t = ", 120.0)
-    watcher = SimLink(5760, 1)
     relay.proc.send_signal(signal.SIGKILL)
     assert master.wait(120) == 3
-    out = "".join(master.lines)
-    assert "abort: telemetry from drone 2 is stale" in out
-    watcher.drain()
+    assert "abort: telemetry from drone 2 is stale" in "".join(master.lines)
+    watcher = SimLink(5760, 1)
     watcher.wait_armed(False, 60.0)
-    modes = {m.custom_mode for m in watcher.seen("HEARTBEAT")}
-    assert {17, 9} <= modes, f"drone 1 went through modes {modes}, not BRAKE then LAND"
+    watcher.close()
+    sim.stop()
+    log = mavutil.mavlink_connection(str(sim.tlog_dir / "vehicle1.tlog"))
+    modes = []
+    while (msg := log.recv_match(type="HEARTBEAT")) is not None:
+        if msg.get_srcSystem() == 1 and (not modes or modes[-1] != msg.custom_mode):
+            modes.append(msg.custom_mode)
+    assert modes[-3:] == [4, 17, 9], f"drone 1 went through modes {modes}, not BRAKE then LAND"
 
 
 def test_the_slave_never_imports_torch() -> None:

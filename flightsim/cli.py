@@ -15,7 +15,7 @@ from pathlib import Path
 from flightsim import pattern
 from flightsim.contacts import Event
 from flightsim.copter_params import DEFAULT_PARM, load_parm
-from flightsim.errors import FlightsimError
+from flightsim.errors import FlightsimError, run_command
 from flightsim.sitl import Sitl
 from flightsim.world import World
 from flightsim.world_config import DEFAULT_WORLD, HomeConfig, load_world
@@ -182,14 +182,8 @@ def _bench(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    try:
-        return {"demo": _demo, "bench": _bench, "sitl": _sitl}[args.command](args)
-    except (FlightsimError, pattern.FlightError) as exc:
-        print(f"flightsim: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("flightsim: interrupted", file=sys.stderr)
-        return 130
+    command = {"demo": _demo, "bench": _bench, "sitl": _sitl}[args.command]
+    return run_command("flightsim", lambda: command(args))
 
 
 if __name__ == "__main__":

@@ -10,12 +10,13 @@ from dataclasses import dataclass
 
 from flightsim.autopilot import Mode
 from flightsim.clock import Clock
+from flightsim.errors import FlightsimError
 from flightsim.world import World
 
 COMMAND_PERIOD_S = 0.5  # velocity targets are re-sent at 2 Hz, well inside GUID_TIMEOUT
 
 
-class FlightError(RuntimeError):
+class FlightError(FlightsimError):
     """The scripted flight could not go on: a command was refused or a wait timed out."""
 
 

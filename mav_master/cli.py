@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.errors import FlightsimError
+from flightsim.errors import FlightsimError, run_command
 from flightsim.mavlink_vehicle import pack_frame
 from flightsim.tlog import TlogWriter
 from mav_master.actions import Action, setpoints, wheel_speeds
@@ -307,25 +307,17 @@ def _keygen(args: argparse.Namespace, config: MasterConfig) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    try:
-        config = load_master(args.params)
-        command = {
-            "map": _map,
-            "fly": _fly,
-            "train": _train,
-            "eval": _eval,
-            "replay": _replay,
-            "compare": _compare,
-            "session": _session,
-            "keygen": _keygen,
-        }
-        return command[args.command](args, config)
-    except FlightsimError as exc:
-        print(f"mav-master: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("mav-master: interrupted", file=sys.stderr)
-        return 130
+    command = {
+        "map": _map,
+        "fly": _fly,
+        "train": _train,
+        "eval": _eval,
+        "replay": _replay,
+        "compare": _compare,
+        "session": _session,
+        "keygen": _keygen,
+    }[args.command]
+    return run_command("mav-master", lambda: command(args, load_master(args.params)))
 
 
 if __name__ == "__main__":

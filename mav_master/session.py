@@ -101,49 +101,23 @@ def run_session(
     children: list[Child] = []
     outcome = "interrupted"
     try:
-        sitl = Child.start(
-            "flightsim sitl",
-            "flightsim.cli",
-            [
-                "sitl",
-                "--speedup",
-                f"{speedup:g}",
-                "--tlog",
-                str(tlogs),
-                "--truth-log",
-                str(out_dir / "truth.csv"),
-            ],
-            out_dir / "sitl.log",
-        )
-        children.append(sitl)
-        sitl.wait_for("running at", 60.0)
-        slave = Child.start(
-            "mav-slave",
-            "mav_slave.cli",
-            ["--key-file", str(key), "--tlog", str(tlogs), "--stats", str(out_dir / "slave.json")],
-            out_dir / "slave.log",
-        )
-        children.append(slave)
-        slave.wait_for("mav-slave: relaying", 60.0)
-        master = Child.start(
-            "mav-master fly",
-            "mav_master.cli",
-            [
-                "fly",
-                "--policy",
-                policy,
-                "--goal",
-                goal_arg,
-                "--key-file",
-                str(key),
-                "--tlog",
-                str(tlogs),
-                "--stats",
-                str(out_dir / "master.json"),
-            ],
-            out_dir / "master.log",
-        )
-        children.append(master)
+
+        def launch(name: str, module: str, args: list[str], log: str, ready: str | None) -> Child:
+            child = Child.start(name, module, args, out_dir / log)
+            children.append(child)
+            if ready is not None:
+                child.wait_for(ready, 60.0)
+            return child
+
+        sitl_args = ["sitl", "--speedup", f"{speedup:g}", "--tlog", str(tlogs)]
+        sitl_args += ["--truth-log", str(out_dir / "truth.csv")]
+        sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running at")
+        slave_args = ["--key-file", str(key), "--tlog", str(tlogs)]
+        slave_args += ["--stats", str(out_dir / "slave.json")]
+        slave = launch("mav-slave", "mav_slave.cli", slave_args, "slave.log", "mav-slave: relaying")
+        master_args = ["fly", "--policy", policy, "--goal", goal_arg, "--key-file", str(key)]
+        master_args += ["--tlog", str(tlogs), "--stats", str(out_dir / "master.json")]
+        master = launch("mav-master fly", "mav_master.cli", master_args, "master.log", None)
         outcome = _follow(master, [sitl, slave], report)
     except KeyboardInterrupt:
         report("interrupted: stopping every process")

@@ -11,20 +11,21 @@ from flightsim.world import World
 from flightsim.world_config import DEFAULT_WORLD, load_world
 
 
-def _parm_with(tmp_path, old: str, new: str):
-    text = DEFAULT_PARM.read_text()
+def _edited(tmp_path, source, old: str, new: str):
+    """A copy of the bundled ``source`` file with ``old`` replaced by ``new`` once."""
+    text = source.read_text()
     assert old in text
-    path = tmp_path / "copter.parm"
+    path = tmp_path / source.name
     path.write_text(text.replace(old, new, 1))
     return path
+
+
+def _parm_with(tmp_path, old: str, new: str):
+    return _edited(tmp_path, DEFAULT_PARM, old, new)
 
 
 def _world_with(tmp_path, old: str, new: str):
-    text = DEFAULT_WORLD.read_text()
-    assert old in text
-    path = tmp_path / "world.toml"
-    path.write_text(text.replace(old, new, 1))
-    return path
+    return _edited(tmp_path, DEFAULT_WORLD, old, new)
 
 
 def test_bundled_files_load() -> None:

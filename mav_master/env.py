@@ -32,6 +32,16 @@ from mav_master.sim_bus import SimBus
 ENV_ID = "MasterSlaveCarry-v0"
 POLL_S = 0.02  # simulated time between telemetry reads inside an action period
 SYSIDS = (1, 2)  # the master's drone (left), the slave's (right)
+FAST_STREAMS = (mavlink.MAVLINK_MSG_ID_SCALED_IMU, mavlink.MAVLINK_MSG_ID_ATTITUDE)
+# Streams neither the estimator nor the episode reads: switched off, for speed.
+UNREAD_STREAMS = (
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    mavlink.MAVLINK_MSG_ID_RAW_IMU,
+    mavlink.MAVLINK_MSG_ID_VFR_HUD,
+    mavlink.MAVLINK_MSG_ID_SIMSTATE,
+)
 FAILURE_EVENTS = ("drone_collision", "payload_touch", "payload_dropped", "drone_ground")
 
 
@@ -85,14 +95,8 @@ class MasterSlaveCarryEnv(gymnasium.Env):
             heading_deg=heading_deg,
             airborne_alt_m=airborne,
         )
-        interval_s = 1.0 / self.master.estimator.imu_rate_hz
-        self.bus = SimBus(
-            self.world,
-            {
-                mavlink.MAVLINK_MSG_ID_SCALED_IMU: interval_s,
-                mavlink.MAVLINK_MSG_ID_ATTITUDE: interval_s,
-            },
-        )
+        self.bus = SimBus(self.world)
+        self._request_streams()
         self.estimators: dict[int, DroneEstimator] = {}
         self._homes: dict[int, tuple[float, float, float]] = {}
         self._await(lambda: len(self._homes) == 2, 30.0)
@@ -168,6 +172,22 @@ class MasterSlaveCarryEnv(gymnasium.Env):
                 raise RuntimeError("the simulated pair never became ready")
             self._advance(0.1)
 
+    def _request_streams(self) -> None:
+        """The IMU and attitude at the estimator's rate, as a live mission asks; nothing unread."""
+        interval_us = 1e6 / self.master.estimator.imu_rate_hz
+        wanted = {msg_id: interval_us for msg_id in FAST_STREAMS}
+        wanted.update({msg_id: -1.0 for msg_id in UNREAD_STREAMS})
+        for msg_id, interval in wanted.items():
+            for sysid in SYSIDS:
+                self._command(sysid, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval))
+
+    def _command(self, sysid: int, command: int, params: tuple[float, ...]) -> None:
+        padded = (*params, *(0.0,) * (7 - len(params)))
+        replies = self.bus.send(mavlink.MAVLink_command_long_message(sysid, 1, command, 0, *padded))
+        acks = [r for r in replies if r.get_type() == "COMMAND_ACK"]
+        if not acks or acks[-1].result != mavlink.MAV_RESULT_ACCEPTED:
+            raise RuntimeError(f"drone {sysid} refused command {command}")
+
     def _estimates_ready(self) -> bool:
         sigma = self.master.mission.ready_pos_sigma_m
         return all(
@@ -178,18 +198,13 @@ class MasterSlaveCarryEnv(gymnasium.Env):
     def _take_off(self, alt_m: float) -> None:
         """GUIDED, arm and take off both, as commands through MAVLink."""
         commands = (
-            (mavlink.MAV_CMD_DO_SET_MODE, (1, int(Mode.GUIDED), 0, 0, 0, 0, 0)),
-            (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0, 0, 0, 0, 0, 0)),
+            (mavlink.MAV_CMD_DO_SET_MODE, (1, int(Mode.GUIDED))),
+            (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,)),
             (mavlink.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, alt_m)),
         )
         for command, params in commands:
             for sysid in SYSIDS:
-                replies = self.bus.send(
-                    mavlink.MAVLink_command_long_message(sysid, 1, command, 0, *params)
-                )
-                acks = [r for r in replies if r.get_type() == "COMMAND_ACK"]
-                if not acks or acks[-1].result != mavlink.MAV_RESULT_ACCEPTED:
-                    raise RuntimeError(f"drone {sysid} refused command {command}")
+                self._command(sysid, command, params)
         self._await(
             lambda: all(-e.pos_ned_m[2] > alt_m - 0.4 for e in self.estimators.values()), 60.0
         )
@@ -225,8 +240,12 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         return Situation.of([self.estimators[s] for s in SYSIDS], self.goal_ned_m, self.master)
 
     def _distance_m(self) -> float:
-        mid = (self.estimators[1].pos_ned_m + self.estimators[2].pos_ned_m) / 2.0
-        return float(np.linalg.norm(mid - self.goal_ned_m))
+        """The estimated midpoint's horizontal distance to the goal, as a live mission tests it.
+
+        The pair's actions are horizontal (the autopilots hold the altitude), so the goal is
+        reached over it, whatever the estimate's altitude error.
+        """
+        return self.situation().distance_m
 
     def _observation(self) -> np.ndarray:
         return np.concatenate(

@@ -47,7 +47,7 @@ class MissionConfig:
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    accel_noise_mps2: float
+    accel_noise_psd_m2ps3: float
     gps_pos_noise_m: float
     gps_alt_noise_m: float
     gps_vel_noise_mps: float

@@ -18,6 +18,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.autopilot import Mode
 from flightsim.copter_params import CopterParams, load_parm
+from flightsim.errors import FlightsimError
 from flightsim.geo import GeoOrigin
 from flightsim.world import World
 from flightsim.world_config import WorldConfig, load_world
@@ -169,7 +170,9 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         end = self.world.time_s + timeout_s
         while not done():
             if self.world.time_s > end:
-                raise RuntimeError("the simulated pair never became ready")
+                raise FlightsimError(
+                    f"the simulated pair was not ready after {timeout_s:g} s of simulated time"
+                )
             self._advance(0.1)
 
     def _request_streams(self) -> None:
@@ -186,7 +189,7 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         replies = self.bus.send(mavlink.MAVLink_command_long_message(sysid, 1, command, 0, *padded))
         acks = [r for r in replies if r.get_type() == "COMMAND_ACK"]
         if not acks or acks[-1].result != mavlink.MAV_RESULT_ACCEPTED:
-            raise RuntimeError(f"drone {sysid} refused command {command}")
+            raise FlightsimError(f"simulated drone {sysid} refused command {command}")
 
     def _estimates_ready(self) -> bool:
         sigma = self.master.mission.ready_pos_sigma_m

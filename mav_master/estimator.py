@@ -12,7 +12,7 @@ import functools
 import math
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
+from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import ExtendedKalmanFilter
 from filterpy.stats import mahalanobis
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
@@ -93,11 +93,19 @@ class DroneEstimator:
 
     @functools.lru_cache(maxsize=64)  # noqa: B019 (one estimator per drone, few distinct steps)
     def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """F, B and Q of a constant-acceleration step of ``dt`` (IMU samples come evenly)."""
+        """F, B and Q of a constant-acceleration step of ``dt`` (IMU samples come evenly).
+
+        The acceleration error is continuous white noise, so the uncertainty a second of
+        prediction adds is the same at any IMU rate.
+        """
         f = np.block([[np.eye(3), dt * np.eye(3)], [np.zeros((3, 3)), np.eye(3)]])
         b = np.vstack([0.5 * dt * dt * np.eye(3), dt * np.eye(3)])
-        q = Q_discrete_white_noise(
-            dim=2, dt=dt, var=self.config.accel_noise_mps2**2, block_size=3, order_by_dim=False
+        q = Q_continuous_white_noise(
+            dim=2,
+            dt=dt,
+            spectral_density=self.config.accel_noise_psd_m2ps3,
+            block_size=3,
+            order_by_dim=False,
         )
         return f, b, q
 

@@ -16,6 +16,8 @@ from torch import nn
 
 from mav_master.learner_config import DdqnConfig
 
+VARIANCE_FLOOR = 1e-6  # whitening: no direction is scaled up beyond 1e3 of the largest one
+
 
 class QNetwork(nn.Module):
     def __init__(self, obs_dim: int, n_actions: int, hidden: int) -> None:
@@ -90,30 +92,48 @@ class ReplayBuffer:
 
 
 class RunningNorm:
-    """Observation normalisation by a running mean and variance (Welford)."""
+    """Observation whitening by a running mean and covariance (Welford).
+
+    Whitening, not per-feature scaling: what tells the goal's side is the small difference of
+    two large, nearly equal inputs (the drones' distances to the goal, their positions), and
+    decorrelating the inputs gives such differences a unit scale of their own.
+    """
 
     def __init__(self, dim: int) -> None:
         self.mean = np.zeros(dim)
-        self.m2 = np.zeros(dim)
+        self.m2 = np.zeros((dim, dim))
         self.count = 0
+        self._matrix = np.eye(dim)
+        self._matrix_count = 0
 
     def update(self, x: np.ndarray) -> None:
         self.count += 1
         delta = x - self.mean
         self.mean += delta / self.count
-        self.m2 += delta * (x - self.mean)
+        self.m2 += np.outer(delta, x - self.mean)
+
+    def matrix(self) -> np.ndarray:
+        """The ZCA whitening matrix of the covariance so far (identity before two samples)."""
+        if self._matrix_count != self.count and self.count >= 2:
+            values, vectors = np.linalg.eigh(self.m2 / (self.count - 1))
+            values = np.maximum(values, VARIANCE_FLOOR * max(values.max(), 1.0))
+            self._matrix = (vectors / np.sqrt(values)) @ vectors.T
+            self._matrix_count = self.count
+        return self._matrix
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        std = np.sqrt(self.m2 / max(self.count - 1, 1)) + 1e-6
-        return np.clip((x - self.mean) / std, -10.0, 10.0).astype(np.float32)
+        return np.clip((x - self.mean) @ self.matrix().T, -10.0, 10.0).astype(np.float32)
 
     def state_dict(self) -> dict[str, object]:
         return {"mean": self.mean.copy(), "m2": self.m2.copy(), "count": self.count}
 
     def load_state_dict(self, state: dict[str, object]) -> None:
-        self.mean = np.array(state["mean"], dtype=float)
-        self.m2 = np.array(state["m2"], dtype=float)
-        self.count = int(state["count"])
+        mean = np.array(state["mean"], dtype=float)
+        m2 = np.array(state["m2"], dtype=float)
+        if mean.shape != self.mean.shape or m2.shape != self.m2.shape:
+            raise ValueError(f"normaliser of shape {m2.shape}, not {self.m2.shape}")
+        self.mean, self.m2, self.count = mean, m2, int(state["count"])
+        self._matrix_count = 0
 
 
 def double_dqn_target(

@@ -1,12 +1,13 @@
-"""The Double-DQN target, on a hand-built case where it differs from max-Q."""
+"""The Double-DQN target, on a hand-built case where it differs from max-Q; the whitening."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 from torch import nn
 
-from mav_master.ddqn import double_dqn_target
+from mav_master.ddqn import RunningNorm, double_dqn_target
 
 
 class Fixed(nn.Module):
@@ -29,3 +30,23 @@ def test_the_online_network_picks_and_the_target_network_scores() -> None:
     vanilla = 1.0 + 0.9 * 10.0  # max over Q_target: what plain DQN would use
     assert y[0].item() != pytest.approx(vanilla)
     assert y[1].item() == 1.0  # a terminal transition does not bootstrap
+
+
+def test_whitening_gives_a_small_difference_of_large_inputs_its_own_scale() -> None:
+    """Two distances of about 8 m that differ by a few decimetres: the difference must count."""
+    rng = np.random.default_rng(0)
+    d = rng.uniform(6.0, 12.0, 4000)
+    side = rng.normal(0.0, 0.3, 4000)
+    samples = np.column_stack([d + side / 2, d - side / 2, rng.normal(0.0, 0.01, 4000)])
+    norm = RunningNorm(3)
+    for x in samples:
+        norm.update(x)
+    white = norm(samples)
+    np.testing.assert_allclose(np.cov(white.T), np.eye(3), atol=0.05)
+    # Per-feature scaling would leave the difference at about a fifth of a unit.
+    assert np.std(white @ np.array([1.0, -1.0, 0.0])) > 1.0
+    restored = RunningNorm(3)
+    restored.load_state_dict(norm.state_dict())
+    np.testing.assert_array_equal(restored(samples[:5]), white[:5])
+    with pytest.raises(ValueError, match="shape"):
+        RunningNorm(4).load_state_dict(norm.state_dict())

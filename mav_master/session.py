@@ -199,7 +199,8 @@ def _summary(
                 "mission_time_s": (t["t_s"][flying[-1]] - t["t_s"][flying[0]]) if flying else None,
                 "path_length_m": path,
                 "straight_line_m": straight,
-                "path_efficiency": straight / path if path > 0 else None,
+                # Straight line over path means something only for a path that got there.
+                "path_efficiency": straight / path if path > 0 and outcome == "delivered" else None,
                 "peak_object_swing_m": swing,
                 "object_closest_to_goal_m": miss,
             }

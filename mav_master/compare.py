@@ -75,10 +75,14 @@ def ci95(values: list[float]) -> tuple[float, float]:
     return mean, t * statistics.stdev(values) / math.sqrt(len(values))
 
 
-def episodes_to(target: float, moving_success: list[float], window: int) -> int | None:
-    """The first episode whose full window of ``window`` episodes reached ``target``."""
+def episodes_to(
+    target: float, moving_success: list[float], window: int, unguided_from: int
+) -> int | None:
+    """The first episode whose window reached ``target`` with no episode in it before
+    ``unguided_from``: while exploration is high, the oracle guides it, and an early window's
+    success is the oracle's."""
     for i, value in enumerate(moving_success):
-        if i + 1 >= window and value >= target:
+        if i + 1 >= unguided_from + window and value >= target:
             return i + 1
     return None
 
@@ -103,7 +107,9 @@ def compare(
         "runs": runs,
         "learners": {
             name: _learner_summary(
-                [r for r in runs if r["learner"] == name], config.train.success_window
+                [r for r in runs if r["learner"] == name],
+                config.train.success_window,
+                config.ddqn.epsilon_decay_episodes,
             )
             for name in LEARNER_NAMES
         },
@@ -116,8 +122,12 @@ def compare(
     return summary
 
 
-def _learner_summary(runs: list[dict[str, object]], window: int) -> dict[str, object]:
-    reached = [episodes_to(SUCCESS_TARGET, r["moving_success"], window) for r in runs]
+def _learner_summary(
+    runs: list[dict[str, object]], window: int, unguided_from: int
+) -> dict[str, object]:
+    reached = [
+        episodes_to(SUCCESS_TARGET, r["moving_success"], window, unguided_from) for r in runs
+    ]
     hit = [e for e in reached if e is not None]
     success = [r["eval"]["success_rate"] for r in runs]
     return {

@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from mav_master.cli import main
+from mav_master.compare import episodes_to
 from mav_master.learner_config import DEFAULT_LEARNER
 
 TINY = {
@@ -122,3 +123,10 @@ def test_compare_trains_both_learners_and_summarises_them(tiny_config, tmp_path,
     assert cpu["master_decision"] > 0 and cpu["slave_command"] > 0
     assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
     assert "reached 80 %" in capsys.readouterr().out
+
+
+def test_episodes_to_80_ignores_windows_the_oracle_guided() -> None:
+    guided_then_learned = [1.0] * 50 + [0.5] * 50 + [0.8] * 20
+    assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=50) == 101
+    assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=0) == 10
+    assert episodes_to(0.9, guided_then_learned, window=10, unguided_from=50) is None

@@ -12,10 +12,9 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
-# The main job: the whole mission, three processes. It flies the scripted oracle because the
-# shipped learned policy reaches the goal in only 62 % of episodes (docs/results.md).
+# The main job: the whole mission, three processes, flying the shipped learned policy.
 demo: $(STAMP)
-	$(VENV)/bin/mav-master session --policy scripted --out runs/session
+	$(VENV)/bin/mav-master session --out runs/session
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

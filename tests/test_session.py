@@ -31,10 +31,10 @@ def _port_free(port: int) -> bool:
 
 
 @pytest.mark.slow
-def test_a_short_session_delivers_and_leaves_a_complete_run_folder(tmp_path) -> None:
+def test_the_main_job_delivers_and_leaves_a_complete_run_folder(tmp_path) -> None:
+    """What ``make demo`` runs: the shipped policy to the default goal."""
     out = tmp_path / "run"
-    args = [sys.executable, "-m", "mav_master.cli", "session", "--policy", "scripted"]
-    args += ["--speedup", "10", "--goal", "6,3", "--out", str(out)]
+    args = [sys.executable, "-m", "mav_master.cli", "session", "--out", str(out)]
     done = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "[flying     ]" in done.stdout and "summary:" in done.stdout

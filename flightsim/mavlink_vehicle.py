@@ -21,6 +21,7 @@ FORCE_DISARM_MAGIC = 21196  # ArduPilot's param2 for a forced arm/disarm
 MAX_TARGET_SPEED_MPS = 20.0  # a velocity target above this is absurd: refused
 MAX_TARGET_RANGE_M = 10_000.0  # likewise for a position target
 MAX_YAW_RATE_RPS = math.radians(360.0)
+INT16_MAX = 32767
 
 # Default stream intervals (s), like an ArduCopter SITL serial0 after a GCS asks for streams.
 DEFAULT_INTERVALS_S: dict[int, float] = {
@@ -70,6 +71,10 @@ _FORCE = 1 << 9
 _IGNORE_YAW = 1 << 10
 _IGNORE_YAW_RATE = 1 << 11
 _LOCAL_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
+
+
+def _int16(value: float) -> int:
+    return max(-INT16_MAX, min(INT16_MAX, int(round(value))))
 
 
 def pack_frame(mav: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> bytes:
@@ -388,9 +393,11 @@ class MavlinkVehicle:
         )
 
     def _imu_scaled(self) -> tuple[list[int], list[int]]:
+        """mG and mrad/s, saturated at the int16 fields' range (a tumbling airframe on the
+        ground can exceed 32 g for a step, and a real IMU clips too)."""
         imu = self.vehicle.imu_sample
-        accel_mg = [int(round(a / 9.80665 * 1000)) for a in imu.accel_frd_mps2]
-        gyro_mrad = [int(round(w * 1000)) for w in imu.gyro_frd_rps]
+        accel_mg = [_int16(a / 9.80665 * 1000) for a in imu.accel_frd_mps2]
+        gyro_mrad = [_int16(w * 1000) for w in imu.gyro_frd_rps]
         return accel_mg, gyro_mrad
 
     def raw_imu(self) -> mavlink.MAVLink_message:

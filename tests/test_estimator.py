@@ -10,7 +10,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim import pattern
 from flightsim.autopilot import Mode
+from flightsim.copter_params import load_parm
+from flightsim.mavlink_vehicle import MavlinkVehicle, pack_frame
+from flightsim.sensors import ImuSample
 from flightsim.world import World
+from flightsim.world_config import load_world
 from mav_master.config import load_master
 from mav_master.estimator import DroneEstimator, PaperState
 from mav_master.sim_bus import SimBus
@@ -137,3 +141,13 @@ def test_the_paper_state_has_seven_values_per_drone(flight: Flight) -> None:
     assert second[1:4] == pytest.approx([pos[0], pos[1], -pos[2]], abs=1e-4)
     assert first[4:] == pytest.approx([0.0, 0.0, 0.0])  # no previous decision yet
     assert math.degrees(second[6]) == pytest.approx(20.0, abs=5.0)  # the yaw change
+
+
+def test_an_imu_beyond_the_int16_fields_saturates_instead_of_failing() -> None:
+    """A tumbling airframe on the ground can exceed 32 g for a step: the message still goes."""
+    world = World(load_world(), load_parm(), seed=0)
+    face = MavlinkVehicle(world, 0)
+    world.run(0.1)
+    world.vehicles[0].imu_sample = ImuSample(world.time_s, (400.0, -400.0, 0.0), (50.0, 0.0, 0.0))
+    (imu,) = mavlink.MAVLink(None).parse_buffer(pack_frame(face.mav, face.scaled_imu()))
+    assert (imu.xacc, imu.yacc, imu.xgyro) == (32767, -32767, 32767)

@@ -19,12 +19,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.plot import plt
 from mav_master.actions import setpoints, wheel_speeds
 from mav_master.config import load_master
+from mav_master.ddqn import greedy_action
 from mav_master.evaluate import evaluate
 from mav_master.learner_config import LearnerConfig
 from mav_master.policies import LearnedPolicy
@@ -190,8 +190,7 @@ def processing_per_step(
     net, norm = independent.agents[1]
 
     def independent_drone() -> None:
-        with torch.no_grad():
-            net(torch.as_tensor(norm(obs[7:])).unsqueeze(0)).argmax()
+        greedy_action(net, norm, obs[7:])
 
     sender = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
     sender.signing.secret_key = bytes(32)

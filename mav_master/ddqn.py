@@ -136,6 +136,12 @@ class RunningNorm:
         self._matrix_count = 0
 
 
+def greedy_action(net: nn.Module, norm: RunningNorm, obs: np.ndarray) -> int:
+    """The action ``net`` values most for one raw observation."""
+    with torch.no_grad():
+        return int(net(torch.as_tensor(norm(obs)).unsqueeze(0)).argmax(dim=1).item())
+
+
 def double_dqn_target(
     online: nn.Module,
     target: nn.Module,
@@ -168,9 +174,7 @@ class DdqnAgent:
         return self.greedy(obs)
 
     def greedy(self, obs: np.ndarray) -> int:
-        with torch.no_grad():
-            q = self.online(torch.as_tensor(self.norm(obs)).unsqueeze(0))
-        return int(q.argmax(dim=1).item())
+        return greedy_action(self.online, self.norm, obs)
 
     def update(self, rng: np.random.Generator) -> float:
         """One gradient step on a sampled batch; returns the Huber loss."""

@@ -15,7 +15,7 @@ from flightsim.errors import FlightsimError
 from flightsim.geo import wrap_pi
 from mav_master.actions import Action
 from mav_master.config import MasterConfig
-from mav_master.ddqn import QNetwork, RunningNorm
+from mav_master.ddqn import QNetwork, RunningNorm, greedy_action
 from mav_master.estimator import DroneEstimator
 
 
@@ -123,9 +123,8 @@ class LearnedPolicy:
 
     def act(self, observation: np.ndarray, situation: Situation) -> Action | np.ndarray:
         parts = [observation] if self.learner == "master" else [observation[:7], observation[7:]]
-        choices = []
-        with torch.no_grad():
-            for (net, norm), part in zip(self.agents, parts, strict=True):
-                q = net(torch.as_tensor(norm(part)).unsqueeze(0))
-                choices.append(int(q.argmax(dim=1).item()))
+        choices = [
+            greedy_action(net, norm, part)
+            for (net, norm), part in zip(self.agents, parts, strict=True)
+        ]
         return Action(choices[0]) if self.learner == "master" else np.array(choices)

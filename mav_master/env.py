@@ -24,7 +24,7 @@ from flightsim.world import World
 from flightsim.world_config import WorldConfig, load_world
 from mav_master.actions import Action, WheelSpeeds, setpoints, wheel_speeds
 from mav_master.config import MasterConfig, load_master
-from mav_master.estimator import DroneEstimator, PaperState
+from mav_master.estimator import FAST_STREAMS, DroneEstimator, PaperState
 from mav_master.learner_config import LearnerConfig, load_learner
 from mav_master.policies import Situation, formation_heading
 from mav_master.reward import distance_reward, shaping
@@ -33,7 +33,6 @@ from mav_master.sim_bus import SimBus
 ENV_ID = "MasterSlaveCarry-v0"
 POLL_S = 0.02  # simulated time between telemetry reads inside an action period
 SYSIDS = (1, 2)  # the master's drone (left), the slave's (right)
-FAST_STREAMS = (mavlink.MAVLINK_MSG_ID_SCALED_IMU, mavlink.MAVLINK_MSG_ID_ATTITUDE)
 # Streams neither the estimator nor the episode reads: switched off, for speed.
 UNREAD_STREAMS = (
     mavlink.MAVLINK_MSG_ID_SYS_STATUS,
@@ -73,6 +72,7 @@ class MasterSlaveCarryEnv(gymnasium.Env):
             else gymnasium.spaces.MultiDiscrete([2, 2])  # per drone: 0 forward, 1 backward
         )
         self.world: World | None = None
+        self._in_episode = False  # path and swing are measured from the first action on
 
     # --- episode ----------------------------------------------------------------------------
 
@@ -80,6 +80,7 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
+        self._in_episode = False
         sc = self.learner.scenario
         rng = self.np_random
         heading_deg = float(rng.uniform(-sc.start_heading_max_deg, sc.start_heading_max_deg))
@@ -115,6 +116,7 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         self._path_m = 0.0
         self._swing_m = 0.0
         self._started_s = self.world.time_s
+        self._in_episode = True
         return self._observation(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -148,7 +150,7 @@ class MasterSlaveCarryEnv(gymnasium.Env):
     # --- the loop's parts -------------------------------------------------------------------
 
     def _advance(self, seconds: float) -> None:
-        before = self._truth_midpoint() if self.estimators else None
+        before = self._truth_midpoint() if self._in_episode else None
         for msg in self.bus.run(seconds, POLL_S):
             sysid = msg.get_srcSystem()
             kind = msg.get_type()
@@ -161,7 +163,7 @@ class MasterSlaveCarryEnv(gymnasium.Env):
             estimator = self.estimators.get(sysid)
             if estimator is not None:
                 estimator.feed(msg)
-        if before is not None and hasattr(self, "_path_m"):
+        if before is not None:
             after = self._truth_midpoint()
             self._path_m += math.dist(before, after)
             self._swing_m = max(self._swing_m, self._swing())
@@ -270,16 +272,16 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         mid = self._truth_midpoint()
         straight = math.dist(self._start_mid, self.goal_ned_m[:2]) if self.steps else 0.0
         return {
-            "time_s": world.time_s - getattr(self, "_started_s", world.time_s),
+            "time_s": world.time_s - self._started_s,
             "goal_ned_m": self.goal_ned_m.tolist(),
             "truth_midpoint_ne_m": mid,
             "truth_distance_m": math.dist(mid, self.goal_ned_m[:2]),
             "payload_ned_m": list(world.payload.pos_ned_m),
             "payload_attached": world.payload.attached,
             "events": [(e.time_s, e.kind, e.detail) for e in world.events],
-            "path_m": getattr(self, "_path_m", 0.0),
+            "path_m": self._path_m,
             "straight_m": straight,
-            "peak_swing_m": getattr(self, "_swing_m", 0.0),
+            "peak_swing_m": self._swing_m,
         }
 
 

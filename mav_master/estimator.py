@@ -15,6 +15,7 @@ import numpy as np
 from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import ExtendedKalmanFilter
 from filterpy.stats import mahalanobis
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
 from flightsim.geo import GeoOrigin, wrap_pi
@@ -25,6 +26,8 @@ GPS_FIX_3D = 3
 MAX_IMU_GAP_S = 0.5  # a longer gap between IMU samples: the estimate is lost, restart from GPS
 REJECTIONS_BEFORE_RESET = 5  # this many GPS fixes in a row outside the gate: restart from GPS
 IMU_TYPES = ("SCALED_IMU", "RAW_IMU", "SCALED_IMU2")
+# What a master asks each autopilot to send at ``imu_rate_hz`` (SET_MESSAGE_INTERVAL).
+FAST_STREAMS = (mavlink.MAVLINK_MSG_ID_SCALED_IMU, mavlink.MAVLINK_MSG_ID_ATTITUDE)
 # GPS_RAW_INT measures position and horizontal velocity (it carries no vertical speed).
 _H = np.hstack([np.eye(5), np.zeros((5, 1))])
 

@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from flightsim.autopilot import Mode
 from mav_master.actions import HOLD, Action, WheelSpeeds, setpoints, wheel_speeds
 from mav_master.config import MasterConfig
-from mav_master.estimator import DroneEstimator, PaperState
+from mav_master.estimator import FAST_STREAMS, DroneEstimator, PaperState
 from mav_master.pair_link import MissionError, PairLink
 from mav_master.policies import Policy, Situation, formation_heading
 
@@ -93,7 +93,7 @@ class Mission:
         self.report("waiting for both drones: GPS fix, home, estimator")
         interval_us = 1e6 / cfg.estimator.imu_rate_hz
         link.wait_until(lambda: len(link.homes) == 2, cfg.mission.ready_timeout_s, "both homes")
-        for msg_id in (mavlink.MAVLINK_MSG_ID_SCALED_IMU, mavlink.MAVLINK_MSG_ID_ATTITUDE):
+        for msg_id in FAST_STREAMS:
             link.command(self.both, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
         link.start_estimators()
         sigma = cfg.mission.ready_pos_sigma_m

@@ -1,10 +1,3 @@
 """The simulated world: two JSBSim F450s carrying one object, each behind its own autopilot."""
 
-import os
-
-# The project's matrices are tiny (EKF 6x6, MLP 64 wide): BLAS and OpenMP thread pools cost
-# more than they give, and beside torch's OpenMP runtime they can stall a 5x5 inverse for
-# milliseconds. One thread each, unless the user says otherwise; this must run before numpy
-# loads, so every package of the project sets it first.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+import mav_common  # noqa: F401  (first: it keeps the math libraries to one thread)

@@ -21,8 +21,8 @@ from typing import NamedTuple
 import jsbsim
 
 from flightsim.copter_params import CopterParams
-from flightsim.errors import ModelError
-from flightsim.geo import EARTH_RADIUS_M, GeoOrigin
+from mav_common.errors import UserError
+from mav_common.geo import EARTH_RADIUS_M, GeoOrigin
 
 FT_M = 0.3048
 LBF_N = 4.4482216152605
@@ -69,6 +69,10 @@ _WRITE = (
     "external_reactions/tether/y",
     "external_reactions/tether/z",
 )
+
+
+class ModelError(UserError):
+    """The JSBSim model could not be found or loaded."""
 
 
 class AirframeState(NamedTuple):

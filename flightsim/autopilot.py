@@ -18,24 +18,13 @@ from typing import NamedTuple
 from flightsim.airframe import AirframeState
 from flightsim.control import G_MPS2, AttitudeController, Gains, PositionController, lean_angles
 from flightsim.copter_params import CopterParams
-from flightsim.sensors import GPS_FIX_3D, AttitudeSample
+from flightsim.sensors import AttitudeSample
+from mav_common.protocol import GPS_FIX_3D, Mode
 
 LAND_DETECT_S = 1.0  # ArduCopter's LAND_DETECTOR_TRIGGER_SEC
 LAND_DETECT_ACCEL_MPS2 = 1.0
 LAND_DETECT_CLIMB_MPS = 1.0
 TAKEOFF_COMPLETE_M = 0.1  # within this of the take-off altitude, the take-off is complete
-
-
-class Mode(enum.IntEnum):
-    """ArduCopter flight-mode numbers (HEARTBEAT custom_mode)."""
-
-    STABILIZE = 0
-    ALT_HOLD = 2
-    GUIDED = 4
-    LOITER = 5
-    RTL = 6
-    LAND = 9
-    BRAKE = 17
 
 
 SUPPORTED_MODES = frozenset({Mode.STABILIZE, Mode.GUIDED, Mode.LOITER, Mode.LAND, Mode.BRAKE})

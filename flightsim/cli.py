@@ -15,10 +15,10 @@ from pathlib import Path
 from flightsim import pattern
 from flightsim.contacts import Event
 from flightsim.copter_params import DEFAULT_PARM, load_parm
-from flightsim.errors import FlightsimError, run_command
 from flightsim.sitl import Sitl
 from flightsim.world import World
 from flightsim.world_config import DEFAULT_WORLD, HomeConfig, load_world
+from mav_common.cli import ArgumentParser, number, run_command, whole
 
 DEMO_ALT_M = 5.0
 
@@ -28,11 +28,13 @@ def _world_args(parser: argparse.ArgumentParser) -> None:
         "--params", type=Path, default=DEFAULT_PARM, help="autopilot parameter file (NAME VALUE)"
     )
     parser.add_argument("--world", type=Path, default=DEFAULT_WORLD, help="world TOML file")
-    parser.add_argument("--seed", type=int, default=None, help="noise seed (default: world.toml)")
+    parser.add_argument(
+        "--seed", type=whole(0, 2**31 - 1), default=None, help="noise seed (default: world.toml)"
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="flightsim",
         description="Two JSBSim F450s carrying one object, each behind its own ArduCopter-like "
         "autopilot.",
@@ -47,7 +49,10 @@ def _parser() -> argparse.ArgumentParser:
     _world_args(sitl)
     sitl.add_argument("--vehicles", type=int, default=2, choices=(1, 2), help="default 2")
     sitl.add_argument(
-        "--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)"
+        "--speedup",
+        type=number(0.0, 1000.0, low_open=True),
+        default=1.0,
+        help="simulated seconds per wall second (default 1)",
     )
     sitl.add_argument(
         "--home",
@@ -61,7 +66,10 @@ def _parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="measure the lockstep real-time factor")
     _world_args(bench)
     bench.add_argument(
-        "--sim-seconds", type=float, default=120.0, help="simulated seconds to fly (default 120)"
+        "--sim-seconds",
+        type=number(0.0, 86_400.0, low_open=True),
+        default=120.0,
+        help="simulated seconds to fly (default 120)",
     )
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
@@ -82,8 +90,6 @@ def _build_world(args: argparse.Namespace, truth_log: Path | None = None) -> Wor
 
 
 def _sitl(args: argparse.Namespace) -> int:
-    if not args.speedup > 0:
-        raise FlightsimError("--speedup must be positive")
     config = load_world(args.world)
     heading = None
     if args.home is not None:

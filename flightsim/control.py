@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 
 from flightsim.copter_params import CopterParams
-from flightsim.geo import wrap_pi
+from mav_common.geo import wrap_pi
 
 G_MPS2 = 9.80665
 ACCEL_FILTER_HZ = 20.0  # low-pass on the measured vertical acceleration (ArduCopter's ACCZ filter)

@@ -13,8 +13,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from flightsim.config import PARAMS_DIR
-from flightsim.errors import ConfigError
+from mav_common.config import PARAMS_DIR
+from mav_common.errors import ConfigError
 
 DEFAULT_PARM = PARAMS_DIR / "copter.parm"
 

@@ -11,12 +11,20 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.autopilot import Mode
-from flightsim.geo import wrap_pi
-from flightsim.sensors import GPS_FIX_3D
 from flightsim.world import Vehicle, World
+from mav_common.geo import wrap_pi
+from mav_common.protocol import (
+    AUTOPILOT_COMPID,
+    FORCE_SET,
+    GPS_FIX_3D,
+    IGNORE_ACC,
+    IGNORE_POS,
+    IGNORE_VEL,
+    IGNORE_YAW,
+    IGNORE_YAW_RATE,
+    Mode,
+)
 
-COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
 FORCE_DISARM_MAGIC = 21196  # ArduPilot's param2 for a forced arm/disarm
 MAX_TARGET_SPEED_MPS = 20.0  # a velocity target above this is absurd: refused
 MAX_TARGET_RANGE_M = 10_000.0  # likewise for a position target
@@ -63,25 +71,12 @@ STREAM_GROUPS[mavlink.MAV_DATA_STREAM_ALL] = tuple(
     msg_id for group in STREAM_GROUPS.values() for msg_id in group
 )
 
-# SET_POSITION_TARGET_LOCAL_NED type masks ArduCopter accepts in GUIDED.
-_IGNORE_POS = 0b111
-_IGNORE_VEL = 0b111 << 3
-_IGNORE_ACC = 0b111 << 6
-_FORCE = 1 << 9
-_IGNORE_YAW = 1 << 10
-_IGNORE_YAW_RATE = 1 << 11
+# SET_POSITION_TARGET_LOCAL_NED frames ArduCopter accepts in GUIDED.
 _LOCAL_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
 
 
 def _int16(value: float) -> int:
     return max(-INT16_MAX, min(INT16_MAX, int(round(value))))
-
-
-def pack_frame(mav: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> bytes:
-    """Encode ``msg`` with ``mav``'s ids and sequence number, and advance the sequence."""
-    frame = msg.pack(mav)
-    mav.seq = (mav.seq + 1) % 256
-    return frame
 
 
 class MavlinkVehicle:
@@ -91,7 +86,7 @@ class MavlinkVehicle:
         self.world = world
         self.vehicle: Vehicle = world.vehicles[index]
         self.sysid = index + 1
-        self.mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=COMPONENT_ID)
+        self.mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=AUTOPILOT_COMPID)
         self.intervals_s = dict(DEFAULT_INTERVALS_S)
         self._next_due_s: dict[int, float] = {}
         self.dropped: Counter[str] = Counter()  # messages ignored: malformed, misaddressed, bad
@@ -110,7 +105,7 @@ class MavlinkVehicle:
             self.dropped["other sysid"] += 1
             return []
         component = getattr(msg, "target_component", None)
-        if target is not None and component not in (None, 0, COMPONENT_ID):
+        if target is not None and component not in (None, 0, AUTOPILOT_COMPID):
             self.dropped["other compid"] += 1
             return []
         kind = msg.get_type()
@@ -231,9 +226,9 @@ class MavlinkVehicle:
             self.dropped["unsupported frame"] += 1
             return []
         mask = msg.type_mask
-        use_pos = not mask & _IGNORE_POS
-        use_vel = not mask & _IGNORE_VEL
-        if (mask & _IGNORE_ACC) != _IGNORE_ACC or mask & _FORCE or not (use_pos or use_vel):
+        use_pos = not mask & IGNORE_POS
+        use_vel = not mask & IGNORE_VEL
+        if (mask & IGNORE_ACC) != IGNORE_ACC or mask & FORCE_SET or not (use_pos or use_vel):
             self.dropped["unsupported type mask"] += 1
             return []
         if (
@@ -245,7 +240,7 @@ class MavlinkVehicle:
             return []
         nav = self.world.states[self.vehicle.index]
         pos, vel = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
-        yaw = None if mask & _IGNORE_YAW else msg.yaw
+        yaw = None if mask & IGNORE_YAW else msg.yaw
         if msg.coordinate_frame == mavlink.MAV_FRAME_BODY_OFFSET_NED:
             c, s = math.cos(nav.yaw_rad), math.sin(nav.yaw_rad)
             pos = (
@@ -260,7 +255,7 @@ class MavlinkVehicle:
         if use_pos:
             reason = ap.set_position_target(pos, yaw)
         else:
-            yaw_rate = 0.0 if mask & _IGNORE_YAW_RATE else msg.yaw_rate
+            yaw_rate = 0.0 if mask & IGNORE_YAW_RATE else msg.yaw_rate
             reason = ap.set_velocity_target(vel, yaw_rate, yaw)
         if reason is not None:
             self.refused[reason] += 1

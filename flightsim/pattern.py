@@ -8,15 +8,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from flightsim.autopilot import Mode
 from flightsim.clock import Clock
-from flightsim.errors import FlightsimError
 from flightsim.world import World
+from mav_common.errors import UserError
+from mav_common.protocol import Mode
 
 COMMAND_PERIOD_S = 0.5  # velocity targets are re-sent at 2 Hz, well inside GUID_TIMEOUT
 
 
-class FlightError(FlightsimError):
+class FlightError(UserError):
     """The scripted flight could not go on: a command was refused or a wait timed out."""
 
 

@@ -11,11 +11,9 @@ from typing import NamedTuple
 import numpy as np
 
 from flightsim.airframe import AirframeState
-from flightsim.geo import GeoOrigin
 from flightsim.world_config import AhrsConfig, GpsConfig, ImuConfig
-
-GPS_FIX_NONE = 1  # MAVLink GPS_FIX_TYPE_NO_FIX
-GPS_FIX_3D = 3  # MAVLink GPS_FIX_TYPE_3D_FIX
+from mav_common.geo import GeoOrigin
+from mav_common.protocol import GPS_FIX_3D, GPS_FIX_NONE
 
 
 class GaussianBlocks:

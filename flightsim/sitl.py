@@ -19,10 +19,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.clock import RealTime
 from flightsim.contacts import Event
-from flightsim.errors import FlightsimError
-from flightsim.mavlink_vehicle import MavlinkVehicle, pack_frame
-from flightsim.tlog import TlogWriter
+from flightsim.mavlink_vehicle import MavlinkVehicle
 from flightsim.world import World
+from mav_common.errors import UserError
+from mav_common.protocol import pack_frame
+from mav_common.tlog import TlogWriter
 
 TCP_BASE_PORT = 5760
 UDP_BASE_PORT = 14550
@@ -66,7 +67,7 @@ class Endpoint:
             self.server.bind(("127.0.0.1", self.tcp_port))
         except OSError as exc:
             self.server.close()
-            raise FlightsimError(
+            raise UserError(
                 f"cannot listen on TCP 127.0.0.1:{self.tcp_port} ({exc.strerror}); "
                 "is another SITL running?"
             ) from None

@@ -6,7 +6,7 @@ import csv
 from pathlib import Path
 from typing import TextIO
 
-from flightsim.errors import ConfigError
+from mav_common.errors import ConfigError
 
 
 def truth_columns(vehicles: int) -> list[str]:

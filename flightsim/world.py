@@ -15,11 +15,12 @@ from flightsim.autopilot import Autopilot
 from flightsim.clock import Clock
 from flightsim.contacts import Event, TouchSensor
 from flightsim.copter_params import CopterParams
-from flightsim.geo import GeoOrigin
 from flightsim.payload import Payload
-from flightsim.sensors import GPS_FIX_NONE, Ahrs, AttitudeSample, Gps, GpsSample, Imu, ImuSample
+from flightsim.sensors import Ahrs, AttitudeSample, Gps, GpsSample, Imu, ImuSample
 from flightsim.truth_log import TruthLog
 from flightsim.world_config import WorldConfig, check_divides
+from mav_common.geo import GeoOrigin
+from mav_common.protocol import GPS_FIX_NONE
 
 Vec3 = tuple[float, float, float]
 

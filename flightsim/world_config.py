@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from flightsim.config import PARAMS_DIR, load_toml, require
-from flightsim.errors import ConfigError
+from mav_common.config import PARAMS_DIR, load_toml, require
+from mav_common.errors import ConfigError
 
 DEFAULT_WORLD = PARAMS_DIR / "world.toml"
 

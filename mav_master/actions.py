@@ -17,11 +17,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mav_common.protocol import AUTOPILOT_COMPID, VELOCITY_YAW_RATE_MASK
 from mav_master.config import ActionConfig
-
-AUTOPILOT_COMPID = 1
-# Use vx, vy, vz and yaw_rate; ignore position, acceleration and yaw.
-VELOCITY_YAW_RATE_MASK = 0b0000_0101_1100_0111
 
 
 class Action(enum.IntEnum):

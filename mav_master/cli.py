@@ -1,4 +1,8 @@
-"""``mav-master``: the companion computer on drone 1, which decides for the pair."""
+"""``mav-master``: the companion computer on drone 1, which decides for the pair.
+
+Each subcommand imports what it needs when it runs: ``keygen`` and ``map`` load no torch, and
+``fly`` loads neither the simulator nor gymnasium.
+"""
 
 from __future__ import annotations
 
@@ -13,28 +17,11 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from flightsim.errors import FlightsimError, run_command
-from flightsim.mavlink_vehicle import pack_frame
-from flightsim.tlog import TlogWriter
-from mav_master.actions import Action, setpoints, wheel_speeds
-from mav_master.compare import compare
+from mav_common.cli import ArgumentParser, number, run_command, whole
+from mav_common.errors import UserError
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
-from mav_master.evaluate import evaluate
-from mav_master.fly import Mission
-from mav_master.learner_config import DEFAULT_LEARNER, load_learner
-from mav_master.learners import LEARNERS
-from mav_master.pair_link import PairLink
-from mav_master.policies import LearnedPolicy, Policy, ScriptedPolicy
-from mav_master.replay import replay
-from mav_master.session import run_session
-from mav_master.train import train
-from mav_slave.link import load_key, open_link
-
-DEFAULT_POLICY_ARG = "default"
-SHIPPED_POLICY = Path(__file__).resolve().parent / "policy" / "default.pt"
+from mav_master.learner_config import DEFAULT_LEARNER, LEARNER_NAMES
+from mav_master.policies import DEFAULT, load_policy
 
 
 def _goal(text: str) -> tuple[float, ...]:
@@ -48,7 +35,7 @@ def _goal(text: str) -> tuple[float, ...]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="mav-master",
         description="The master companion computer: estimates both drones, decides one action "
         "for the pair, flies its own drone and commands the slave over a signed MAVLink link.",
@@ -57,14 +44,16 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     mapping = sub.add_parser("map", help="print, offline, the setpoint each drone gets")
-    mapping.add_argument("--action", required=True, choices=[a.name.lower() for a in Action])
-    mapping.add_argument("--heading-deg", type=float, default=0.0, help="formation heading")
+    mapping.add_argument("--action", required=True, choices=("forward", "right", "left"))
+    mapping.add_argument(
+        "--heading-deg", type=number(-360.0, 360.0), default=0.0, help="formation heading"
+    )
     mapping.add_argument("--json", action="store_true", help="print one JSON object")
 
     fly = sub.add_parser("fly", help="fly the mission: take off, carry the object, land")
     fly.add_argument(
         "--policy",
-        default=DEFAULT_POLICY_ARG,
+        default=DEFAULT,
         help="'default' (the shipped policy), 'scripted' (the geometric oracle) or a file",
     )
     fly.add_argument("--autopilot", default="tcp:127.0.0.1:5760", help="own autopilot URL")
@@ -75,40 +64,56 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument("--key-file", type=Path, required=True, help="the radio link's signing key")
     fly.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
     fly.add_argument("--stats", type=Path, default=None, metavar="FILE", help="JSON summary")
+    fly.add_argument(
+        "--progress",
+        choices=("text", "json"),
+        default="text",
+        help="each phase and decision as a line of text, or as one JSON object a line",
+    )
 
     tr = sub.add_parser("train", help="learn the master's policy with Double DQN")
     tr.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
-    tr.add_argument("--episodes", type=int, default=None, help="default: the config's")
-    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--episodes", type=whole(1), default=None, help="default: the config's")
+    tr.add_argument("--seed", type=whole(0, 2**31 - 1), default=0)
     tr.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder")
     tr.add_argument("--resume", action="store_true", help="continue from --out's checkpoint")
     tr.add_argument(
         "--learner",
-        choices=sorted(LEARNERS),
+        choices=LEARNER_NAMES,
         default="master",
         help="master (the paper's) or independent (two separate agents)",
     )
 
     ev = sub.add_parser("eval", help="a policy over seeded episodes of the default scenario")
-    ev.add_argument("--policy", default=DEFAULT_POLICY_ARG, help="'scripted' or a policy file")
-    ev.add_argument("--episodes", type=int, default=50)
-    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--policy", default=DEFAULT, help="'scripted' or a policy file")
+    ev.add_argument("--episodes", type=whole(1), default=50)
+    ev.add_argument("--seed", type=whole(0, 2**31 - 1), default=0)
+    ev.add_argument(
+        "--goal", type=_goal, default=None, help="N,E[,ALT]: one goal (default: the scenario's)"
+    )
     ev.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
 
     ses = sub.add_parser("session", help="the whole mission: SITL, slave and master, one command")
-    ses.add_argument("--speedup", type=float, default=10.0, help="simulation speed (default 10)")
+    ses.add_argument(
+        "--speedup",
+        type=number(0.0, 1000.0, low_open=True),
+        default=10.0,
+        help="simulation speed (default 10)",
+    )
     ses.add_argument("--goal", type=_goal, default=None, help="N,E metres from home")
-    ses.add_argument("--policy", default=DEFAULT_POLICY_ARG, help="'default', 'scripted' or a file")
+    ses.add_argument("--policy", default=DEFAULT, help="'default', 'scripted' or a file")
     ses.add_argument("--out", type=Path, default=None, help="run folder (default runs/session-*)")
 
     cmp_ = sub.add_parser("compare", help="train both learners on several seeds; compare them")
-    cmp_.add_argument("--seeds", type=int, default=5)
+    cmp_.add_argument("--seeds", type=whole(1, 1000), default=5)
     cmp_.add_argument("--out", type=Path, default=Path("docs/results"), help="figures and summary")
     cmp_.add_argument("--work", type=Path, default=Path("runs/compare"), help="training runs")
     cmp_.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
-    cmp_.add_argument("--workers", type=int, default=2, help="training runs at once")
-    cmp_.add_argument("--episodes", type=int, default=None, help="per run (default: the config's)")
+    cmp_.add_argument("--workers", type=whole(1, 64), default=2, help="training runs at once")
+    cmp_.add_argument(
+        "--episodes", type=whole(1), default=None, help="per run (default: the config's)"
+    )
 
     rep = sub.add_parser("replay", help="run the estimator over tlogs: 7-D states and a plot")
     rep.add_argument("logs", nargs="+", type=Path, metavar="LOG.tlog", help="one or more tlogs")
@@ -124,6 +129,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _map(args: argparse.Namespace, config: MasterConfig) -> int:
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from mav_common.protocol import pack_frame
+    from mav_master.actions import Action, setpoints, wheel_speeds
+
     action = Action[args.action.upper()]
     encoder = mavlink.MAVLink(None, srcSystem=config.link.sysid, srcComponent=config.link.compid)
     speeds = wheel_speeds(action, config.actions)
@@ -146,17 +156,10 @@ def _map(args: argparse.Namespace, config: MasterConfig) -> int:
     return 0
 
 
-def load_policy(name: str) -> Policy:
-    """'scripted', 'default' (the shipped policy) or the path of a policy file."""
-    if name == "scripted":
-        return ScriptedPolicy()
-    path = SHIPPED_POLICY if name == DEFAULT_POLICY_ARG else Path(name)
-    if not path.is_file():
-        raise FlightsimError(f"no policy file {path}: use 'scripted', 'default' or a path")
-    return LearnedPolicy(path)
-
-
 def _train(args: argparse.Namespace, config: MasterConfig) -> int:
+    from mav_master.learner_config import load_learner
+    from mav_master.train import train
+
     learner_config = load_learner(args.config)
     episodes = args.episodes if args.episodes is not None else learner_config.train.episodes
     result = train(learner_config, args.out, episodes, args.seed, args.learner, args.resume)
@@ -170,8 +173,13 @@ def _train(args: argparse.Namespace, config: MasterConfig) -> int:
 
 
 def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
+    from mav_master.evaluate import evaluate
+    from mav_master.learner_config import load_learner
+
+    learner_config = load_learner(args.config)
+    goal = config.mission.goal_ned_m(args.goal) if args.goal is not None else None
     policy = load_policy(args.policy)
-    report = evaluate(policy, args.episodes, args.seed, load_learner(args.config), not args.json)
+    report = evaluate(policy, args.episodes, args.seed, learner_config, not args.json, goal)
     if args.json:
         print(json.dumps(report))
         return 0
@@ -192,14 +200,19 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
 
 
 def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
+    import numpy as np
+
+    from mav_common.radio import load_key, open_link
+    from mav_common.tlog import TlogWriter
+    from mav_master.fly import Mission, Progress
+    from mav_master.pair_link import PairLink
+    from mav_master.socket_transport import SocketTransport
+
+    goal_ned = np.array(config.mission.goal_ned_m(args.goal))
     key = load_key(args.key_file)
     policy = load_policy(args.policy)
     if policy.action_mode != "master":
-        raise FlightsimError(f"{policy.name} is an independent learners' policy: the master flies")
-    mission_cfg = config.mission
-    goal = args.goal or (mission_cfg.goal_n_m, mission_cfg.goal_e_m)
-    alt = goal[2] if len(goal) == 3 else mission_cfg.takeoff_alt_m
-    goal_ned = np.array([goal[0], goal[1], -alt])
+        raise UserError(f"{policy.name} is an independent learners' policy: the master flies")
     sysid, compid = config.link.sysid, config.link.compid
     own = open_link(args.autopilot, sysid, compid, "autopilot")
     radio = open_link(args.slave, sysid, compid, "radio")
@@ -209,10 +222,17 @@ def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
             "autopilot": TlogWriter(args.tlog / "master-autopilot.tlog"),
             "radio": TlogWriter(args.tlog / "master-radio.tlog"),
         }
-    link = PairLink(config, own, radio, key, tlogs)
+    link = PairLink(
+        config,
+        SocketTransport(own, radio, config.link.sysid, config.link.slave_sysid, key, tlogs),
+    )
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+
+    def report(progress: Progress) -> None:
+        print(progress.as_json() if args.progress == "json" else progress.text, flush=True)
+
     try:
-        log = Mission(config, link, policy, goal_ned, lambda line: print(line, flush=True)).run()
+        log = Mission(config, link, goal_ned, report).fly(policy)
     finally:
         for tlog in tlogs.values():
             tlog.close()
@@ -220,13 +240,19 @@ def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
     if args.stats is not None:
         args.stats.write_text(json.dumps(summary, indent=2))
     brief = {k: v for k, v in summary.items() if k != "actions"}
-    print(f"mav-master: {json.dumps(brief)}", flush=True)
+    if args.progress == "json":
+        print(json.dumps({"summary": brief}), flush=True)
+    else:
+        print(f"mav-master: {json.dumps(brief)}", flush=True)
     return 0 if log.delivered else 3
 
 
 def _replay(args: argparse.Namespace, config: MasterConfig) -> int:
+    from mav_master.replay import replay
+
+    goal = config.mission.goal_ned_m(args.goal) if args.goal is not None else None
     policy = load_policy(args.policy) if args.policy else None
-    result = replay(args.logs, config, args.out, args.goal, policy)
+    result = replay(args.logs, config, args.out, goal, policy)
     result.plot(args.out / "trajectory.png")
     print(
         f"read {result.frames} frames ({result.bad_frames} bad"
@@ -248,6 +274,9 @@ def _replay(args: argparse.Namespace, config: MasterConfig) -> int:
 
 
 def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
+    from mav_master.compare import compare
+    from mav_master.learner_config import load_learner
+
     learner_config = load_learner(args.config)
     if args.episodes is not None:
         learner_config = dataclasses.replace(
@@ -271,10 +300,12 @@ def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
 
 
 def _session(args: argparse.Namespace, config: MasterConfig) -> int:
-    if not args.speedup > 0:
-        raise FlightsimError("--speedup must be positive")
-    load_policy(args.policy)  # a bad policy stops here, before any process starts
-    goal = args.goal or (config.mission.goal_n_m, config.mission.goal_e_m)
+    from mav_master.session import run_session
+
+    # A bad goal or policy stops here, before any process starts.
+    n, e, d = config.mission.goal_ned_m(args.goal)
+    goal = (n, e, -d)
+    load_policy(args.policy)
     out = args.out or Path("runs") / time.strftime("session-%Y%m%d-%H%M%S")
     print(f"session in {out}: SITL at {args.speedup:g}x, goal {goal[0]:g} N, {goal[1]:g} E")
     print("watch live: mavproxy.py --master udpin:0.0.0.0:14550 (drone 1), 14560 (drone 2)")
@@ -300,7 +331,9 @@ def _keygen(args: argparse.Namespace, config: MasterConfig) -> int:
         path.touch(mode=0o600, exist_ok=False)
         path.write_text(secrets.token_hex(32) + "\n")
     except FileExistsError:
-        raise FlightsimError(f"{path} exists already; not overwriting a key") from None
+        raise UserError(f"{path} exists already; not overwriting a key") from None
+    except OSError as exc:
+        raise UserError(f"cannot write the key file {path}: {exc.strerror}") from None
     print(f"wrote a 32-byte signing key to {path} (mode 600)")
     return 0
 

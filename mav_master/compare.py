@@ -27,7 +27,7 @@ from mav_master.config import load_master
 from mav_master.ddqn import greedy_action
 from mav_master.evaluate import evaluate
 from mav_master.learner_config import LearnerConfig
-from mav_master.policies import LearnedPolicy
+from mav_master.policy_file import LearnedPolicy
 from mav_master.train import train
 from mav_slave.config import load_slave
 from mav_slave.relay import check
@@ -192,7 +192,8 @@ def processing_per_step(
     def independent_drone() -> None:
         greedy_action(net, norm, obs[7:])
 
-    sender = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+    link = master_cfg.link
+    sender = mavlink.MAVLink(None, srcSystem=link.sysid, srcComponent=link.compid)
     sender.signing.secret_key = bytes(32)
     sender.signing.sign_outgoing = True
     frame = setpoints(wheel_speeds(0, master_cfg.actions), 0.0, 1, 2)[1].pack(sender)

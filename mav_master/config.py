@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from flightsim.config import PARAMS_DIR, load_toml, require
+from mav_common.config import PARAMS_DIR, load_toml, require
+from mav_common.errors import UserError
 
 DEFAULT_MASTER = PARAMS_DIR / "master.toml"
 
@@ -37,12 +39,44 @@ class MissionConfig:
     goal_n_m: float
     goal_e_m: float
     takeoff_alt_m: float
+    takeoff_tolerance_m: float
     goal_radius_m: float
     settle_s: float
     stale_s: float
     ready_timeout_s: float
     ready_pos_sigma_m: float
     max_flight_s: float
+    max_goal_distance_m: float
+    max_goal_alt_m: float
+
+    def __post_init__(self) -> None:
+        require(self.goal_radius_m > 0.0, "mission.goal_radius_m must be positive")
+        require(
+            0.0 < self.takeoff_alt_m <= self.max_goal_alt_m,
+            "mission.takeoff_alt_m must be positive and at most max_goal_alt_m",
+        )
+        require(self.takeoff_tolerance_m > 0.0, "mission.takeoff_tolerance_m must be positive")
+
+    def goal_ned_m(self, goal: tuple[float, ...] | None = None) -> tuple[float, float, float]:
+        """The goal (N, E[, ALT] metres from home; default: this file's) as NED, checked
+        against the mission's limits: a goal the pair cannot reach is refused before anything
+        starts."""
+        n, e, *alt = goal if goal is not None else (self.goal_n_m, self.goal_e_m)
+        alt_m = alt[0] if alt else self.takeoff_alt_m
+        values = (n, e, alt_m)
+        if not all(math.isfinite(v) for v in values):
+            raise UserError(f"the goal {values} is not a finite position")
+        if math.hypot(n, e) > self.max_goal_distance_m:
+            raise UserError(
+                f"the goal {n:g} N, {e:g} E is {math.hypot(n, e):.1f} m from home, beyond the "
+                f"mission's limit of {self.max_goal_distance_m:g} m (mission.max_goal_distance_m)"
+            )
+        if not 0.0 < alt_m <= self.max_goal_alt_m:
+            raise UserError(
+                f"the goal's altitude {alt_m:g} m is not within (0, {self.max_goal_alt_m:g}] m "
+                "(mission.max_goal_alt_m)"
+            )
+        return n, e, -alt_m
 
 
 @dataclass(frozen=True)

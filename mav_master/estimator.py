@@ -18,11 +18,11 @@ from filterpy.stats import mahalanobis
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
-from flightsim.geo import GeoOrigin, wrap_pi
+from mav_common.geo import GeoOrigin, wrap_pi
+from mav_common.protocol import GPS_FIX_3D
 from mav_master.config import EstimatorConfig
 
 G_MPS2 = 9.80665
-GPS_FIX_3D = 3
 MAX_IMU_GAP_S = 0.5  # a longer gap between IMU samples: the estimate is lost, restart from GPS
 REJECTIONS_BEFORE_RESET = 5  # this many GPS fixes in a row outside the gate: restart from GPS
 IMU_TYPES = ("SCALED_IMU", "RAW_IMU", "SCALED_IMU2")
@@ -41,9 +41,15 @@ def _hx(x: np.ndarray) -> np.ndarray:
 
 
 class DroneEstimator:
-    """Position and velocity (NED from ``origin``) of one drone."""
+    """Position and velocity (NED from ``origin``) of one drone.
 
-    def __init__(self, config: EstimatorConfig, origin: GeoOrigin) -> None:
+    ``imu_type`` names the IMU message that drives the prediction (one of IMU_TYPES); by
+    default the first one that arrives.
+    """
+
+    def __init__(
+        self, config: EstimatorConfig, origin: GeoOrigin, imu_type: str | None = None
+    ) -> None:
         self.config = config
         self.origin = origin
         self.ekf = ExtendedKalmanFilter(dim_x=6, dim_z=5)
@@ -54,7 +60,7 @@ class DroneEstimator:
             + [config.gps_vel_noise_mps**2] * 2
         )
         self.initialised = False
-        self.imu_type: str | None = None
+        self.imu_type = imu_type
         self.last_imu_s: float | None = None
         self.attitude_rad: tuple[float, float, float] | None = None
         self.time_s = 0.0
@@ -196,4 +202,19 @@ class PaperState:
                 wrap_pi(attitude[2] - previous[2]),
             ],
             dtype=np.float32,
+        )
+
+
+class PairObservation:
+    """The paper's 14-D input: the master's 7-D state, then the slave's (§II.C.1).
+
+    Sample it once per decision: the attitude changes are since the previous sample.
+    """
+
+    def __init__(self) -> None:
+        self._states = (PaperState(), PaperState())
+
+    def sample(self, estimators: list[DroneEstimator], goal_ned_m: np.ndarray) -> np.ndarray:
+        return np.concatenate(
+            [s.sample(e, goal_ned_m) for s, e in zip(self._states, estimators, strict=True)]
         )

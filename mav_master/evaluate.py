@@ -15,14 +15,21 @@ EVAL_SEED_STRIDE = 7919  # evaluation episodes are seeded apart from training on
 
 
 def evaluate(
-    policy: Policy, episodes: int, seed: int, config: LearnerConfig, progress: bool = False
+    policy: Policy,
+    episodes: int,
+    seed: int,
+    config: LearnerConfig,
+    progress: bool = False,
+    goal_ned_m: tuple[float, float, float] | None = None,
 ) -> dict[str, object]:
-    """Success rate, time to goal, path efficiency, peak object swing, drops, collisions."""
+    """Success rate, time to goal, path efficiency, peak object swing, drops, collisions, over
+    the scenario's seeded goals, or over one fixed ``goal_ned_m``."""
+    options = {"goal_ned_m": goal_ned_m} if goal_ned_m is not None else None
     env = MasterSlaveCarryEnv(config, action_mode=policy.action_mode)
     outcomes, times, efficiencies, swings, misses = [], [], [], [], []
     drops = collisions = 0
     for episode in tqdm(range(episodes), disable=not progress, unit="ep"):
-        obs, info = env.reset(seed=seed * EVAL_SEED_STRIDE + episode)
+        obs, info = env.reset(seed=seed * EVAL_SEED_STRIDE + episode, options=options)
         done = False
         while not done:
             obs, _, terminated, truncated, info = env.step(policy.act(obs, env.situation()))

@@ -1,28 +1,48 @@
-"""``mav-master fly``: the whole mission of the pair, decided by one policy on the master.
+"""The mission of the pair, decided by one policy on the master: the same code in flight and
+in training.
 
-Wait for both drones to be healthy, take both off together, decide an action every period and
-re-send the setpoints between decisions, hold at the goal, land both. If either drone's
+Wait for both drones to be healthy, take both off together, fly one decision period at a time
+(the setpoints re-sent between decisions), hold at the goal, land both. If either drone's
 telemetry goes stale, or anything is refused, hold both in BRAKE, then land them.
+``mav-master fly`` runs ``Mission.fly`` over sockets; ``MasterSlaveCarry-v0`` runs
+``prepare``, ``take_off`` and ``fly_period`` over the in-process ``SimBus``.
 """
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.autopilot import Mode
-from mav_master.actions import HOLD, Action, WheelSpeeds, setpoints, wheel_speeds
+from mav_common.protocol import Mode, set_mode
+from mav_master.actions import HOLD, WheelSpeeds, setpoints, wheel_speeds
 from mav_master.config import MasterConfig
-from mav_master.estimator import FAST_STREAMS, DroneEstimator, PaperState
+from mav_master.estimator import FAST_STREAMS, DroneEstimator, PairObservation
 from mav_master.pair_link import MissionError, PairLink
 from mav_master.policies import Policy, Situation, formation_heading
 
 ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort
 LAND_TIMEOUT_S = 120.0
+TAKEOFF_TIMEOUT_S = 60.0
+GOAL = "goal"  # what fly_period returns when the pair reached the goal
+
+
+@dataclass(frozen=True)
+class Progress:
+    """One step of the mission, for a person (``text``) and for a program (``as_json``)."""
+
+    phase: str  # waiting, take-off, flying, at the goal, landing, landed, abort
+    t_s: float
+    text: str
+    action: str | None = None
+    d_m: float | None = None
+
+    def as_json(self) -> str:
+        return json.dumps({k: v for k, v in asdict(self).items() if v is not None})
 
 
 @dataclass
@@ -60,37 +80,38 @@ class Mission:
         self,
         config: MasterConfig,
         link: PairLink,
-        policy: Policy,
         goal_ned_m: np.ndarray,
-        report: Callable[[str], None] = print,
+        report: Callable[[Progress], None] = lambda progress: None,
     ) -> None:
         self.config = config
         self.link = link
-        self.policy = policy
         self.goal_ned_m = goal_ned_m
         self.report = report
         self.log = FlightLog()
         self.both = (link.master_sysid, link.slave_sysid)
-        self._states = {s: PaperState() for s in self.both}
+        self._observation = PairObservation()
 
-    def run(self) -> FlightLog:
+    def fly(self, policy: Policy) -> FlightLog:
+        """The whole mission; a MissionError on the way aborts it to a hold and a landing."""
         try:
-            self._prepare()
-            self._take_off()
-            self._to_goal()
+            self.prepare()
+            self.take_off()
+            self._to_goal(policy)
+            self._settle()
             self._land()
             self.log.delivered = True
         except MissionError as exc:
             self.log.aborted = str(exc)
-            self.report(f"abort: {exc}")
+            self._say("abort", f"abort: {exc}")
             self._abort()
         return self.log
 
     # --- phases -----------------------------------------------------------------------------
 
-    def _prepare(self) -> None:
+    def prepare(self) -> None:
+        """Both homes, the estimator's fast streams, a 3D fix and a converged estimate."""
         link, cfg = self.link, self.config
-        self.report("waiting for both drones: GPS fix, home, estimator")
+        self._say("waiting", "waiting for both drones: GPS fix, home, estimator")
         interval_us = 1e6 / cfg.estimator.imu_rate_hz
         link.wait_until(lambda: len(link.homes) == 2, cfg.mission.ready_timeout_s, "both homes")
         for msg_id in FAST_STREAMS:
@@ -100,7 +121,7 @@ class Mission:
 
         def healthy() -> bool:
             return all(
-                link.gps_fix.get(s, 0) >= 3
+                link.gps_fix.get(s, 0) >= mavlink.GPS_FIX_TYPE_3D_FIX
                 and link.estimators[s].initialised
                 and link.estimators[s].attitude_rad is not None
                 and link.estimators[s].pos_sigma_m < sigma
@@ -109,74 +130,93 @@ class Mission:
 
         link.wait_until(healthy, cfg.mission.ready_timeout_s, "a converged estimate")
 
-    def _take_off(self) -> None:
-        link, alt = self.link, self.config.mission.takeoff_alt_m
-        self.report(f"GUIDED, arm and take off both to {alt:g} m")
+    def take_off(self) -> None:
+        """GUIDED, arm and take off both together; wait until both are up."""
+        link, mission = self.link, self.config.mission
+        alt = mission.takeoff_alt_m
+        self._say("take-off", f"GUIDED, arm and take off both to {alt:g} m")
         link.command(self.both, mavlink.MAV_CMD_DO_SET_MODE, 1, int(Mode.GUIDED))
         link.command(self.both, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         link.command(self.both, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt)
         self.log.takeoff_s = link.time_s
         link.wait_until(
-            lambda: all(-link.estimators[s].pos_ned_m[2] > alt - 0.4 for s in self.both),
-            60.0,
+            lambda: all(
+                -link.estimators[s].pos_ned_m[2] > alt - mission.takeoff_tolerance_m
+                for s in self.both
+            ),
+            TAKEOFF_TIMEOUT_S,
             f"both at {alt:g} m",
         )
 
     def observation(self) -> np.ndarray:
-        """The paper's 14-D input: the master's 7-D state, then the slave's (§II.C.1)."""
-        return np.concatenate(
-            [self._states[s].sample(self.link.estimators[s], self.goal_ned_m) for s in self.both]
-        )
+        """The paper's 14-D input for the next decision."""
+        return self._observation.sample(self._estimators(), self.goal_ned_m)
 
     def situation(self) -> Situation:
         return Situation.of(self._estimators(), self.goal_ned_m, self.config)
 
-    def _to_goal(self) -> None:
-        link, cfg = self.link, self.config
-        period, resend = cfg.actions.period_s, 1.0 / cfg.actions.resend_hz
-        deadline = link.time_s + cfg.mission.max_flight_s
-        next_decision = next_send = link.time_s
-        speeds = HOLD
-        while True:
+    def fly_period(
+        self, speeds: WheelSpeeds, watch: Callable[[], str | None] = lambda: None
+    ) -> str | None:
+        """One decision period: send ``speeds``, re-send them at ``resend_hz``, read the links.
+
+        Returns ``GOAL`` once the estimated midpoint is within the goal radius, or what
+        ``watch`` (asked after every read) returns first; None when the period ends.
+        """
+        link, actions = self.link, self.config.actions
+        end_s = link.time_s + actions.period_s - 1e-9
+        next_send_s = link.time_s
+        while link.time_s < end_s:
+            if link.time_s >= next_send_s - 1e-9:
+                self._send(speeds)
+                next_send_s += 1.0 / actions.resend_hz
             link.poll()
             self._check_links()
-            situation = self.situation()
-            if situation.distance_m < cfg.mission.goal_radius_m:
-                break
-            if link.time_s > deadline:
+            outcome = watch()
+            if outcome is not None:
+                return outcome
+            if self.situation().distance_m < self.config.mission.goal_radius_m:
+                return GOAL
+        return None
+
+    def _to_goal(self, policy: Policy) -> None:
+        link, cfg = self.link, self.config
+        deadline_s = link.time_s + cfg.mission.max_flight_s
+        while True:
+            if link.time_s > deadline_s:
                 raise MissionError(f"no goal after {cfg.mission.max_flight_s:g} s")
-            if link.time_s >= next_decision:
-                started = time.process_time()
-                action = self.policy.act(self.observation(), situation)
-                speeds = wheel_speeds(action, cfg.actions)
-                self._send(speeds, situation.heading_rad)
-                self.log.decision_cpu_s += time.process_time() - started
-                self.log.actions.append((link.time_s, action.name.lower(), situation.distance_m))
-                self.report(
-                    f"t = {link.time_s:6.1f} s  {Action(action).name.lower():7s} "
-                    f"d = {situation.distance_m:5.1f} m"
-                )
-                next_decision += period
-                next_send = link.time_s + resend
-            elif link.time_s >= next_send:
-                self._send(speeds, situation.heading_rad)
-                next_send = link.time_s + resend
+            started = time.process_time()
+            situation = self.situation()
+            action = policy.act(self.observation(), situation)
+            speeds = wheel_speeds(action, cfg.actions)
+            self.log.decision_cpu_s += time.process_time() - started
+            name, d_m = action.name.lower(), situation.distance_m
+            self.log.actions.append((link.time_s, name, d_m))
+            text = f"t = {link.time_s:6.1f} s  {name:7s} d = {d_m:5.1f} m"
+            self._say("flying", text, action=name, d_m=d_m)
+            if self.fly_period(speeds) == GOAL:
+                break
         self.log.goal_s = link.time_s
-        self.report(f"goal reached at t = {link.time_s:.1f} s; holding {cfg.mission.settle_s:g} s")
-        until = link.time_s + cfg.mission.settle_s
+
+    def _settle(self) -> None:
+        link, settle_s = self.link, self.config.mission.settle_s
+        self._say("at the goal", f"goal reached at t = {link.time_s:.1f} s; holding {settle_s:g} s")
+        resend_s = 1.0 / self.config.actions.resend_hz
+        until = link.time_s + settle_s
         while link.time_s < until:
-            self._send(HOLD, formation_heading(self._estimators()))
-            link.sleep(resend)
+            self._send(HOLD)
+            link.sleep(resend_s)
             self._check_links()
 
     def _land(self) -> None:
-        self.report("landing both")
+        self._say("landing", "landing both")
         self.link.command(self.both, mavlink.MAV_CMD_NAV_LAND)
         self.link.wait_until(
             lambda: not any(self.link.armed.get(s, True) for s in self.both),
             LAND_TIMEOUT_S,
             "both disarmed",
         )
+        self._say("landed", "both landed and disarmed")
 
     def _abort(self) -> None:
         """Hold both in BRAKE, then land; best effort, each step on its own."""
@@ -184,25 +224,22 @@ class Mission:
         try:
             for mode in (Mode.BRAKE, Mode.LAND):
                 for sysid in self.both:
-                    link.send(
-                        sysid,
-                        mavlink.MAVLink_command_long_message(
-                            sysid, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, int(mode), 0, 0, 0, 0, 0
-                        ),
-                    )
+                    link.send(sysid, set_mode(sysid, mode))
                 link.sleep(ABORT_HOLD_S)
         except MissionError as exc:
-            self.report(f"abort: could not finish the hold and landing ({exc})")
+            self._say("abort", f"abort: could not finish the hold and landing ({exc})")
             return
-        self.report("abort: both drones told to land")
+        self._say("abort", "abort: both drones told to land")
 
     # --- helpers ----------------------------------------------------------------------------
 
-    def _send(self, speeds: WheelSpeeds, heading_rad: float) -> None:
+    def _say(self, phase: str, text: str, **fields: object) -> None:
+        self.report(Progress(phase, self.link.time_s, text, **fields))
+
+    def _send(self, speeds: WheelSpeeds) -> None:
+        heading = formation_heading(self._estimators())
         ms = int(self.link.time_s * 1000)
-        for sysid, msg in zip(
-            self.both, setpoints(speeds, heading_rad, *self.both, ms), strict=True
-        ):
+        for sysid, msg in zip(self.both, setpoints(speeds, heading, *self.both, ms), strict=True):
             self.link.send(sysid, msg)
 
     def _estimators(self) -> list[DroneEstimator]:

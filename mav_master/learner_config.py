@@ -5,15 +5,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from flightsim.config import PARAMS_DIR, load_toml, require
+from mav_common.config import PARAMS_DIR, load_toml, require
 
 DEFAULT_LEARNER = PARAMS_DIR / "learner.toml"
+LEARNER_NAMES = ("master", "independent")  # the paper's master, and two independent agents
 
 
 @dataclass(frozen=True)
 class ScenarioConfig:
     start: str
-    start_alt_m: float
     goal_distance_min_m: float
     goal_distance_max_m: float
     goal_bearing_max_deg: float
@@ -32,7 +32,6 @@ class ScenarioConfig:
 @dataclass(frozen=True)
 class RewardConfig:
     mode: str
-    goal_radius_m: float
     goal_reward: float
     band_d_max_m: tuple[float, ...]
     band_growth: tuple[float, ...]

@@ -52,4 +52,4 @@ class IndependentLearner:
 
 
 Learner = MasterLearner | IndependentLearner
-LEARNERS: dict[str, type[Learner]] = {"master": MasterLearner, "independent": IndependentLearner}
+LEARNERS: dict[str, type[Learner]] = {cls.name: cls for cls in (MasterLearner, IndependentLearner)}

@@ -1,99 +1,85 @@
-"""The master's two links: its own autopilot, and the signed radio link to the slave.
+"""What the master knows of both drones, whatever carries their messages.
 
-It reads both, feeds each drone's estimator, keeps the simulated clock (the master's own
-autopilot's time_boot_ms), and sends commands to either drone, waiting for their COMMAND_ACK.
+``PairLink`` reads a ``Transport``, feeds each drone's estimator, keeps the simulated clock (the
+master's own autopilot's time_boot_ms), and sends commands to either drone, waiting for their
+COMMAND_ACK. A live flight's transport is the two sockets of ``SocketTransport``; training's
+is the in-process ``SimBus``. The mission above it is the same for both.
 """
 
 from __future__ import annotations
 
 import math
-import select
 import time
 from collections.abc import Callable
+from typing import Protocol
 
-import numpy as np
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.errors import FlightsimError
-from flightsim.geo import GeoOrigin
-from flightsim.tlog import TlogWriter
+from mav_common.errors import UserError
+from mav_common.geo import GeoOrigin
+from mav_common.protocol import AUTOPILOT_COMPID, command_long, home_of
 from mav_master.config import MasterConfig
-from mav_master.estimator import DroneEstimator
+from mav_master.estimator import FAST_STREAMS, DroneEstimator
 
-AUTOPILOT_COMPID = 1
-POLL_S = 0.02  # wall-clock wait for input
-OWN_LINK_WALL_TIMEOUT_S = 5.0  # the own autopilot silent this long (wall) is lost: no sim clock
+POLL_S = 0.02  # the longest wait for input: wall time live, simulated time in-process
+ACK_TIMEOUT_S = 5.0  # simulated seconds for every addressed drone to acknowledge a command
 
 
-class MissionError(FlightsimError):
+class MissionError(UserError):
     """The mission cannot go on: a command was refused, or a link went quiet."""
 
 
+class Transport(Protocol):
+    def receive(self, wait_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
+        """What arrived within ``wait_s``, each message with the sysid of the drone whose link
+        carried it. Raises MissionError when a link fails."""
+
+    def send(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        """Send ``msg`` on drone ``sysid``'s link. Raises MissionError when it cannot."""
+
+
 class PairLink:
-    def __init__(
-        self,
-        config: MasterConfig,
-        own: mavutil.mavfile,
-        radio: mavutil.mavfile,
-        key: bytes,
-        tlogs: dict[str, TlogWriter] | None = None,
-    ) -> None:
+    def __init__(self, config: MasterConfig, transport: Transport) -> None:
         self.config = config
-        self.own = own
-        self.radio = radio
-        radio.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=_telemetry_ok)
-        self.tlogs = tlogs or {}
+        self.transport = transport
         self.master_sysid = config.link.sysid
         self.slave_sysid = config.link.slave_sysid
         self.time_s = 0.0
         self.clock_known = False
         self.last_seen_s: dict[int, float] = {}
-        self._own_heard_wall = time.monotonic()
         self.homes: dict[int, tuple[float, float, float]] = {}
         self.gps_fix: dict[int, int] = {}
         self.armed: dict[int, bool] = {}
-        self.relative_alt_m: dict[int, float] = {}
         self.estimators: dict[int, DroneEstimator] = {}
         self.origin: GeoOrigin | None = None
         self._acks: dict[tuple[int, int], int] = {}
         self._next_heartbeat_s = 0.0
         self.ekf_cpu_s = 0.0
         self.ekf_messages = 0
-        self.on_message: Callable[[mavlink.MAVLink_message], None] = lambda msg: None
 
     # --- reading ----------------------------------------------------------------------------
 
     def poll(self, wait_s: float = POLL_S) -> None:
-        try:
-            select.select([self.own.fd, self.radio.fd], [], [], wait_s)
-            while (msg := self.own.recv_msg()) is not None:
-                self._log("autopilot", msg)
-                self._own_heard_wall = time.monotonic()
-                self._handle(msg, self.master_sysid)
-            while (msg := self.radio.recv_msg()) is not None:
-                self._log("radio", msg)
-                self._handle(msg, self.slave_sysid)
-        except OSError as exc:
-            raise MissionError(f"a link failed: {exc.strerror or exc}") from None
-        if time.monotonic() - self._own_heard_wall > OWN_LINK_WALL_TIMEOUT_S:
-            raise MissionError("own autopilot silent: its link is lost")
+        for link_sysid, msg in self.transport.receive(wait_s):
+            self._handle(msg, link_sysid)
         if self.time_s >= self._next_heartbeat_s:
             self._next_heartbeat_s = self.time_s + 1.0 / self.config.link.heartbeat_hz
-            self.send_radio(
+            self.transport.send(
+                self.slave_sysid,
                 mavlink.MAVLink_heartbeat_message(
-                    mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
-                )
+                    mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                    mavlink.MAV_AUTOPILOT_INVALID,
+                    0,
+                    0,
+                    mavlink.MAV_STATE_ACTIVE,
+                    3,
+                ),
             )
 
-    def _log(self, link: str, msg: mavlink.MAVLink_message) -> None:
-        tlog = self.tlogs.get(link)
-        if tlog is not None and msg.get_type() != "BAD_DATA":
-            tlog.write(bytes(msg.get_msgbuf()))
-
-    def _handle(self, msg: mavlink.MAVLink_message, expected_sysid: int) -> None:
+    def _handle(self, msg: mavlink.MAVLink_message, link_sysid: int) -> None:
+        """Only a drone's own autopilot, on that drone's link, is believed."""
         sysid = msg.get_srcSystem()
-        if msg.get_type() == "BAD_DATA" or sysid != expected_sysid:
+        if msg.get_type() == "BAD_DATA" or sysid != link_sysid:
             return
         if msg.get_srcComponent() != AUTOPILOT_COMPID:
             return
@@ -107,10 +93,8 @@ class PairLink:
         elif kind == "HEARTBEAT":
             self.armed[sysid] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         elif kind == "HOME_POSITION":
-            self.homes[sysid] = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1e3)
-        elif kind == "GLOBAL_POSITION_INT":
-            self.relative_alt_m[sysid] = msg.relative_alt / 1000.0
-        if kind == "GPS_RAW_INT":
+            self.homes[sysid] = home_of(msg)
+        elif kind == "GPS_RAW_INT":
             self.gps_fix[sysid] = msg.fix_type
         estimator = self.estimators.get(sysid)
         if estimator is not None:
@@ -118,17 +102,16 @@ class PairLink:
             estimator.feed(msg)
             self.ekf_cpu_s += time.process_time() - started
             self.ekf_messages += 1
-        self.on_message(msg)
 
     def start_estimators(self) -> None:
-        """Home is the midpoint of the two drones' homes; both estimators work from it."""
-        (lat1, lon1, alt1), (lat2, lon2, alt2) = (
-            self.homes[self.master_sysid],
-            self.homes[self.slave_sysid],
+        """Home is the midpoint of the two drones' homes; both estimators work from it, on the
+        IMU stream the mission asked for."""
+        self.origin = GeoOrigin.midpoint(
+            [self.homes[self.master_sysid], self.homes[self.slave_sysid]]
         )
-        self.origin = GeoOrigin((lat1 + lat2) / 2, (lon1 + lon2) / 2, (alt1 + alt2) / 2)
+        imu = mavlink.mavlink_map[FAST_STREAMS[0]].msgname
         for sysid in (self.master_sysid, self.slave_sysid):
-            self.estimators[sysid] = DroneEstimator(self.config.estimator, self.origin)
+            self.estimators[sysid] = DroneEstimator(self.config.estimator, self.origin, imu)
 
     # --- waiting ----------------------------------------------------------------------------
 
@@ -159,32 +142,18 @@ class PairLink:
     # --- sending ----------------------------------------------------------------------------
 
     def send(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
-        if sysid == self.master_sysid:
-            self._send_on(self.own, "autopilot", msg)
-        else:
-            self.send_radio(msg)
-
-    def send_radio(self, msg: mavlink.MAVLink_message) -> None:
-        self._send_on(self.radio, "radio", msg)
-
-    def _send_on(self, conn: mavutil.mavfile, name: str, msg: mavlink.MAVLink_message) -> None:
-        try:
-            conn.mav.send(msg)
-        except OSError as exc:
-            raise MissionError(f"cannot send on the {name} link: {exc.strerror or exc}") from None
-        self._log(name, msg)
+        self.transport.send(sysid, msg)
 
     def command(self, sysids: tuple[int, ...], command: int, *params: float) -> None:
         """COMMAND_LONG to each drone at once; wait for every ACK and require ACCEPTED."""
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
         for sysid in sysids:
             self._acks.pop((sysid, command), None)
-            self.send(
-                sysid, mavlink.MAVLink_command_long_message(sysid, AUTOPILOT_COMPID, command, 0, *p)
-            )
+            self.send(sysid, command_long(sysid, command, *params))
         name = mavlink.enums["MAV_CMD"][command].name
         self.wait_until(
-            lambda: all((s, command) in self._acks for s in sysids), 5.0, f"{name} acknowledged"
+            lambda: all((s, command) in self._acks for s in sysids),
+            ACK_TIMEOUT_S,
+            f"{name} acknowledged",
         )
         refused = {s: self._acks[(s, command)] for s in sysids if self._acks[(s, command)] != 0}
         if refused:
@@ -192,14 +161,3 @@ class PairLink:
                 f"drone {s}: {mavlink.enums['MAV_RESULT'][r].name}" for s, r in refused.items()
             )
             raise MissionError(f"{name} refused ({results})")
-
-    def positions_ned_m(self) -> tuple[np.ndarray, np.ndarray]:
-        return (
-            self.estimators[self.master_sysid].pos_ned_m,
-            self.estimators[self.slave_sysid].pos_ned_m,
-        )
-
-
-def _telemetry_ok(mav: mavlink.MAVLink, msg_id: int) -> bool:
-    """The slave forwards its autopilot's telemetry unprocessed, so it arrives unsigned."""
-    return True

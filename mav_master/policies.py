@@ -3,19 +3,15 @@
 from __future__ import annotations
 
 import math
-import pickle
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-import torch
 
-from flightsim.errors import FlightsimError
-from flightsim.geo import wrap_pi
+from mav_common.geo import wrap_pi
 from mav_master.actions import Action
 from mav_master.config import MasterConfig
-from mav_master.ddqn import QNetwork, RunningNorm, greedy_action
 from mav_master.estimator import DroneEstimator
 
 
@@ -88,43 +84,18 @@ class ScriptedPolicy:
         return Action.FORWARD
 
 
-class LearnedPolicy:
-    """A trained policy file: each agent's online network and its normalisation statistics.
+SCRIPTED = "scripted"
+DEFAULT = "default"  # the shipped policy
+SHIPPED_POLICY = Path(__file__).resolve().parent / "policy" / "default.pt"
 
-    A master policy picks the pair's action from the 14-D state; an independent one lets each
-    drone's agent pick its own forward/backward from its own 7-D state.
+
+def load_policy(name: str) -> Policy:
+    """'scripted', 'default' (the shipped policy) or the path of a policy file.
+
+    Only a policy file needs torch, so the scripted oracle flies without it.
     """
+    if name == SCRIPTED:
+        return ScriptedPolicy()
+    from mav_master.policy_file import LearnedPolicy
 
-    def __init__(self, path: Path) -> None:
-        try:
-            state = torch.load(path, weights_only=True)  # tensors and plain values only
-            self.learner = state["learner"]
-            self.agents = [
-                self._agent(a, obs_dim)
-                for a, obs_dim in zip(
-                    state["agents"], (14,) if state["learner"] == "master" else (7, 7), strict=True
-                )
-            ]
-        except (OSError, KeyError, ValueError, RuntimeError, pickle.UnpicklingError) as exc:
-            raise FlightsimError(
-                f"{path} is not a policy file this project wrote ({exc})"
-            ) from None
-        self.name = str(path)
-        self.action_mode = "master" if self.learner == "master" else "wheels"
-
-    @staticmethod
-    def _agent(state: dict, obs_dim: int) -> tuple[QNetwork, RunningNorm]:
-        net = QNetwork(obs_dim, int(state["n_actions"]), int(state["hidden"]))
-        net.load_state_dict(state["online"])
-        net.eval()
-        norm = RunningNorm(obs_dim)
-        norm.load_state_dict(state["norm"])
-        return net, norm
-
-    def act(self, observation: np.ndarray, situation: Situation) -> Action | np.ndarray:
-        parts = [observation] if self.learner == "master" else [observation[:7], observation[7:]]
-        choices = [
-            greedy_action(net, norm, part)
-            for (net, norm), part in zip(self.agents, parts, strict=True)
-        ]
-        return Action(choices[0]) if self.learner == "master" else np.array(choices)
+    return LearnedPolicy(SHIPPED_POLICY if name == DEFAULT else Path(name))

@@ -18,16 +18,16 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.errors import FlightsimError
-from flightsim.geo import GeoOrigin
 from flightsim.plot import Track, plot_tracks
+from mav_common.errors import UserError
+from mav_common.geo import GeoOrigin
+from mav_common.protocol import AUTOPILOT_COMPID, GPS_FIX_3D, home_of
 from mav_master.actions import Action
 from mav_master.config import MasterConfig
-from mav_master.estimator import GPS_FIX_3D, DroneEstimator, PaperState
+from mav_master.estimator import DroneEstimator, PairObservation, PaperState
 from mav_master.policies import Policy, Situation
 from mav_master.tlog_reader import read_tlog
 
-AUTOPILOT_COMPID = 1
 STATE_COLUMNS = ["t_s", "sysid", "d_m", "x_m", "y_m", "z_m", "droll_rad", "dpitch_rad", "dyaw_rad"]
 WANTED = (
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
@@ -73,28 +73,29 @@ def replay(
     logs: list[Path],
     config: MasterConfig,
     out_dir: Path,
-    goal_ne_alt: tuple[float, ...] | None = None,
+    goal_ned_m: tuple[float, float, float] | None = None,
     policy: Policy | None = None,
 ) -> ReplayResult:
+    """Run an estimator per vehicle over ``logs``; with ``policy``, re-derive the recorded
+    decisions of the first two vehicles from the same 14-D observation a live mission builds
+    (the goal is ``goal_ned_m``, default home)."""
     messages: list[tuple[float, mavlink.MAVLink_message]] = []
     frames = bad = 0
     truncated = False
-    for log in logs:
-        contents = read_tlog(log)
-        present = contents.message_ids()
-        imu = [msg_id for msg_id in IMU_PREFERENCE if msg_id in present][:1]
-        messages += contents.decode((*WANTED, *imu))
-        frames += contents.frames
-        bad += contents.bad_frames
-        truncated |= contents.truncated
+    contents = [read_tlog(log) for log in logs]
+    present = set().union(*(c.message_ids() for c in contents))
+    imu = [msg_id for msg_id in IMU_PREFERENCE if msg_id in present][:1]
+    imu_type = mavlink.mavlink_map[imu[0]].msgname if imu else None
+    for log in contents:
+        messages += log.decode((*WANTED, *imu))
+        frames += log.frames
+        bad += log.bad_frames
+        truncated |= log.truncated
     messages.sort(key=lambda tm: tm[0])
     origin, vehicles = _origin(messages, logs)
-    goal = np.zeros(3)
-    if goal_ne_alt is not None:
-        goal = np.array(
-            [goal_ne_alt[0], goal_ne_alt[1], -(goal_ne_alt[2] if len(goal_ne_alt) > 2 else 0.0)]
-        )
-    estimators = {s: DroneEstimator(config.estimator, origin) for s in vehicles}
+    goal = np.array(goal_ned_m if goal_ned_m is not None else (0.0, 0.0, 0.0))
+    estimators = {s: DroneEstimator(config.estimator, origin, imu_type) for s in vehicles}
+    observation = PairObservation()
     states = {s: PaperState() for s in vehicles}
     next_sample = {s: -math.inf for s in vehicles}
     tracks: dict[int, Track] = {s: Track(f"vehicle {s}", [], [], [], []) for s in vehicles}
@@ -114,8 +115,9 @@ def replay(
                 last_decision_s = decided_s
                 situation = Situation.of([estimators[s] for s in pair], goal, config)
                 recorded = recorded_action(msg, situation.heading_rad)
+                obs = observation.sample([estimators[s] for s in pair], goal)  # every decision
                 if recorded is not None:
-                    chosen = policy.act(np.zeros(14, dtype=np.float32), situation)
+                    chosen = policy.act(obs, situation)
                     compared += 1
                     matches += chosen == recorded
             continue
@@ -163,23 +165,21 @@ def _origin(
             continue
         kind, sysid = msg.get_type(), msg.get_srcSystem()
         if kind == "HOME_POSITION" and sysid not in homes:
-            homes[sysid] = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1e3)
+            homes[sysid] = home_of(msg)
         elif kind == "GPS_RAW_INT":
             gps_senders.add(sysid)
             if msg.fix_type >= GPS_FIX_3D and sysid not in first_fix:
                 first_fix[sysid] = (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3)
     names = ", ".join(str(p) for p in logs)
     if not gps_senders:
-        raise FlightsimError(f"no vehicle in {names} sends GPS_RAW_INT: nothing to estimate")
+        raise UserError(f"no vehicle in {names} sends GPS_RAW_INT: nothing to estimate")
     vehicles = sorted(s for s in gps_senders if s in first_fix)
     if not vehicles:
-        raise FlightsimError(
+        raise UserError(
             f"no GPS fix in {names}: the vehicles' GPS never reported a 3D fix, so their "
             "positions cannot be estimated"
         )
-    places = [homes.get(s, first_fix[s]) for s in vehicles]
-    lat, lon, alt = (sum(p[i] for p in places) / len(places) for i in range(3))
-    return GeoOrigin(lat, lon, alt), vehicles
+    return GeoOrigin.midpoint([homes.get(s, first_fix[s]) for s in vehicles]), vehicles
 
 
 def _write_states(out_dir: Path, rows: list[list[float]]) -> None:
@@ -190,4 +190,4 @@ def _write_states(out_dir: Path, rows: list[list[float]]) -> None:
             writer.writerow(STATE_COLUMNS)
             writer.writerows(rows)
     except OSError as exc:
-        raise FlightsimError(f"cannot write into {out_dir}: {exc.strerror}") from None
+        raise UserError(f"cannot write into {out_dir}: {exc.strerror}") from None

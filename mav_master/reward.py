@@ -8,9 +8,10 @@ import math
 from mav_master.learner_config import RewardConfig
 
 
-def distance_reward(d_m: float, config: RewardConfig) -> float:
-    """The reward for being ``d_m`` from the goal, in ``table`` or ``formula`` mode."""
-    if d_m < config.goal_radius_m:
+def distance_reward(d_m: float, config: RewardConfig, goal_radius_m: float) -> float:
+    """The reward for being ``d_m`` from the goal, in ``table`` or ``formula`` mode; within
+    ``goal_radius_m`` (the mission's, master.toml) it is the goal's."""
+    if d_m < goal_radius_m:
         return config.goal_reward
     band = bisect.bisect_right(config.band_d_max_m, d_m)
     if band >= len(config.band_d_max_m):

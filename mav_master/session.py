@@ -22,53 +22,79 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from flightsim.errors import FlightsimError
 from flightsim.plot import plot_tracks, read_truth, truth_tracks
+from mav_common.errors import UserError
 
 STOP_WAIT_S = 20.0  # wall seconds a child gets to stop after SIGINT before it is killed
 
 
 @dataclass
 class Child:
+    """One process of the stack, its output (stdout and stderr together) collected as it comes
+    and copied into a log file."""
+
     name: str
     proc: subprocess.Popen
-    lines: queue.Queue[str]
+    output: list[str]
+    _lines: queue.Queue[str]
 
     @classmethod
-    def start(cls, name: str, module: str, args: list[str], log: Path) -> Child:
+    def start(cls, name: str, module: str, args: list[str], log: Path | None = None) -> Child:
         proc = subprocess.Popen(
             [sys.executable, "-u", "-m", module, *args],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
         )
-        lines: queue.Queue[str] = queue.Queue()
+        child = cls(name, proc, [], queue.Queue())
 
         def pump() -> None:
-            with open(log, "w") as fh:
+            with open(log or os.devnull, "w") as fh:
                 for line in proc.stdout:
                     fh.write(line)
                     fh.flush()
-                    lines.put(line.rstrip("\n"))
+                    child.output.append(line)
+                    child._lines.put(line.rstrip("\n"))
 
         threading.Thread(target=pump, daemon=True).start()
-        return cls(name, proc, lines)
+        return child
 
-    def wait_for(self, prefix: str, timeout_s: float) -> None:
+    @property
+    def text(self) -> str:
+        return "".join(self.output)
+
+    def next_line(self, timeout_s: float) -> str | None:
+        """The next line of output, or None if none came within ``timeout_s`` (wall)."""
+        try:
+            return self._lines.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+
+    def wait_for(self, prefix: str, timeout_s: float) -> str:
+        """The first new line that starts with ``prefix``; UserError if the process exits or
+        ``timeout_s`` (wall) passes first."""
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
-            if self.proc.poll() is not None and self.lines.empty():
-                raise FlightsimError(f"{self.name} exited ({self.proc.returncode}) while starting")
-            try:
-                if self.lines.get(timeout=0.1).startswith(prefix):
-                    return
-            except queue.Empty:
-                continue
-        raise FlightsimError(f"{self.name} did not start within {timeout_s:g} s")
+            line = self.next_line(0.1)
+            if line is not None and line.startswith(prefix):
+                return line
+            if line is None and self.finished:
+                last = self.output[-1].strip() if self.output else "no output"
+                raise UserError(f"{self.name} exited ({self.proc.returncode}): {last}")
+        raise UserError(f"{self.name} printed no {prefix!r} within {timeout_s:g} s")
 
-    def stop(self) -> int:
+    @property
+    def finished(self) -> bool:
+        """The process has exited and every line of its output has been read."""
+        return self.proc.poll() is not None and self._lines.empty()
+
+    def wait(self, timeout_s: float) -> int:
+        return self.proc.wait(timeout_s)
+
+    def stop(self, sig: int = signal.SIGINT) -> int:
+        """Signal the process (if it still runs), wait for it, kill it if it will not stop."""
         if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
+            self.proc.send_signal(sig)
             try:
                 self.proc.wait(STOP_WAIT_S)
             except subprocess.TimeoutExpired:
@@ -116,6 +142,7 @@ def run_session(
         slave_args += ["--stats", str(out_dir / "slave.json")]
         slave = launch("mav-slave", "mav_slave.cli", slave_args, "slave.log", "mav-slave: relaying")
         master_args = ["fly", "--policy", policy, "--goal", goal_arg, "--key-file", str(key)]
+        master_args += ["--progress", "json"]
         master_args += ["--tlog", str(tlogs), "--stats", str(out_dir / "master.json")]
         master = launch("mav-master fly", "mav_master.cli", master_args, "master.log", None)
         outcome = _follow(master, [sitl, slave], report)
@@ -131,31 +158,25 @@ def run_session(
 
 
 def _follow(master: Child, others: list[Child], report: Callable[[str], None]) -> str:
-    """Show the master's progress until it exits; stop early if another process dies."""
-    phase = "starting"
+    """Show the master's progress (its JSON lines) until it exits; stop early if another
+    process dies."""
     while True:
         for other in others:
             if other.proc.poll() is not None:
                 report(f"{other.name} died (exit {other.proc.returncode}): stopping the mission")
                 return f"{other.name} died"
-        try:
-            line = master.lines.get(timeout=0.2)
-        except queue.Empty:
-            if master.proc.poll() is not None and master.lines.empty():
+        line = master.next_line(0.2)
+        if line is None:
+            if master.finished:
                 return "delivered" if master.proc.returncode == 0 else "aborted"
             continue
-        if line.startswith("t = "):
-            phase = "flying"
-        elif line.startswith("GUIDED"):
-            phase = "take-off"
-        elif line.startswith("goal reached"):
-            phase = "at the goal"
-        elif line.startswith("landing"):
-            phase = "landing"
-        elif line.startswith("abort"):
-            phase = "abort"
-        if not line.startswith("mav-master: {"):
-            report(f"[{phase:11s}] {line}")
+        try:
+            progress = json.loads(line)
+        except ValueError:
+            report(line)  # not progress: a warning or an error, shown as it is
+            continue
+        if isinstance(progress, dict) and "phase" in progress:
+            report(f"[{progress['phase']:11s}] {progress['text']}")
 
 
 def _summary(

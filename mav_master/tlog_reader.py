@@ -15,7 +15,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.errors import FlightsimError
+from mav_common.errors import UserError
 
 _TS = struct.Struct(">Q")
 _MAX_STAMP_JUMP_US = 86_400 * 1_000_000  # a timestamp this far from the last one is garbage
@@ -76,7 +76,7 @@ def read_tlog(path: Path) -> TlogContents:
     try:
         data = Path(path).read_bytes()
     except OSError as exc:
-        raise FlightsimError(f"cannot read {path}: {exc.strerror}") from None
+        raise UserError(f"cannot read {path}: {exc.strerror}") from None
     out = TlogContents()
     pos, last_us, end = 0, None, len(data)
     while pos + 8 < end:

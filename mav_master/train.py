@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from flightsim.errors import FlightsimError
+from mav_common.errors import UserError
 from mav_master.env import MasterSlaveCarryEnv
 from mav_master.learner_config import LearnerConfig
 from mav_master.learners import LEARNERS, Learner
@@ -91,7 +91,7 @@ def train(
     if resume:
         start, history = _restore(out_dir / CHECKPOINT, learner, rng, seed, learner_name)
     elif (out_dir / CHECKPOINT).exists():
-        raise FlightsimError(f"{out_dir} holds a run already: use --resume, or another --out")
+        raise UserError(f"{out_dir} holds a run already: use --resume, or another --out")
     else:
         _demonstrate(env, learner, config.ddqn.demo_episodes, seed)
     _rewrite_log(out_dir / "log.csv", history)
@@ -251,13 +251,13 @@ def _restore(
     path: Path, learner: Learner, rng: np.random.Generator, seed: int, name: str
 ) -> tuple[int, list[dict[str, object]]]:
     if not path.exists():
-        raise FlightsimError(f"nothing to resume: {path} does not exist")
+        raise UserError(f"nothing to resume: {path} does not exist")
     try:
         state = torch.load(path, weights_only=False)
     except Exception as exc:  # a torn or foreign file: say so, never start afresh silently
-        raise FlightsimError(f"cannot read the checkpoint {path}: {exc}") from None
+        raise UserError(f"cannot read the checkpoint {path}: {exc}") from None
     if state["seed"] != seed or state["learner"] != name:
-        raise FlightsimError(
+        raise UserError(
             f"{path} is a {state['learner']} run with seed {state['seed']}, "
             f"not {name} with seed {seed}"
         )

@@ -10,17 +10,17 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from flightsim.errors import FlightsimError
-from flightsim.tlog import TlogWriter
+from mav_common.cli import ArgumentParser, run_command
+from mav_common.radio import load_key, open_link
+from mav_common.tlog import TlogWriter
 from mav_slave.config import DEFAULT_SLAVE, load_slave
-from mav_slave.link import load_key, open_link
 from mav_slave.relay import Relay
 
 POLL_S = 0.02  # wall-clock wait for input; every timeout runs on the autopilot's clock
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="mav-slave",
         description="Relay the master's signed, checked commands to this drone's autopilot, "
         "send its telemetry up the radio link, and hold then land if the master goes silent.",
@@ -42,21 +42,21 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    try:
-        config = load_slave(args.params)
-        key = load_key(args.key_file)
-        link = config.link
-        autopilot = open_link(args.autopilot, link.sysid, link.compid, "autopilot")
-        radio = open_link(args.listen, link.sysid, link.compid, "radio")
-        tlogs = {}
-        if args.tlog is not None:
-            tlogs = {
-                "autopilot": TlogWriter(args.tlog / "slave-autopilot.tlog"),
-                "radio": TlogWriter(args.tlog / "slave-radio.tlog"),
-            }
-    except FlightsimError as exc:
-        print(f"mav-slave: error: {exc}", file=sys.stderr)
-        return 2
+    return run_command("mav-slave", lambda: _run(args))
+
+
+def _run(args: argparse.Namespace) -> int:
+    config = load_slave(args.params)
+    key = load_key(args.key_file)
+    link = config.link
+    autopilot = open_link(args.autopilot, link.sysid, link.compid, "autopilot")
+    radio = open_link(args.listen, link.sysid, link.compid, "radio")
+    tlogs = {}
+    if args.tlog is not None:
+        tlogs = {
+            "autopilot": TlogWriter(args.tlog / "slave-autopilot.tlog"),
+            "radio": TlogWriter(args.tlog / "slave-radio.tlog"),
+        }
     relay = Relay(
         config,
         autopilot,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from flightsim.config import PARAMS_DIR, load_toml, require
+from mav_common.config import PARAMS_DIR, load_toml, require
 
 DEFAULT_SLAVE = PARAMS_DIR / "slave.toml"
 

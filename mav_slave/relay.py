@@ -17,13 +17,12 @@ from dataclasses import dataclass, field
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.autopilot import Mode
-from flightsim.tlog import TlogWriter
+from mav_common.protocol import AUTOPILOT_COMPID, IGNORE_ACC, IGNORE_POS, Mode, set_mode
+from mav_common.radio import rejection_reason
+from mav_common.tlog import TlogWriter
 from mav_slave.config import LimitsConfig, SlaveConfig
-from mav_slave.link import rejection_reason
 
-AUTOPILOT_COMPID = 1
-_IGNORE_POS_ACC = 0b111 | (0b111 << 6)
+_IGNORE_POS_ACC = IGNORE_POS | IGNORE_ACC
 _ALLOWED_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.BRAKE, Mode.LAND})
 _ALLOWED_COMMANDS = frozenset(
     {
@@ -158,19 +157,7 @@ class Relay:
         self.on_failsafe(line)
 
     def _set_mode(self, mode: Mode) -> None:
-        self.autopilot.mav.command_long_send(
-            self.config.link.sysid,
-            AUTOPILOT_COMPID,
-            mavlink.MAV_CMD_DO_SET_MODE,
-            0,
-            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-            int(mode),
-            0,
-            0,
-            0,
-            0,
-            0,
-        )
+        self.autopilot.mav.send(set_mode(self.config.link.sysid, mode))
 
 
 def check(msg: mavlink.MAVLink_message, config: SlaveConfig) -> str | None:

@@ -8,7 +8,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from mav_master.actions import VELOCITY_YAW_RATE_MASK, Action, setpoints, wheel_speeds
+from mav_common.protocol import VELOCITY_YAW_RATE_MASK
+from mav_master.actions import Action, setpoints, wheel_speeds
 from mav_master.cli import main
 from mav_master.config import load_master
 

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import pytest
 
+from flightsim.airframe import ModelError
 from flightsim.cli import main
 from flightsim.copter_params import DEFAULT_PARM, load_parm, parse_parm
-from flightsim.errors import ConfigError, ModelError
 from flightsim.world import World
 from flightsim.world_config import DEFAULT_WORLD, load_world
+from mav_common.errors import ConfigError
 
 
 def _edited(tmp_path, source, old: str, new: str):

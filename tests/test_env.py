@@ -7,11 +7,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from mav_master.cli import SHIPPED_POLICY, load_policy
 from mav_master.env import ENV_ID, MasterSlaveCarryEnv
 from mav_master.evaluate import evaluate
 from mav_master.learner_config import load_learner
-from mav_master.policies import ScriptedPolicy
+from mav_master.policies import SHIPPED_POLICY, ScriptedPolicy, load_policy
 
 
 def test_the_env_passes_gymnasiums_checker() -> None:

@@ -9,12 +9,12 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim import pattern
-from flightsim.autopilot import Mode
 from flightsim.copter_params import load_parm
-from flightsim.mavlink_vehicle import MavlinkVehicle, pack_frame
+from flightsim.mavlink_vehicle import MavlinkVehicle
 from flightsim.sensors import ImuSample
 from flightsim.world import World
 from flightsim.world_config import load_world
+from mav_common.protocol import Mode, pack_frame
 from mav_master.config import load_master
 from mav_master.estimator import DroneEstimator, PaperState
 from mav_master.sim_bus import SimBus
@@ -27,7 +27,8 @@ class Flight:
 
     def __init__(self, world: World) -> None:
         self.world = world
-        self.bus = SimBus(world, FAST_STREAMS)
+        link = load_master().link
+        self.bus = SimBus(world, (link.sysid, link.compid), FAST_STREAMS)
         self.estimator = DroneEstimator(load_master().estimator, world.vehicles[0].origin)
         self.ekf_err: list[np.ndarray] = []
         self.gps_err: list[np.ndarray] = []
@@ -36,7 +37,7 @@ class Flight:
     def fly(self, seconds: float) -> None:
         """Feed each message as it is sent, so that truth is compared at the same instant."""
         for _ in range(round(seconds / 0.01)):
-            for msg in self.bus.run(0.01):
+            for _, msg in self.bus.receive(0.01):
                 self._feed(msg)
 
     def _feed(self, msg: mavlink.MAVLink_message) -> None:
@@ -108,7 +109,7 @@ def test_after_losing_its_inputs_the_estimator_restarts_from_gps(flight: Flight)
     """Telemetry that stops for a while (a link outage) does not leave the filter stuck."""
     for v in flight.world.vehicles:
         v.autopilot.set_position_target((6.0, 3.0, -7.0), None)
-    flight.bus.run(8.0)  # the messages of these 8 s are lost
+    flight.bus.receive(8.0)  # the messages of these 8 s are lost
     flight.fly(3.0)
     assert flight.error_m() < 1.0
 

@@ -10,9 +10,9 @@ from conftest import HOVER_ALT_M
 from waits import height_m, wait_disarmed, wait_event, wait_groundspeed
 
 from flightsim import pattern
-from flightsim.autopilot import Mode
-from flightsim.geo import wrap_pi
 from flightsim.world import World
+from mav_common.geo import wrap_pi
+from mav_common.protocol import Mode
 
 STEP_MPS = 2.0
 

@@ -7,8 +7,8 @@ import hashlib
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.errors import ConfigError
-from mav_slave.link import load_key, rejection_reason
+from mav_common.errors import ConfigError
+from mav_common.radio import load_key, rejection_reason
 
 HEX = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff"
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from mav_client import SimLink
-from processes import SitlProcess
+from processes import sitl as start_sitl
 
 from flightsim.copter_params import load_parm
 
@@ -69,7 +69,7 @@ class MavProxy:
 @pytest.mark.slow
 @pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed")
 def test_mavproxy_fetches_parameters_takes_off_to_10m_and_lands(tmp_path) -> None:
-    sitl = SitlProcess(tmp_path, speedup=10.0)
+    sitl = start_sitl(tmp_path, speedup=10.0)
     mavproxy = MavProxy(tmp_path)
     watcher = None
     try:
@@ -97,5 +97,5 @@ def test_mavproxy_fetches_parameters_takes_off_to_10m_and_lands(tmp_path) -> Non
         if watcher is not None:
             watcher.close()
         mavproxy.close()
-        code, _, err = sitl.stop()
+        code, err = sitl.stop(), sitl.text
     assert code == 0, err

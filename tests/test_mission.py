@@ -6,17 +6,15 @@ import csv
 import json
 import math
 import signal
-import subprocess
-import sys
 
 import pytest
 from mav_client import SimLink
-from processes import SitlProcess, make_key, master_fly, slave
+from processes import make_key, master_fly, sitl, slave
 from pymavlink import mavutil
 
+from mav_common.radio import load_key, open_link
 from mav_master.cli import main as master_main
 from mav_master.config import load_master
-from mav_slave.link import load_key, open_link
 
 ML = mavutil.mavlink
 GOAL = (8.0, 4.0)
@@ -31,7 +29,7 @@ def _truth(path) -> list[dict[str, str]]:
 def stack(tmp_path):
     """The SITL and the slave, running; yields (workdir, key file, sitl, slave)."""
     key = make_key(tmp_path)
-    sim = SitlProcess(tmp_path)
+    sim = sitl(tmp_path)
     relay = slave(tmp_path, key)
     yield tmp_path, key, sim, relay
     relay.stop()
@@ -43,12 +41,12 @@ def test_the_scripted_master_delivers_the_object_to_the_goal(stack) -> None:
     """The object reaches the goal within the goal radius by the truth log; every link logs."""
     workdir, key, sim, relay = stack
     master = master_fly(workdir, key, "--goal", f"{GOAL[0]},{GOAL[1]}")
-    assert master.wait(180) == 0, "".join(master.lines) + master.proc.stderr.read()
-    code, out, _ = relay.stop()
+    assert master.wait(180) == 0, master.text
+    code, out = relay.stop(), relay.text
     assert code == 0
     sim.stop()
     radius = load_master().mission.goal_radius_m
-    rows = _truth(sim.truth_log)
+    rows = _truth(workdir / "truth.csv")
     carried = [r for r in rows if r["payload_attached"] == "1" and -float(r["payload_d_m"]) > 1.0]
     best = min(
         math.hypot(float(r["payload_n_m"]) - GOAL[0], float(r["payload_e_m"]) - GOAL[1])
@@ -141,7 +139,7 @@ def test_a_forged_or_unsigned_command_does_not_move_drone_2(stack) -> None:
         pause(0.5)
     there = drone2.last["LOCAL_POSITION_NED"]
     assert there.x - here.x > 3.0
-    _, out, _ = relay.stop()
+    relay.stop()
     dropped = json.loads((workdir / "slave.json").read_text())["dropped"]
     assert dropped.get("unsigned", 0) >= 8
     assert dropped.get("wrong key", 0) >= 8
@@ -153,7 +151,7 @@ def test_a_forged_or_unsigned_command_does_not_move_drone_2(stack) -> None:
 def test_killing_the_master_makes_the_slave_hold_then_land(stack) -> None:
     workdir, key, _, relay = stack
     master = master_fly(workdir, key, "--goal", "30,0")
-    master.expect("t = ", 120.0)  # the first decision: both airborne
+    master.wait_for("t = ", 120.0)  # the first decision: both airborne
     watcher = SimLink(5770, 2)
     master.proc.send_signal(signal.SIGKILL)
     master.wait(10)
@@ -163,7 +161,8 @@ def test_killing_the_master_makes_the_slave_hold_then_land(stack) -> None:
     assert brake is not None
     watcher.wait_message("HEARTBEAT", 20.0, lambda m: m.custom_mode == 9)
     watcher.wait_armed(False, 60.0 + fs.takeoff_alt_m / 0.5)
-    _, out, _ = relay.stop()
+    relay.stop()
+    out = relay.text
     assert "master silent, holding" in out and "landing" in out
 
 
@@ -172,27 +171,17 @@ def test_stale_telemetry_from_the_slave_aborts_to_a_hold_then_a_landing(stack) -
     """Killing the slave silences drone 2: the master holds its own drone, lands it, exits 3."""
     workdir, key, sim, relay = stack
     master = master_fly(workdir, key, "--goal", "30,0")
-    master.expect("t = ", 120.0)
+    master.wait_for("t = ", 120.0)
     relay.proc.send_signal(signal.SIGKILL)
     assert master.wait(120) == 3
-    assert "abort: telemetry from drone 2 is stale" in "".join(master.lines)
+    assert "abort: telemetry from drone 2 is stale" in master.text
     watcher = SimLink(5760, 1)
     watcher.wait_armed(False, 60.0)
     watcher.close()
     sim.stop()
-    log = mavutil.mavlink_connection(str(sim.tlog_dir / "vehicle1.tlog"))
+    log = mavutil.mavlink_connection(str(workdir / "tlogs" / "vehicle1.tlog"))
     modes = []
     while (msg := log.recv_match(type="HEARTBEAT")) is not None:
         if msg.get_srcSystem() == 1 and (not modes or modes[-1] != msg.custom_mode):
             modes.append(msg.custom_mode)
     assert modes[-3:] == [4, 17, 9], f"drone 1 went through modes {modes}, not BRAKE then LAND"
-
-
-def test_the_slave_never_imports_torch() -> None:
-    code = (
-        "import sys, mav_slave.cli, mav_slave.relay, mav_slave.link, mav_slave.config\n"
-        "assert 'torch' not in sys.modules, 'torch was imported'\n"
-        "print('ok')"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr

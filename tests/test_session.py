@@ -11,7 +11,8 @@ import sys
 import time
 
 import pytest
-from processes import Proc
+
+from mav_master.session import Child
 
 
 def _children(pattern: str) -> list[int]:
@@ -53,9 +54,10 @@ def test_the_main_job_delivers_and_leaves_a_complete_run_folder(tmp_path) -> Non
 
 @pytest.mark.slow
 def test_when_one_process_dies_the_session_stops_the_others(tmp_path) -> None:
-    session = Proc(
+    session = Child.start(
+        "mav-master session",
+        "mav_master.cli",
         [
-            "mav_master.cli",
             "session",
             "--policy",
             "scripted",
@@ -65,13 +67,13 @@ def test_when_one_process_dies_the_session_stops_the_others(tmp_path) -> None:
             "30,0",
             "--out",
             str(tmp_path / "run"),
-        ]
+        ],
     )
-    session.expect("[flying     ]", 120.0)
+    session.wait_for("[flying     ]", 120.0)
     (sitl,) = _children(f"flightsim.cli sitl --speedup 20 --tlog {tmp_path}")
     os.kill(sitl, signal.SIGKILL)
     assert session.wait(60) != 0
-    out = "".join(session.lines)
+    out = session.text
     assert "died" in out or "abort" in out
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and _children(str(tmp_path)):

@@ -14,7 +14,7 @@ import time
 
 import pytest
 from mav_client import SimLink, take_off_together
-from processes import SitlProcess
+from processes import sitl as start_sitl
 from pymavlink import mavutil
 
 from flightsim.copter_params import load_parm
@@ -25,7 +25,7 @@ ACCEPTED = ML.MAV_RESULT_ACCEPTED
 
 @pytest.fixture
 def sitl(tmp_path):
-    proc = SitlProcess(tmp_path)
+    proc = start_sitl(tmp_path)
     yield proc
     proc.stop()
 
@@ -44,7 +44,7 @@ def _truth(path) -> list[dict[str, str]]:
 
 
 def test_banner_says_where_to_connect(sitl) -> None:
-    text = "".join(sitl.banner)
+    text = sitl.text
     assert "tcp:127.0.0.1:5760" in text and "udp:127.0.0.1:14550" in text
     assert "tcp:127.0.0.1:5770" in text and "udp:127.0.0.1:14560" in text
 
@@ -65,7 +65,7 @@ def test_heartbeat_is_an_arducopter_on_the_ground(links) -> None:
     assert conn.motors_armed()
 
 
-def test_both_take_off_with_the_object_fly_guided_velocity_and_land(sitl, links) -> None:
+def test_both_take_off_with_the_object_fly_guided_velocity_and_land(sitl, links, tmp_path) -> None:
     """Take-off of both with the object, GUIDED velocity flight of the pair, LAND, disarm."""
     take_off_together(links, 5.0)
     for link in links:
@@ -87,9 +87,9 @@ def test_both_take_off_with_the_object_fly_guided_velocity_and_land(sitl, links)
     for i, link in enumerate(links):
         moved = link.last["LOCAL_POSITION_NED"].x - start_n[i]
         assert moved > 5.0, f"vehicle {i + 1} moved {moved:.1f} m north"
-    code, out, _ = sitl.stop()
+    code, out = sitl.stop(), sitl.text
     assert code == 0
-    rows = _truth(sitl.truth_log)
+    rows = _truth(tmp_path / "truth.csv")
     carried = [r for r in rows if -float(r["payload_d_m"]) > 2.0]
     assert carried and all(r["payload_attached"] == "1" for r in carried), out
 
@@ -233,7 +233,7 @@ def test_bad_input_is_dropped_and_the_vehicle_keeps_flying(sitl, links) -> None:
     assert link.set_mode("GUIDED") == ACCEPTED
     other.wait_message("HEARTBEAT", 3.0)
     assert other.conn.mav.total_receive_errors == 0
-    code, out, _ = sitl.stop()
+    code, out = sitl.stop(), sitl.text
     assert code == 0
     summary = next(line for line in out.splitlines() if line.startswith("vehicle 1: dropped"))
     for reason in (
@@ -288,15 +288,15 @@ def test_clients_come_and_go(sitl) -> None:
     b.close()
 
 
-def test_sigterm_stops_cleanly_and_the_tlog_opens_in_mavlogdump(sitl, links) -> None:
+def test_sigterm_stops_cleanly_and_the_tlog_opens_in_mavlogdump(sitl, links, tmp_path) -> None:
     """SIGTERM flushes the logs; mavlogdump.py reads the tlog, with messages in and out."""
     links[0].wait_gps_fix()
     assert links[0].set_mode("GUIDED") == ACCEPTED
     links[0].wait_message("HEARTBEAT", 3.0, lambda m: m.custom_mode == 4)
-    code, out, err = sitl.stop(signal.SIGTERM)
-    assert code == 0 and "Traceback" not in err
+    code, out = sitl.stop(signal.SIGTERM), sitl.text
+    assert code == 0 and "Traceback" not in out
     assert "logs flushed" in out
-    tlog = sitl.tlog_dir / "vehicle1.tlog"
+    tlog = tmp_path / "tlogs" / "vehicle1.tlog"
     dump = subprocess.run(
         [
             sys.executable,
@@ -314,7 +314,7 @@ def test_sigterm_stops_cleanly_and_the_tlog_opens_in_mavlogdump(sitl, links) -> 
     lines = dump.stdout.splitlines()
     assert any("HEARTBEAT" in line and "custom_mode : 4" in line for line in lines)
     assert any("COMMAND_LONG" in line for line in lines)  # what the client sent
-    assert len(_truth(sitl.truth_log)) > 10
+    assert len(_truth(tmp_path / "truth.csv")) > 10
 
 
 def test_position_targets_in_local_and_body_offset_frames(links) -> None:

@@ -14,11 +14,14 @@ import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
-from flightsim.errors import ConfigError
+from mav_common.errors import ConfigError
 
 T = TypeVar("T")
 
-PARAMS_DIR = Path(__file__).resolve().parent.parent / "params"
+_HERE = Path(__file__).resolve().parent
+# The bundled defaults: inside the installed package (a wheel carries params/ as
+# mav_common/params), or beside the packages in a source checkout.
+PARAMS_DIR = _HERE / "params" if (_HERE / "params").is_dir() else _HERE.parent / "params"
 
 
 def _check_value(where: str, expected: Any, value: Any) -> Any:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from flightsim.errors import ConfigError, FlightsimError
+from mav_common.errors import ConfigError, UserError
 
 KEY_BYTES = 32
 SIGNED_FLAG = 0x01  # MAVLINK_IFLAG_SIGNED in a MAVLink 2 header's incompat_flags
@@ -54,4 +54,4 @@ def open_link(url: str, sysid: int, compid: int, what: str) -> mavutil.mavfile:
     try:
         return mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
     except OSError as exc:
-        raise FlightsimError(f"cannot open the {what} link {url}: {exc.strerror or exc}") from None
+        raise UserError(f"cannot open the {what} link {url}: {exc.strerror or exc}") from None

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
 
-from flightsim.errors import ConfigError
+from mav_common.errors import ConfigError
 
 
 def wall_clock_us() -> int:

@@ -17,6 +17,12 @@ class GeoOrigin:
     lon_deg: float
     alt_m: float
 
+    @classmethod
+    def midpoint(cls, places: list[tuple[float, float, float]]) -> GeoOrigin:
+        """The mean of (lat deg, lon deg, alt m) places: the pair's home is between its drones'."""
+        lat, lon, alt = (sum(p[i] for p in places) / len(places) for i in range(3))
+        return cls(lat, lon, alt)
+
     def to_ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
         n = math.radians(lat_deg - self.lat_deg) * EARTH_RADIUS_M
         e = (

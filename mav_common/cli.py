@@ -1,0 +1,68 @@
+"""What every command line of the project shares: one-line errors and checked numbers."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable
+from typing import NoReturn
+
+from mav_common.errors import UserError
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse, but a bad argument is one line on stderr (``PROG: error: ...``) and exit 2.
+
+    Subcommand parsers are of the same class, so every level of a command behaves alike.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def number(
+    low: float = -math.inf, high: float = math.inf, *, low_open: bool = False
+) -> Callable[[str], float]:
+    """An argparse type: a finite number within [low, high] (or (low, high] if ``low_open``)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        below = value <= low if low_open else value < low
+        if not math.isfinite(value) or below or value > high:
+            bracket = "(" if low_open else "["
+            raise argparse.ArgumentTypeError(f"{text!r} is not within {bracket}{low:g}, {high:g}]")
+        return value
+
+    return parse
+
+
+def whole(low: int = 0, high: int = sys.maxsize) -> Callable[[str], int]:
+    """An argparse type: a whole number within [low, high]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{text!r} is not within [{low}, {high}]")
+        return value
+
+    return parse
+
+
+def run_command(prog: str, command: Callable[[], int]) -> int:
+    """Run a command-line program's work: a UserError becomes one line on stderr and exit
+    status 2, Ctrl-C exit status 130; never a traceback."""
+    try:
+        return command()
+    except UserError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,71 @@
+"""The live transport: the master's own autopilot link, and the signed radio link to the slave."""
+
+from __future__ import annotations
+
+import select
+import time
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mav_common.tlog import TlogWriter
+from mav_master.pair_link import MissionError
+
+OWN_LINK_WALL_TIMEOUT_S = 5.0  # the own autopilot silent this long (wall) is lost: no sim clock
+
+
+class SocketTransport:
+    """A ``Transport`` over two pymavlink connections; every frame in and out is logged."""
+
+    def __init__(
+        self,
+        own: mavutil.mavfile,
+        radio: mavutil.mavfile,
+        master_sysid: int,
+        slave_sysid: int,
+        key: bytes,
+        tlogs: dict[str, TlogWriter] | None = None,
+    ) -> None:
+        self.own = own
+        self.radio = radio
+        self.master_sysid = master_sysid
+        self.slave_sysid = slave_sysid
+        radio.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=_telemetry_ok)
+        self.tlogs = tlogs or {}
+        self._own_heard_wall = time.monotonic()
+
+    def receive(self, wait_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
+        out = []
+        try:
+            select.select([self.own.fd, self.radio.fd], [], [], wait_s)
+            while (msg := self.own.recv_msg()) is not None:
+                self._log("autopilot", msg)
+                self._own_heard_wall = time.monotonic()
+                out.append((self.master_sysid, msg))
+            while (msg := self.radio.recv_msg()) is not None:
+                self._log("radio", msg)
+                out.append((self.slave_sysid, msg))
+        except OSError as exc:
+            raise MissionError(f"a link failed: {exc.strerror or exc}") from None
+        if time.monotonic() - self._own_heard_wall > OWN_LINK_WALL_TIMEOUT_S:
+            raise MissionError("own autopilot silent: its link is lost")
+        return out
+
+    def send(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        own = sysid == self.master_sysid
+        conn, name = (self.own, "autopilot") if own else (self.radio, "radio")
+        try:
+            conn.mav.send(msg)
+        except OSError as exc:
+            raise MissionError(f"cannot send on the {name} link: {exc.strerror or exc}") from None
+        self._log(name, msg)
+
+    def _log(self, link: str, msg: mavlink.MAVLink_message) -> None:
+        tlog = self.tlogs.get(link)
+        if tlog is not None and msg.get_type() != "BAD_DATA":
+            tlog.write(bytes(msg.get_msgbuf()))
+
+
+def _telemetry_ok(mav: mavlink.MAVLink, msg_id: int) -> bool:
+    """The slave forwards its autopilot's telemetry unprocessed, so it arrives unsigned."""
+    return True

@@ -1,0 +1,87 @@
+"""The import rules of the architecture, each checked in a fresh interpreter.
+
+Companion computers run next to a real flight controller: the slave never loads the simulator
+or the learning stack, and the master's flight loads no simulator.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+
+SIMULATOR_AND_LEARNING = ("jsbsim", "torch", "gymnasium", "matplotlib")
+
+# Makes the named top-level packages unimportable, as on a companion that lacks them.
+_BLOCKER = """
+import importlib.abc, sys
+class _Absent(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in {blocked!r}:
+            raise ModuleNotFoundError(f"No module named {{name!r}}", name=name)
+        return None
+sys.meta_path.insert(0, _Absent())
+"""
+
+
+def _run(code: str, blocked: tuple[str, ...] = ()) -> tuple[int, set[str], str]:
+    """Run ``code`` (which sets ``rc``) in a fresh interpreter: (rc, top-level modules, stderr)."""
+    script = _BLOCKER.format(blocked=set(blocked)) + code + (
+        "\nimport json, sys\n"
+        "print(json.dumps({'rc': rc, 'modules': sorted({m.split('.')[0] for m in sys.modules})}))"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    return result["rc"], set(result["modules"]), done.stderr
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_flightsim_imports_neither_companion() -> None:
+    """The simulator's command line stands alone."""
+    rc, modules, _ = _run("import flightsim.cli, flightsim.sitl, flightsim.world\nrc = 0")
+    assert rc == 0
+    assert not modules & {"mav_master", "mav_slave"}, modules & {"mav_master", "mav_slave"}
+
+
+def test_the_slave_runs_without_the_simulator_or_the_learning_stack(tmp_path) -> None:
+    """With jsbsim, torch, gymnasium and matplotlib unimportable, mav-slave starts, checks its
+    key and refuses a missing one with a sentence."""
+    code = (
+        "import mav_slave.cli, mav_slave.relay\n"
+        f"rc = mav_slave.cli.main(['--key-file', {str(tmp_path / 'absent.key')!r}])\n"
+    )
+    rc, modules, err = _run(code, blocked=SIMULATOR_AND_LEARNING)
+    assert rc == 2 and "absent.key" in err and "Traceback" not in err, err
+    assert not modules & {*SIMULATOR_AND_LEARNING, "flightsim", "mav_master"}
+
+
+def test_mav_master_fly_loads_no_simulator_and_no_gymnasium(tmp_path) -> None:
+    """``fly`` with the shipped policy gets as far as opening its autopilot link."""
+    key = tmp_path / "radio.key"
+    key.write_text("a passphrase")
+    argv = ["fly", "--key-file", str(key), "--autopilot", f"tcp:127.0.0.1:{_closed_port()}"]
+    code = f"import mav_master.cli\nrc = mav_master.cli.main({json.dumps(argv)})\n"
+    rc, modules, err = _run(code, blocked=("jsbsim", "gymnasium"))
+    assert rc == 2 and "cannot open the autopilot link" in err, err
+    assert "torch" in modules  # the learned policy was loaded: the whole flight path was imported
+    assert not modules & {"jsbsim", "gymnasium", "flightsim"}
+
+
+def test_keygen_and_map_load_no_torch(tmp_path) -> None:
+    for argv in (
+        ["keygen", str(tmp_path / "new.key")],
+        ["map", "--action", "left", "--json"],
+    ):
+        rc, modules, err = _run(
+            f"import mav_master.cli\nrc = mav_master.cli.main({json.dumps(argv)})\n",
+            blocked=("torch",),
+        )
+        assert rc == 0, err
+        assert not modules & {"torch", "jsbsim", "gymnasium", "matplotlib"}, argv

@@ -76,8 +76,9 @@ class MasterSlaveCarryEnv(gymnasium.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """A new episode: the goal and the start heading from the seed (or ``options``'
-        ``goal_ned_m``), the pair on the ground, then the mission's readiness and take-off."""
+        """A new episode: the goal, the start heading and the world's noise seed drawn from
+        ``seed`` (``options`` may fix any of them: ``goal_ned_m``, ``heading_deg``,
+        ``world_seed``), the pair on the ground, then the mission's readiness and take-off."""
         super().reset(seed=seed)
         sc, mission = self.learner.scenario, self.master.mission
         rng = self.np_random
@@ -85,13 +86,15 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         bearing = math.radians(heading_deg + rng.uniform(-1, 1) * sc.goal_bearing_max_deg)
         distance = float(rng.uniform(sc.goal_distance_min_m, sc.goal_distance_max_m))
         drawn = (distance * math.cos(bearing), distance * math.sin(bearing), -mission.takeoff_alt_m)
-        goal = (options or {}).get("goal_ned_m")
-        self.goal_ned_m = np.array(goal if goal is not None else drawn)
+        world_seed = int(rng.integers(2**31))
+        options = options or {}
+        self.goal_ned_m = np.array(options.get("goal_ned_m", drawn))
+        heading_deg = options.get("heading_deg", heading_deg)
         airborne = mission.takeoff_alt_m if self.start == "airborne" else None
         self.world = World(
             self.world_config,
             self.copter,
-            seed=int(rng.integers(2**31)),
+            seed=options.get("world_seed", world_seed),
             heading_deg=heading_deg,
             airborne_alt_m=airborne,
         )

@@ -66,6 +66,7 @@ class FlightLog:
             "ekf_cpu_per_message_us": (
                 1e6 * link.ekf_cpu_s / link.ekf_messages if link.ekf_messages else None
             ),
+            "goal_s": self.goal_s,
             "flight_time_s": (
                 None
                 if self.takeoff_s is None or self.goal_s is None

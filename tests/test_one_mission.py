@@ -1,0 +1,70 @@
+"""Training and flight are one mission: the env and the live three-process stack, flown by the
+scripted oracle on the same goal, heading and noise seed, take the same decisions."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from processes import make_key, master_fly, sitl, slave
+
+from flightsim.plot import read_truth
+from flightsim.world_config import load_world
+from mav_master.config import load_master
+from mav_master.env import MasterSlaveCarryEnv
+from mav_master.fly import GOAL
+from mav_master.policies import ScriptedPolicy
+
+GOAL_NE_M = (12.0, -6.0)
+TURN_DECISIONS = 5  # the first decisions, turning toward the goal and setting off
+MAX_EXTRA_DECISIONS = 5  # of about 24 (measured: 21 to 23 live against 24 in training)
+END_WITHIN_M = 1.0  # the pair's true midpoints when each mission declared the goal reached
+# (measured: 0.10 to 0.28 m apart over six runs)
+
+
+def _env_actions() -> tuple[list[str], str | None, tuple[float, float]]:
+    world = load_world()
+    alt_m = load_master().mission.takeoff_alt_m
+    env = MasterSlaveCarryEnv()
+    options = {
+        "goal_ned_m": (*GOAL_NE_M, -alt_m),
+        "heading_deg": world.formation.start_heading_deg,
+        "world_seed": world.seed,
+    }
+    obs, _ = env.reset(seed=0, options=options)
+    policy, actions = ScriptedPolicy(), []
+    done, info = False, {}
+    while not done:
+        action = policy.act(obs, env.situation())
+        actions.append(action.name.lower())
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    return actions, info["outcome"], info["truth_midpoint_ne_m"]
+
+
+@pytest.mark.slow
+def test_the_env_and_a_live_flight_take_the_same_decisions(tmp_path) -> None:
+    trained, outcome, env_end = _env_actions()
+    assert outcome == GOAL
+    key = make_key(tmp_path)
+    sim, relay = sitl(tmp_path), None
+    try:
+        relay = slave(tmp_path, key)
+        master = master_fly(tmp_path, key, "--goal", ",".join(f"{g:g}" for g in GOAL_NE_M))
+        assert master.wait(180) == 0, master.text
+    finally:
+        if relay is not None:
+            relay.stop()
+        sim.stop()
+    flight = json.loads((tmp_path / "master.json").read_text())
+    flown = [a["action"] for a in flight["actions"]]
+    # The turn toward the goal is geometry alone: identical. The corrections after it follow the
+    # GPS noise, which the live stack samples at other instants (its processes start while the
+    # simulator runs): alike, not identical, and both end at the same place.
+    assert flown[:TURN_DECISIONS] == trained[:TURN_DECISIONS], (trained, flown)
+    assert abs(len(flown) - len(trained)) <= MAX_EXTRA_DECISIONS, (trained, flown)
+    rows = read_truth(tmp_path / "truth.csv")
+    at_goal = min(range(len(rows["t_s"])), key=lambda i: abs(rows["t_s"][i] - flight["goal_s"]))
+    live_end = [(rows[f"v1_{c}_m"][at_goal] + rows[f"v2_{c}_m"][at_goal]) / 2 for c in "ne"]
+    assert math.dist(live_end, env_end) < END_WITHIN_M, (live_end, env_end)

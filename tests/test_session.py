@@ -12,6 +12,9 @@ import time
 
 import pytest
 
+from mav_master.config import load_master
+from mav_master.policies import load_policy
+from mav_master.replay import replay
 from mav_master.session import Child
 
 
@@ -50,6 +53,12 @@ def test_the_main_job_delivers_and_leaves_a_complete_run_folder(tmp_path) -> Non
     assert (out / "truth.csv").exists() and (out / "tracks.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "radio.key").stat().st_mode & 0o777 == 0o600
     assert _port_free(5760) and _port_free(5770)
+    policy = load_policy("default")
+    # Replay re-derives the shipped policy's decisions from the master's own two logs.
+    config = load_master()
+    logs = [out / "tlogs" / f"master-{link}.tlog" for link in ("autopilot", "radio")]
+    result = replay(logs, config, tmp_path / "replay", config.mission.goal_ned_m(), policy)
+    assert result.compared >= 10 and result.agreement >= 0.9, result.agreement
 
 
 @pytest.mark.slow

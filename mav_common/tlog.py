@@ -31,3 +31,11 @@ class TlogWriter:
 
     def close(self) -> None:
         self._fh.close()
+
+
+def companion_tlogs(folder: Path | None, role: str) -> dict[str, TlogWriter]:
+    """A companion's two logs, ``ROLE-autopilot.tlog`` and ``ROLE-radio.tlog`` in ``folder``
+    (none without a folder), keyed by link."""
+    if folder is None:
+        return {}
+    return {link: TlogWriter(folder / f"{role}-{link}.tlog") for link in ("autopilot", "radio")}

@@ -203,7 +203,7 @@ def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
     import numpy as np
 
     from mav_common.radio import load_key, open_link
-    from mav_common.tlog import TlogWriter
+    from mav_common.tlog import companion_tlogs
     from mav_master.fly import Mission, Progress
     from mav_master.pair_link import PairLink
     from mav_master.socket_transport import SocketTransport
@@ -216,12 +216,7 @@ def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
     sysid, compid = config.link.sysid, config.link.compid
     own = open_link(args.autopilot, sysid, compid, "autopilot")
     radio = open_link(args.slave, sysid, compid, "radio")
-    tlogs = {}
-    if args.tlog is not None:
-        tlogs = {
-            "autopilot": TlogWriter(args.tlog / "master-autopilot.tlog"),
-            "radio": TlogWriter(args.tlog / "master-radio.tlog"),
-        }
+    tlogs = companion_tlogs(args.tlog, "master")
     link = PairLink(
         config,
         SocketTransport(own, radio, config.link.sysid, config.link.slave_sysid, key, tlogs),

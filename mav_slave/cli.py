@@ -12,7 +12,7 @@ from pathlib import Path
 
 from mav_common.cli import ArgumentParser, run_command
 from mav_common.radio import load_key, open_link
-from mav_common.tlog import TlogWriter
+from mav_common.tlog import companion_tlogs
 from mav_slave.config import DEFAULT_SLAVE, load_slave
 from mav_slave.relay import Relay
 
@@ -51,12 +51,7 @@ def _run(args: argparse.Namespace) -> int:
     link = config.link
     autopilot = open_link(args.autopilot, link.sysid, link.compid, "autopilot")
     radio = open_link(args.listen, link.sysid, link.compid, "radio")
-    tlogs = {}
-    if args.tlog is not None:
-        tlogs = {
-            "autopilot": TlogWriter(args.tlog / "slave-autopilot.tlog"),
-            "radio": TlogWriter(args.tlog / "slave-radio.tlog"),
-        }
+    tlogs = companion_tlogs(args.tlog, "slave")
     relay = Relay(
         config,
         autopilot,

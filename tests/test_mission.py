@@ -12,6 +12,7 @@ from mav_client import SimLink
 from processes import make_key, master_fly, sitl, slave
 from pymavlink import mavutil
 
+from mav_common.protocol import VELOCITY_YAW_RATE_MASK
 from mav_common.radio import load_key, open_link
 from mav_master.cli import main as master_main
 from mav_master.config import load_master
@@ -84,7 +85,7 @@ def test_the_scripted_master_delivers_the_object_to_the_goal(stack) -> None:
 
 def _velocity(mav, sysid: int = 2) -> None:
     mav.set_position_target_local_ned_send(
-        0, sysid, 1, ML.MAV_FRAME_LOCAL_NED, 0x5C7, 0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0
+        0, sysid, 1, ML.MAV_FRAME_LOCAL_NED, VELOCITY_YAW_RATE_MASK, *(0, 0, 0), 2.0, *[0] * 7
     )
 
 
@@ -119,7 +120,7 @@ def test_a_forged_or_unsigned_command_does_not_move_drone_2(stack) -> None:
             drone2.recv()
 
     recorded = genuine.mav.set_position_target_local_ned_encode(
-        0, 2, 1, ML.MAV_FRAME_LOCAL_NED, 0x5C7, 0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0
+        0, 2, 1, ML.MAV_FRAME_LOCAL_NED, VELOCITY_YAW_RATE_MASK, 0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0
     )
     recorded_frame = recorded.pack(genuine.mav)  # signed with the right key
     genuine.write(recorded_frame)  # accepted once: the drone moves until GUID_TIMEOUT stops it

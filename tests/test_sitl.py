@@ -18,6 +18,7 @@ from processes import sitl as start_sitl
 from pymavlink import mavutil
 
 from flightsim.copter_params import load_parm
+from mav_common.protocol import VELOCITY_YAW_RATE_MASK
 
 ML = mavutil.mavlink
 ACCEPTED = ML.MAV_RESULT_ACCEPTED
@@ -198,20 +199,20 @@ def test_bad_input_is_dropped_and_the_vehicle_keeps_flying(sitl, links) -> None:
         unknown_id,
         # A velocity for another sysid, and one for another component.
         sender.set_position_target_local_ned_encode(
-            0, 7, 1, 1, 0x5C7, 0, 0, 0, 3, 0, 0, 0, 0, 0, 0, 0
+            0, 7, 1, 1, VELOCITY_YAW_RATE_MASK, 0, 0, 0, 3, 0, 0, 0, 0, 0, 0, 0
         ).pack(sender),
         sender.set_position_target_local_ned_encode(
-            0, 1, 99, 1, 0x5C7, 0, 0, 0, 3, 0, 0, 0, 0, 0, 0, 0
+            0, 1, 99, 1, VELOCITY_YAW_RATE_MASK, 0, 0, 0, 3, 0, 0, 0, 0, 0, 0, 0
         ).pack(sender),
         # NaN, infinite and absurd setpoints.
         sender.set_position_target_local_ned_encode(
-            0, 1, 1, 1, 0x5C7, 0, 0, 0, nan, 0, 0, 0, 0, 0, 0, 0
+            0, 1, 1, 1, VELOCITY_YAW_RATE_MASK, 0, 0, 0, nan, 0, 0, 0, 0, 0, 0, 0
         ).pack(sender),
         sender.set_position_target_local_ned_encode(
             0, 1, 1, 1, 0x9F8, math.inf, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0
         ).pack(sender),
         sender.set_position_target_local_ned_encode(
-            0, 1, 1, 1, 0x5C7, 0, 0, 0, 900, 0, 0, 0, 0, 0, 0, 0
+            0, 1, 1, 1, VELOCITY_YAW_RATE_MASK, 0, 0, 0, 900, 0, 0, 0, 0, 0, 0, 0
         ).pack(sender),
         # Garbage last: a stray start byte swallows up to a frame's length of what follows, as
         # on any MAVLink link; the zeros after it carry the parser past that.

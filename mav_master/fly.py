@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from mav_common.protocol import Mode, set_mode
+from mav_common.protocol import GPS_FIX_3D, Mode, set_mode
 from mav_master.actions import HOLD, WheelSpeeds, setpoints, wheel_speeds
 from mav_master.config import MasterConfig
 from mav_master.estimator import FAST_STREAMS, DroneEstimator, PairObservation
@@ -122,7 +122,7 @@ class Mission:
 
         def healthy() -> bool:
             return all(
-                link.gps_fix.get(s, 0) >= mavlink.GPS_FIX_TYPE_3D_FIX
+                link.gps_fix.get(s, 0) >= GPS_FIX_3D
                 and link.estimators[s].initialised
                 and link.estimators[s].attitude_rad is not None
                 and link.estimators[s].pos_sigma_m < sigma

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from mav_common.cli import ArgumentParser, number, run_command, whole
 from mav_common.errors import UserError
+from mav_master.actions import Action
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
 from mav_master.learner_config import DEFAULT_LEARNER, LEARNER_NAMES
 from mav_master.policies import DEFAULT, load_policy
@@ -44,7 +45,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     mapping = sub.add_parser("map", help="print, offline, the setpoint each drone gets")
-    mapping.add_argument("--action", required=True, choices=("forward", "right", "left"))
+    mapping.add_argument("--action", required=True, choices=[a.name.lower() for a in Action])
     mapping.add_argument(
         "--heading-deg", type=number(-360.0, 360.0), default=0.0, help="formation heading"
     )
@@ -132,7 +133,7 @@ def _map(args: argparse.Namespace, config: MasterConfig) -> int:
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     from mav_common.protocol import pack_frame
-    from mav_master.actions import Action, setpoints, wheel_speeds
+    from mav_master.actions import setpoints, wheel_speeds
 
     action = Action[args.action.upper()]
     encoder = mavlink.MAVLink(None, srcSystem=config.link.sysid, srcComponent=config.link.compid)

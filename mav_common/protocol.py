@@ -59,11 +59,14 @@ def home_of(msg: mavlink.MAVLink_message) -> tuple[float, float, float]:
     return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1e3
 
 
+def mode_params(mode: Mode) -> tuple[float, float]:
+    """MAV_CMD_DO_SET_MODE's param1 and param2 for a Copter mode."""
+    return mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(mode)
+
+
 def set_mode(sysid: int, mode: Mode) -> mavlink.MAVLink_command_long_message:
     """MAV_CMD_DO_SET_MODE to a Copter mode, for ``sysid``'s autopilot."""
-    return command_long(
-        sysid, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(mode)
-    )
+    return command_long(sysid, mavlink.MAV_CMD_DO_SET_MODE, *mode_params(mode))
 
 
 def command_long(sysid: int, command: int, *params: float) -> mavlink.MAVLink_command_long_message:

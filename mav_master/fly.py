@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from mav_common.protocol import GPS_FIX_3D, Mode, set_mode
+from mav_common.protocol import GPS_FIX_3D, Mode, mode_params, set_mode
 from mav_master.actions import HOLD, WheelSpeeds, setpoints, wheel_speeds
 from mav_master.config import MasterConfig
 from mav_master.estimator import FAST_STREAMS, DroneEstimator, PairObservation
@@ -136,7 +136,7 @@ class Mission:
         link, mission = self.link, self.config.mission
         alt = mission.takeoff_alt_m
         self._say("take-off", f"GUIDED, arm and take off both to {alt:g} m")
-        link.command(self.both, mavlink.MAV_CMD_DO_SET_MODE, 1, int(Mode.GUIDED))
+        link.command(self.both, mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED))
         link.command(self.both, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         link.command(self.both, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt)
         self.log.takeoff_s = link.time_s

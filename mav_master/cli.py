@@ -21,7 +21,7 @@ from mav_common.cli import ArgumentParser, number, run_command, whole
 from mav_common.errors import UserError
 from mav_master.actions import Action
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
-from mav_master.learner_config import DEFAULT_LEARNER, LEARNER_NAMES
+from mav_master.learner_config import DEFAULT_LEARNER, LEARNER_NAMES, SCENARIO_NAMES
 from mav_master.policies import DEFAULT, load_policy
 
 
@@ -33,6 +33,16 @@ def _goal(text: str) -> tuple[float, ...]:
     if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"expected N,E[,ALT] in metres, got {text!r}")
     return values
+
+
+def _scenario_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scenario",
+        choices=SCENARIO_NAMES,
+        default="wide",
+        help="wide: goals 5-35 m at any bearing (default); paper: §III's one goal 30 m ahead, "
+        "the state from home",
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -84,8 +94,9 @@ def _parser() -> argparse.ArgumentParser:
         default="master",
         help="master (the paper's) or independent (two separate agents)",
     )
+    _scenario_argument(tr)
 
-    ev = sub.add_parser("eval", help="a policy over seeded episodes of the default scenario")
+    ev = sub.add_parser("eval", help="a policy over seeded episodes of the scenario")
     ev.add_argument("--policy", default=DEFAULT, help="'scripted' or a policy file")
     ev.add_argument("--episodes", type=whole(1), default=50)
     ev.add_argument("--seed", type=whole(0, 2**31 - 1), default=0)
@@ -94,6 +105,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    _scenario_argument(ev)
 
     ses = sub.add_parser("session", help="the whole mission: SITL, slave and master, one command")
     ses.add_argument(
@@ -161,7 +173,7 @@ def _train(args: argparse.Namespace, config: MasterConfig) -> int:
     from mav_master.learner_config import load_learner
     from mav_master.train import train
 
-    learner_config = load_learner(args.config)
+    learner_config = load_learner(args.config).with_scenario(args.scenario)
     episodes = args.episodes if args.episodes is not None else learner_config.train.episodes
     result = train(learner_config, args.out, episodes, args.seed, args.learner, args.resume)
     last = result.history[-1] if result.history else {}
@@ -177,9 +189,9 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
     from mav_master.evaluate import evaluate
     from mav_master.learner_config import load_learner
 
-    learner_config = load_learner(args.config)
+    learner_config = load_learner(args.config).with_scenario(args.scenario)
     goal = config.mission.goal_ned_m(args.goal) if args.goal is not None else None
-    policy = load_policy(args.policy)
+    policy = load_policy(args.policy, learner_config.scenario.frame)
     report = evaluate(policy, args.episodes, args.seed, learner_config, not args.json, goal)
     if args.json:
         print(json.dumps(report))
@@ -211,7 +223,7 @@ def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
 
     goal_ned = np.array(config.mission.goal_ned_m(args.goal))
     key = load_key(args.key_file)
-    policy = load_policy(args.policy)
+    policy = load_policy(args.policy, config.state.frame)
     if policy.action_mode != "master":
         raise UserError(f"{policy.name} is an independent learners' policy: the master flies")
     sysid, compid = config.link.sysid, config.link.compid
@@ -247,7 +259,7 @@ def _replay(args: argparse.Namespace, config: MasterConfig) -> int:
     from mav_master.replay import replay
 
     goal = config.mission.goal_ned_m(args.goal) if args.goal is not None else None
-    policy = load_policy(args.policy) if args.policy else None
+    policy = load_policy(args.policy, config.state.frame) if args.policy else None
     result = replay(args.logs, config, args.out, goal, policy)
     result.plot(args.out / "trajectory.png")
     print(
@@ -301,7 +313,7 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     # A bad goal or policy stops here, before any process starts.
     n, e, d = config.mission.goal_ned_m(args.goal)
     goal = (n, e, -d)
-    load_policy(args.policy)
+    load_policy(args.policy, config.state.frame)
     out = args.out or Path("runs") / time.strftime("session-%Y%m%d-%H%M%S")
     print(f"session in {out}: SITL at {args.speedup:g}x, goal {goal[0]:g} N, {goal[1]:g} E")
     print("watch live: mavproxy.py --master udpin:0.0.0.0:14550 (drone 1), 14560 (drone 2)")

@@ -54,7 +54,10 @@ def _run(job_and_config: tuple[Job, LearnerConfig]) -> dict[str, object]:
     result = train(config, job.out_dir, job.episodes, job.seed, job.learner, progress=False)
     wall_s = time.perf_counter() - started
     report = evaluate(
-        LearnedPolicy(job.out_dir / "policy.pt"), job.eval_episodes, 100 + job.seed, config
+        LearnedPolicy(job.out_dir / "policy.pt", config.scenario.frame),
+        job.eval_episodes,
+        100 + job.seed,
+        config,
     )
     return {
         "learner": job.learner,
@@ -174,8 +177,8 @@ def processing_per_step(
     decision of each independent drone's own agent."""
     master_cfg = load_master()
     obs = np.zeros(14, dtype=np.float32)
-    master = LearnedPolicy(master_policy)
-    independent = LearnedPolicy(independent_policy)
+    master = LearnedPolicy(master_policy, master_cfg.state.frame)
+    independent = LearnedPolicy(independent_policy, master_cfg.state.frame)
 
     def cpu_us(fn: Callable[[], None]) -> float:
         start = time.process_time()

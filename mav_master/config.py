@@ -10,6 +10,7 @@ from mav_common.config import PARAMS_DIR, load_toml, require
 from mav_common.errors import UserError
 
 DEFAULT_MASTER = PARAMS_DIR / "master.toml"
+FRAMES = ("goal-heading", "goal", "home")  # the frames the state's x, y, z can be measured in
 
 
 @dataclass(frozen=True)
@@ -90,11 +91,20 @@ class EstimatorConfig:
 
 
 @dataclass(frozen=True)
+class StateConfig:
+    frame: str
+
+    def __post_init__(self) -> None:
+        require(self.frame in FRAMES, f"state.frame is one of {', '.join(FRAMES)}")
+
+
+@dataclass(frozen=True)
 class MasterConfig:
     link: LinkConfig
     actions: ActionConfig
     mission: MissionConfig
     estimator: EstimatorConfig
+    state: StateConfig
 
 
 def load_master(path: Path = DEFAULT_MASTER) -> MasterConfig:

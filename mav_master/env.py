@@ -11,6 +11,7 @@ the paper's 14-D state (master then slave, §II.C.1); the action is one of the t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -22,7 +23,7 @@ from flightsim.copter_params import CopterParams, load_parm
 from flightsim.world import World
 from flightsim.world_config import WorldConfig, load_world
 from mav_master.actions import Action, WheelSpeeds, wheel_speeds
-from mav_master.config import MasterConfig, load_master
+from mav_master.config import MasterConfig, StateConfig, load_master
 from mav_master.fly import GOAL, Mission
 from mav_master.learner_config import LearnerConfig, load_learner
 from mav_master.pair_link import PairLink
@@ -56,7 +57,10 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         start: str | None = None,
     ) -> None:
         self.learner = learner or load_learner()
-        self.master = master or load_master()
+        # The mission builds its state in the frame the learner learns in.
+        self.master = dataclasses.replace(
+            master or load_master(), state=StateConfig(self.learner.scenario.frame)
+        )
         self.world_config = world or load_world()
         self.copter = copter or load_parm()
         if action_mode not in ("master", "wheels"):
@@ -78,16 +82,19 @@ class MasterSlaveCarryEnv(gymnasium.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """A new episode: the goal, the start heading and the world's noise seed drawn from
         ``seed`` (``options`` may fix any of them: ``goal_ned_m``, ``heading_deg``,
-        ``world_seed``), the pair on the ground, then the mission's readiness and take-off."""
+        ``world_seed``; ``goal_distance_max_m`` draws the goal nearer than the scenario's
+        farthest, for a curriculum), the pair on the ground, then the mission's readiness and
+        take-off."""
         super().reset(seed=seed)
         sc, mission = self.learner.scenario, self.master.mission
+        options = options or {}
         rng = self.np_random
         heading_deg = float(rng.uniform(-sc.start_heading_max_deg, sc.start_heading_max_deg))
         bearing = math.radians(heading_deg + rng.uniform(-1, 1) * sc.goal_bearing_max_deg)
-        distance = float(rng.uniform(sc.goal_distance_min_m, sc.goal_distance_max_m))
+        farthest = min(options.get("goal_distance_max_m", math.inf), sc.goal_distance_max_m)
+        distance = float(rng.uniform(sc.goal_distance_min_m, max(farthest, sc.goal_distance_min_m)))
         drawn = (distance * math.cos(bearing), distance * math.sin(bearing), -mission.takeoff_alt_m)
         world_seed = int(rng.integers(2**31))
-        options = options or {}
         self.goal_ned_m = np.array(options.get("goal_ned_m", drawn))
         heading_deg = options.get("heading_deg", heading_deg)
         airborne = mission.takeoff_alt_m if self.start == "airborne" else None

@@ -20,7 +20,7 @@ from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 
 from mav_common.geo import GeoOrigin, wrap_pi
 from mav_common.protocol import GPS_FIX_3D
-from mav_master.config import EstimatorConfig
+from mav_master.config import FRAMES, EstimatorConfig
 
 G_MPS2 = 9.80665
 MAX_IMU_GAP_S = 0.5  # a longer gap between IMU samples: the estimate is lost, restart from GPS
@@ -175,17 +175,46 @@ def _body_to_ned(roll: float, pitch: float, yaw: float) -> np.ndarray:
     )
 
 
+def formation_heading(estimators: list[DroneEstimator]) -> float:
+    """The pair's heading: the circular mean of the drones' yaw (each yaws with the pair)."""
+    yaws = [e.attitude_rad[2] for e in estimators]
+    return math.atan2(sum(math.sin(y) for y in yaws), sum(math.cos(y) for y in yaws))
+
+
+def frame_position(
+    pos_ned_m: np.ndarray, goal_ned_m: np.ndarray, frame: str, heading_rad: float
+) -> tuple[float, float, float]:
+    """``pos_ned_m`` as the state's x, y, z in ``frame`` (one of FRAMES), z up:
+
+    - ``goal-heading``: from the goal, x along the pair's heading, y to its right;
+    - ``goal``: from the goal, x north, y east;
+    - ``home``: from home, x north, y east (the paper-literal reading).
+    """
+    if frame == "home":
+        return float(pos_ned_m[0]), float(pos_ned_m[1]), float(-pos_ned_m[2])
+    dn, de, dd = (float(v) for v in pos_ned_m - goal_ned_m)
+    if frame == "goal":
+        return dn, de, -dd
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    return c * dn + s * de, -s * dn + c * de, -dd
+
+
 class PaperState:
     """The paper's 7-D state of one drone (§II.B.2): [d, x, y, z, dRoll, dPitch, dYaw].
 
-    x, y, z are north, east and up from home (m); d is the distance to the goal (m); the
-    angle changes (rad) are since the previous decision.
+    d is the distance to the goal (m); x, y, z the position (m) in ``frame`` (see
+    ``frame_position``); the angle changes (rad) are since the previous decision.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, frame: str) -> None:
+        if frame not in FRAMES:
+            raise ValueError(f"frame is one of {', '.join(FRAMES)}, not {frame!r}")
+        self.frame = frame
         self._previous: tuple[float, float, float] | None = None
 
-    def sample(self, estimator: DroneEstimator, goal_ned_m: np.ndarray) -> np.ndarray:
+    def sample(
+        self, estimator: DroneEstimator, goal_ned_m: np.ndarray, heading_rad: float
+    ) -> np.ndarray:
         pos = estimator.pos_ned_m
         attitude = estimator.attitude_rad or (0.0, 0.0, 0.0)
         previous = self._previous or attitude
@@ -194,9 +223,7 @@ class PaperState:
         return np.array(
             [
                 d,
-                pos[0],
-                pos[1],
-                -pos[2],
+                *frame_position(pos, goal_ned_m, self.frame, heading_rad),
                 wrap_pi(attitude[0] - previous[0]),
                 wrap_pi(attitude[1] - previous[1]),
                 wrap_pi(attitude[2] - previous[2]),
@@ -206,15 +233,21 @@ class PaperState:
 
 
 class PairObservation:
-    """The paper's 14-D input: the master's 7-D state, then the slave's (§II.C.1).
+    """The paper's 14-D input: the master's 7-D state, then the slave's (§II.C.1), both in
+    ``frame``, turned (for ``goal-heading``) to the pair's heading.
 
     Sample it once per decision: the attitude changes are since the previous sample.
     """
 
-    def __init__(self) -> None:
-        self._states = (PaperState(), PaperState())
+    def __init__(self, frame: str) -> None:
+        self.frame = frame
+        self._states = (PaperState(frame), PaperState(frame))
 
     def sample(self, estimators: list[DroneEstimator], goal_ned_m: np.ndarray) -> np.ndarray:
+        heading = formation_heading(estimators)
         return np.concatenate(
-            [s.sample(e, goal_ned_m) for s, e in zip(self._states, estimators, strict=True)]
+            [
+                s.sample(e, goal_ned_m, heading)
+                for s, e in zip(self._states, estimators, strict=True)
+            ]
         )

@@ -21,9 +21,14 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from mav_common.protocol import GPS_FIX_3D, Mode, mode_params, set_mode
 from mav_master.actions import HOLD, WheelSpeeds, setpoints, wheel_speeds
 from mav_master.config import MasterConfig
-from mav_master.estimator import FAST_STREAMS, DroneEstimator, PairObservation
+from mav_master.estimator import (
+    FAST_STREAMS,
+    DroneEstimator,
+    PairObservation,
+    formation_heading,
+)
 from mav_master.pair_link import MissionError, PairLink
-from mav_master.policies import Policy, Situation, formation_heading
+from mav_master.policies import Policy, Situation
 
 ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort
 LAND_TIMEOUT_S = 120.0
@@ -90,7 +95,7 @@ class Mission:
         self.report = report
         self.log = FlightLog()
         self.both = (link.master_sysid, link.slave_sysid)
-        self._observation = PairObservation()
+        self._observation = PairObservation(config.state.frame)
 
     def fly(self, policy: Policy) -> FlightLog:
         """The whole mission; a MissionError on the way aborts it to a hold and a landing."""

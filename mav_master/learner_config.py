@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
 from mav_common.config import PARAMS_DIR, load_toml, require
+from mav_master.config import FRAMES
 
 DEFAULT_LEARNER = PARAMS_DIR / "learner.toml"
 LEARNER_NAMES = ("master", "independent")  # the paper's master, and two independent agents
+SCENARIO_NAMES = ("wide", "paper")  # learner.toml's [scenario] and [paper_scenario]
 
 
 @dataclass(frozen=True)
@@ -20,9 +23,15 @@ class ScenarioConfig:
     start_heading_max_deg: float
     area_radius_m: float
     max_steps: int
+    frame: str
 
     def __post_init__(self) -> None:
         require(self.start in ("ground", "airborne"), "scenario.start is 'ground' or 'airborne'")
+        require(self.frame in FRAMES, f"scenario.frame is one of {', '.join(FRAMES)}")
+        require(
+            self.goal_distance_max_m < self.area_radius_m,
+            "scenario.area_radius_m must be beyond goal_distance_max_m",
+        )
         require(
             0 < self.goal_distance_min_m <= self.goal_distance_max_m,
             "scenario.goal_distance_min_m must be positive and at most goal_distance_max_m",
@@ -76,6 +85,7 @@ class DdqnConfig:
 @dataclass(frozen=True)
 class TrainConfig:
     episodes: int
+    curriculum_episodes: int
     checkpoint_every: int
     eval_episodes: int
     success_window: int
@@ -84,9 +94,16 @@ class TrainConfig:
 @dataclass(frozen=True)
 class LearnerConfig:
     scenario: ScenarioConfig
+    paper_scenario: ScenarioConfig
     reward: RewardConfig
     ddqn: DdqnConfig
     train: TrainConfig
+
+    def with_scenario(self, name: str) -> LearnerConfig:
+        """This config flying scenario ``name`` (one of SCENARIO_NAMES) as its ``scenario``."""
+        if name == "paper":
+            return dataclasses.replace(self, scenario=self.paper_scenario)
+        return self
 
 
 def load_learner(path: Path = DEFAULT_LEARNER) -> LearnerConfig:

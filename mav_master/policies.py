@@ -12,7 +12,7 @@ import numpy as np
 from mav_common.geo import wrap_pi
 from mav_master.actions import Action
 from mav_master.config import MasterConfig
-from mav_master.estimator import DroneEstimator
+from mav_master.estimator import DroneEstimator, formation_heading
 
 
 @dataclass(frozen=True)
@@ -51,12 +51,6 @@ class Situation:
         )
 
 
-def formation_heading(estimators: list[DroneEstimator]) -> float:
-    """The pair's heading: the circular mean of the drones' yaw (each yaws with the pair)."""
-    yaws = [e.attitude_rad[2] for e in estimators]
-    return math.atan2(sum(math.sin(y) for y in yaws), sum(math.cos(y) for y in yaws))
-
-
 class Policy(Protocol):
     name: str
     action_mode: str  # "master": returns an Action; "wheels": each drone's forward/backward
@@ -89,8 +83,9 @@ DEFAULT = "default"  # the shipped policy
 SHIPPED_POLICY = Path(__file__).resolve().parent / "policy" / "default.pt"
 
 
-def load_policy(name: str) -> Policy:
-    """'scripted', 'default' (the shipped policy) or the path of a policy file.
+def load_policy(name: str, frame: str) -> Policy:
+    """'scripted', 'default' (the shipped policy) or the path of a policy file, for a state
+    built in ``frame`` (a policy file trained in another is refused).
 
     Only a policy file needs torch, so the scripted oracle flies without it.
     """
@@ -98,4 +93,4 @@ def load_policy(name: str) -> Policy:
         return ScriptedPolicy()
     from mav_master.policy_file import LearnedPolicy
 
-    return LearnedPolicy(SHIPPED_POLICY if name == DEFAULT else Path(name))
+    return LearnedPolicy(SHIPPED_POLICY if name == DEFAULT else Path(name), frame)

@@ -17,10 +17,11 @@ class LearnedPolicy:
     """A trained policy file: each agent's online network and its normalisation statistics.
 
     A master policy picks the pair's action from the 14-D state; an independent one lets each
-    drone's agent pick its own forward/backward from its own 7-D state.
+    drone's agent pick its own forward/backward from its own 7-D state. The file records the
+    state frame it was trained in, and is refused in any other.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, frame: str) -> None:
         if not path.is_file():
             raise UserError(f"no policy file {path}: use 'scripted', 'default' or a path")
         try:
@@ -37,10 +38,21 @@ class LearnedPolicy:
                     state["agents"], (14,) if self.learner == "master" else (7, 7), strict=True
                 )
             ]
-        except (TypeError, KeyError, IndexError, ValueError, RuntimeError):
+            trained_frame = state.get("frame")
+        except (TypeError, KeyError, IndexError, ValueError, RuntimeError, AttributeError):
             raise UserError(
                 f"{path} is a torch file, but not a policy file of this project"
             ) from None
+        if trained_frame != frame:
+            learned = (
+                f"learned its state in the {trained_frame!r} frame"
+                if isinstance(trained_frame, str)
+                else "records no state frame (it is older than frames: retrain it)"
+            )
+            raise UserError(
+                f"{path} {learned}, but this master builds its state in the {frame!r} frame "
+                "(master.toml [state] frame, or the scenario's frame for eval)"
+            )
         self.name = str(path)
         self.action_mode = "master" if self.learner == "master" else "wheels"
 

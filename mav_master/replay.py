@@ -2,10 +2,11 @@
 
 Every vehicle in the logs (any sysid whose autopilot sends GPS_RAW_INT) gets its own EKF. The
 paper's 7-D state is sampled once per action period of the vehicle's own clock into
-``states.csv``, with x, y, z north, east and up from home (the midpoint of the vehicles'
-homes), and the estimated tracks are drawn into ``trajectory.png``. With a policy and two
-vehicles, each recorded decision of the first vehicle is compared with the action the policy
-picks from the same estimate.
+``states.csv``, with x, y, z in master.toml's state frame (home is the midpoint of the
+vehicles' homes; ``goal-heading`` turns each row to that vehicle's own heading, the pair's
+observation to the pair's), and the estimated tracks are drawn into ``trajectory.png``.
+With a policy and two vehicles, each recorded decision of the first vehicle is compared with
+the action the policy picks from the same estimate.
 """
 
 from __future__ import annotations
@@ -95,8 +96,8 @@ def replay(
     origin, vehicles = _origin(messages, logs)
     goal = np.array(goal_ned_m if goal_ned_m is not None else (0.0, 0.0, 0.0))
     estimators = {s: DroneEstimator(config.estimator, origin, imu_type) for s in vehicles}
-    observation = PairObservation()
-    states = {s: PaperState() for s in vehicles}
+    observation = PairObservation(config.state.frame)
+    states = {s: PaperState(config.state.frame) for s in vehicles}
     next_sample = {s: -math.inf for s in vehicles}
     tracks: dict[int, Track] = {s: Track(f"vehicle {s}", [], [], [], []) for s in vehicles}
     rows: list[list[float]] = []
@@ -137,7 +138,8 @@ def replay(
             track.d_m.append(float(p[2]))
         if t >= next_sample[sysid] and est.attitude_rad is not None:
             next_sample[sysid] = t + period
-            rows.append([round(t, 3), sysid, *[float(v) for v in states[sysid].sample(est, goal)]])
+            state = states[sysid].sample(est, goal, est.attitude_rad[2])
+            rows.append([round(t, 3), sysid, *[float(v) for v in state]])
     _write_states(out_dir, rows)
     return ReplayResult(
         frames,

@@ -71,6 +71,17 @@ def epsilon_at(episode: int, config: LearnerConfig) -> float:
     return c.epsilon_start + fraction * (c.epsilon_end - c.epsilon_start)
 
 
+def curriculum_options(episode: int, config: LearnerConfig) -> dict[str, float] | None:
+    """The reset options of training episode ``episode``: with a curriculum, the farthest goal
+    grows linearly from the scenario's nearest to its farthest over ``curriculum_episodes``."""
+    n = config.train.curriculum_episodes
+    if n <= 0 or episode >= n:
+        return None
+    sc = config.scenario
+    near, far = sc.goal_distance_min_m, sc.goal_distance_max_m
+    return {"goal_distance_max_m": near + (far - near) * (episode + 1) / n}
+
+
 def train(
     config: LearnerConfig,
     out_dir: Path,
@@ -126,7 +137,11 @@ def train(
         bar.close()
         writer.close()
     atomic_save(
-        {"learner": learner_name, "agents": [a.policy_state() for a in learner.agents]},
+        {
+            "learner": learner_name,
+            "frame": config.scenario.frame,
+            "agents": [a.policy_state() for a in learner.agents],
+        },
         out_dir / POLICY,
     )
     plot_returns(history, out_dir / "rewards.png")
@@ -138,7 +153,9 @@ def _episode(
 ) -> dict[str, object]:  # noqa: ANN001
     c = config.ddqn
     epsilon = epsilon_at(episode, config)
-    obs, _ = env.reset(seed=episode_seed(seed, episode))
+    obs, _ = env.reset(
+        seed=episode_seed(seed, episode), options=curriculum_options(episode, config)
+    )
     parts = _first_observation(learner, obs)
     total, steps, losses, owed = 0.0, 0, [], 0.0
     done = False

@@ -16,7 +16,7 @@ from flightsim.world import World
 from flightsim.world_config import load_world
 from mav_common.protocol import Mode, pack_frame
 from mav_master.config import load_master
-from mav_master.estimator import DroneEstimator, PaperState
+from mav_master.estimator import DroneEstimator, PaperState, frame_position
 from mav_master.sim_bus import SimBus
 
 FAST_STREAMS = {mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.02, mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.02}
@@ -130,18 +130,46 @@ def test_the_gate_rejects_a_gps_outlier(flight: Flight) -> None:
 def test_the_paper_state_has_seven_values_per_drone(flight: Flight) -> None:
     flight.fly(1.0)
     goal = np.array([10.0, 0.0, -5.0])
-    state = PaperState()
-    first = state.sample(flight.estimator, goal)
+    state = PaperState("home")
+    first = state.sample(flight.estimator, goal, 0.0)
     for v in flight.world.vehicles:
         v.autopilot.set_velocity_target((0.0, 0.0, 0.0), math.radians(20.0))
     flight.fly(1.0)
-    second = state.sample(flight.estimator, goal)
+    second = state.sample(flight.estimator, goal, 0.0)
     assert first.shape == (7,) and first.dtype == np.float32
     pos = flight.estimator.pos_ned_m
     assert second[0] == pytest.approx(np.linalg.norm(pos - goal), abs=1e-4)
     assert second[1:4] == pytest.approx([pos[0], pos[1], -pos[2]], abs=1e-4)
     assert first[4:] == pytest.approx([0.0, 0.0, 0.0])  # no previous decision yet
     assert math.degrees(second[6]) == pytest.approx(20.0, abs=5.0)  # the yaw change
+
+
+@pytest.mark.parametrize(
+    ("frame", "heading_deg", "expected"),
+    [
+        ("home", 90.0, (12.0, 4.0, 5.0)),
+        ("goal", 90.0, (2.0, -6.0, 0.0)),
+        ("goal-heading", 0.0, (2.0, -6.0, 0.0)),
+        ("goal-heading", 90.0, (-6.0, -2.0, 0.0)),  # heading east: north is to the left
+        ("goal-heading", 180.0, (-2.0, 6.0, 0.0)),
+    ],
+)
+def test_the_state_frames_put_the_goal_where_they_say(
+    frame: str, heading_deg: float, expected: tuple[float, float, float]
+) -> None:
+    """A drone 2 m north and 6 m west of the goal, seen in each frame and heading."""
+    pos, goal = np.array([12.0, 4.0, -5.0]), np.array([10.0, 10.0, -5.0])
+    got = frame_position(pos, goal, frame, math.radians(heading_deg))
+    assert got == pytest.approx(expected, abs=1e-9)
+
+
+def test_a_goal_ahead_and_its_mirror_behind_differ_only_in_the_goal_frames() -> None:
+    """The reason for the goal frames: from home, the two goals give the same positions."""
+    pos = np.array([0.0, -1.0, -5.0])
+    ahead, behind = np.array([10.0, 0.0, -5.0]), np.array([-10.0, 0.0, -5.0])
+    for frame, alike in (("home", True), ("goal", False), ("goal-heading", False)):
+        a, b = (frame_position(pos, g, frame, 0.0) for g in (ahead, behind))
+        assert (a == pytest.approx(b)) is alike, frame
 
 
 def test_an_imu_beyond_the_int16_fields_saturates_instead_of_failing() -> None:

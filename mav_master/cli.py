@@ -105,6 +105,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument(
+        "--plot", type=Path, default=None, metavar="FILE", help="draw a polar success map (PNG)"
+    )
     _scenario_argument(ev)
 
     ses = sub.add_parser("session", help="the whole mission: SITL, slave and master, one command")
@@ -186,17 +189,24 @@ def _train(args: argparse.Namespace, config: MasterConfig) -> int:
 
 
 def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
-    from mav_master.evaluate import evaluate
+    from mav_master.evaluate import band_edges_m, evaluate
     from mav_master.learner_config import load_learner
 
     learner_config = load_learner(args.config).with_scenario(args.scenario)
     goal = config.mission.goal_ned_m(args.goal) if args.goal is not None else None
     policy = load_policy(args.policy, learner_config.scenario.frame)
     report = evaluate(policy, args.episodes, args.seed, learner_config, not args.json, goal)
+    if args.plot is not None:
+        from mav_master.eval_plot import plot_success_map
+
+        plot_success_map(report, band_edges_m(learner_config), args.plot)
     if args.json:
         print(json.dumps(report))
         return 0
-    print(f"policy {report['policy']} over {args.episodes} episodes (seed {args.seed}):")
+    print(
+        f"policy {report['policy']} over {args.episodes} episodes of the {args.scenario} "
+        f"scenario (seed {args.seed}):"
+    )
     for key in (
         "success_rate",
         "mean_time_to_goal_s",
@@ -206,9 +216,33 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
         "drops",
         "collisions",
         "outcomes",
+        "oracle_success_rate",
+        "oracle_mean_time_to_goal_s",
+        "time_vs_oracle",
     ):
-        value = report[key]
-        print(f"  {key:22s} {value:.3f}" if isinstance(value, float) else f"  {key:22s} {value}")
+        if key in report:
+            value = report[key]
+            print(
+                f"  {key:27s} {value:.3f}" if isinstance(value, float) else f"  {key:27s} {value}"
+            )
+    for title, rows, name in (
+        ("by Table I distance band", report["by_band"], "band"),
+        (
+            "by bearing from the start heading (45° sectors, + right)",
+            report["by_sector"],
+            "sector_deg",
+        ),
+    ):
+        print(f"{title}:")
+        print(f"  {'':10s} {'episodes':>8s} {'success':>8s} {'time s':>7s} {'path eff':>8s}")
+        for row in rows:
+            label = f"{row[name]:+.0f} deg" if name == "sector_deg" else row[name]
+            print(
+                f"  {label:10s} {row['episodes']:8d} {row['success_rate']:8.0%} "
+                f"{row['mean_time_to_goal_s']:7.1f} {row['path_efficiency']:8.3f}"
+            )
+    if args.plot is not None:
+        print(f"success map: {args.plot}")
     return 0
 
 

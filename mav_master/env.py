@@ -96,13 +96,13 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         drawn = (distance * math.cos(bearing), distance * math.sin(bearing), -mission.takeoff_alt_m)
         world_seed = int(rng.integers(2**31))
         self.goal_ned_m = np.array(options.get("goal_ned_m", drawn))
-        heading_deg = options.get("heading_deg", heading_deg)
+        self.heading_deg = float(options.get("heading_deg", heading_deg))
         airborne = mission.takeoff_alt_m if self.start == "airborne" else None
         self.world = World(
             self.world_config,
             self.copter,
             seed=options.get("world_seed", world_seed),
-            heading_deg=heading_deg,
+            heading_deg=self.heading_deg,
             airborne_alt_m=airborne,
         )
         link = self.master.link

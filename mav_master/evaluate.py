@@ -1,17 +1,151 @@
-"""``mav-master eval``: a policy over seeded episodes of the default scenario."""
+"""``mav-master eval``: a policy over seeded episodes of the scenario, and where it works.
+
+Each episode is also filed under the Table I distance band of its goal and the 45° sector of
+the goal's bearing from the pair's start heading, so that ``by_band`` and ``by_sector`` show
+where a policy delivers and where it does not; their counts add up to the totals. Beside a
+learned policy, the scripted oracle flies the same seeds, for the ratio of times to goal.
+"""
 
 from __future__ import annotations
 
 import math
 import statistics
+from dataclasses import asdict, dataclass
 
 from tqdm import tqdm
 
+from mav_common.geo import wrap_pi
 from mav_master.env import MasterSlaveCarryEnv
 from mav_master.learner_config import LearnerConfig
-from mav_master.policies import Policy
+from mav_master.policies import SCRIPTED, Policy, ScriptedPolicy
 
 EVAL_SEED_STRIDE = 7919  # evaluation episodes are seeded apart from training ones
+SECTOR_DEG = 45.0  # sectors of the goal's bearing from the start heading, centred on ahead
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    seed: int
+    distance_m: float  # the goal's horizontal distance from home, the pair's start midpoint
+    bearing_deg: float  # the goal's bearing from the start heading, right positive
+    outcome: str
+    time_s: float  # from the end of the take-off to the episode's end
+    path_efficiency: float  # straight-line distance over the path flown (truth)
+    truth_miss_m: float
+    peak_swing_m: float
+    dropped: bool
+    collided: bool
+
+    @property
+    def success(self) -> bool:
+        return self.outcome == "goal"
+
+
+def run_episodes(
+    policy: Policy,
+    seeds: list[int],
+    config: LearnerConfig,
+    goal_ned_m: tuple[float, float, float] | None = None,
+    progress: bool = False,
+) -> list[EpisodeResult]:
+    """``policy`` flown once from each of ``seeds`` (over one fixed goal, if given)."""
+    options = {"goal_ned_m": goal_ned_m} if goal_ned_m is not None else None
+    env = MasterSlaveCarryEnv(config, action_mode=policy.action_mode)
+    results = []
+    for seed in tqdm(seeds, disable=not progress, unit="ep", desc=policy.name):
+        obs, info = env.reset(seed=seed, options=options)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy.act(obs, env.situation()))
+            done = terminated or truncated
+        dn, de = info["goal_ned_m"][:2]
+        kinds = [kind for _, kind, _ in info["events"]]
+        results.append(
+            EpisodeResult(
+                seed,
+                math.hypot(dn, de),
+                math.degrees(wrap_pi(math.atan2(de, dn) - math.radians(env.heading_deg))),
+                str(info["outcome"]),
+                info["time_s"],
+                min(info["straight_m"] / max(info["path_m"], 1e-9), 1.0),
+                info["truth_distance_m"],
+                info["peak_swing_m"],
+                "payload_dropped" in kinds,
+                any(k in kinds for k in ("drone_collision", "payload_touch", "drone_ground")),
+            )
+        )
+    return results
+
+
+def summarise(episodes: list[EpisodeResult]) -> dict[str, object]:
+    """Success, time to goal, path efficiency and truth miss (over the successful episodes),
+    swing, drops and collisions, and the count of each outcome."""
+    won = [e for e in episodes if e.success]
+
+    def mean(values: list[float]) -> float:
+        return statistics.fmean(values) if values else math.nan
+
+    outcomes = [e.outcome for e in episodes]
+    return {
+        "episodes": len(episodes),
+        "successes": len(won),
+        "success_rate": len(won) / len(episodes) if episodes else math.nan,
+        "mean_time_to_goal_s": mean([e.time_s for e in won]),
+        "path_efficiency": mean([e.path_efficiency for e in won]),
+        "mean_truth_miss_m": mean([e.truth_miss_m for e in won]),
+        "peak_swing_m": max((e.peak_swing_m for e in episodes), default=math.nan),
+        "mean_peak_swing_m": mean([e.peak_swing_m for e in episodes]),
+        "drops": sum(e.dropped for e in episodes),
+        "collisions": sum(e.collided for e in episodes),
+        "outcomes": {o: outcomes.count(o) for o in sorted(set(outcomes))},
+    }
+
+
+def band_edges_m(config: LearnerConfig) -> list[float]:
+    """Table I's bands (§II.B.3): 0, 5, 10, ..., 35 m, then beyond."""
+    return [0.0, *config.reward.band_d_max_m, math.inf]
+
+
+def band_label(low: float, high: float) -> str:
+    return f"{low:g}-{high:g} m" if math.isfinite(high) else f">{low:g} m"
+
+
+def sector_of(bearing_deg: float) -> float:
+    """The centre of the 45° sector ``bearing_deg`` falls in: 0 ahead, 90 right, 180 behind."""
+    centre = SECTOR_DEG * round(bearing_deg / SECTOR_DEG)
+    return 180.0 if abs(centre) == 180.0 else centre + 0.0
+
+
+def by_band(episodes: list[EpisodeResult], config: LearnerConfig) -> list[dict[str, object]]:
+    edges = band_edges_m(config)
+    rows = []
+    for low, high in zip(edges, edges[1:], strict=False):
+        inside = [e for e in episodes if low <= e.distance_m < high]
+        if inside:
+            rows.append({"band": band_label(low, high), **summarise(inside)})
+    return rows
+
+
+def by_sector(episodes: list[EpisodeResult]) -> list[dict[str, object]]:
+    centres = [-135.0, -90.0, -45.0, 0.0, 45.0, 90.0, 135.0, 180.0]
+    rows = []
+    for centre in centres:
+        inside = [e for e in episodes if sector_of(e.bearing_deg) == centre]
+        if inside:
+            rows.append({"sector_deg": centre, **summarise(inside)})
+    return rows
+
+
+def time_vs_oracle(episodes: list[EpisodeResult], oracle: list[EpisodeResult]) -> float:
+    """The policy's total time to goal over the oracle's, on the seeds both delivered on."""
+    pairs = [(e, o) for e, o in zip(episodes, oracle, strict=True) if e.success and o.success]
+    if not pairs:
+        return math.nan
+    return sum(e.time_s for e, _ in pairs) / sum(o.time_s for _, o in pairs)
+
+
+def evaluation_seeds(seed: int, episodes: int) -> list[int]:
+    return [seed * EVAL_SEED_STRIDE + k for k in range(episodes)]
 
 
 def evaluate(
@@ -21,40 +155,24 @@ def evaluate(
     config: LearnerConfig,
     progress: bool = False,
     goal_ned_m: tuple[float, float, float] | None = None,
+    oracle: bool = True,
 ) -> dict[str, object]:
-    """Success rate, time to goal, path efficiency, peak object swing, drops, collisions, over
-    the scenario's seeded goals, or over one fixed ``goal_ned_m``."""
-    options = {"goal_ned_m": goal_ned_m} if goal_ned_m is not None else None
-    env = MasterSlaveCarryEnv(config, action_mode=policy.action_mode)
-    outcomes, times, efficiencies, swings, misses = [], [], [], [], []
-    drops = collisions = 0
-    for episode in tqdm(range(episodes), disable=not progress, unit="ep"):
-        obs, info = env.reset(seed=seed * EVAL_SEED_STRIDE + episode, options=options)
-        done = False
-        while not done:
-            obs, _, terminated, truncated, info = env.step(policy.act(obs, env.situation()))
-            done = terminated or truncated
-        outcomes.append(info["outcome"])
-        kinds = [kind for _, kind, _ in info["events"]]
-        drops += "payload_dropped" in kinds
-        collisions += any(k in kinds for k in ("drone_collision", "payload_touch", "drone_ground"))
-        swings.append(info["peak_swing_m"])
-        if info["outcome"] == "goal":
-            times.append(info["time_s"])
-            efficiencies.append(min(info["straight_m"] / max(info["path_m"], 1e-9), 1.0))
-            misses.append(info["truth_distance_m"])
-    successes = outcomes.count("goal")
-    return {
+    """The summary of ``policy`` over seeded episodes, its ``by_band`` and ``by_sector``
+    tables, and (``oracle``, for a policy other than the oracle) its time against the
+    scripted oracle's on the same seeds. ``"episode_results"`` holds each episode."""
+    seeds = evaluation_seeds(seed, episodes)
+    results = run_episodes(policy, seeds, config, goal_ned_m, progress)
+    report: dict[str, object] = {
         "policy": policy.name,
-        "episodes": episodes,
         "seed": seed,
-        "success_rate": successes / episodes,
-        "mean_time_to_goal_s": statistics.fmean(times) if times else math.nan,
-        "path_efficiency": statistics.fmean(efficiencies) if efficiencies else math.nan,
-        "mean_truth_miss_m": statistics.fmean(misses) if misses else math.nan,
-        "peak_swing_m": max(swings),
-        "mean_peak_swing_m": statistics.fmean(swings),
-        "drops": drops,
-        "collisions": collisions,
-        "outcomes": {o: outcomes.count(o) for o in sorted(set(map(str, outcomes)))},
+        **summarise(results),
+        "by_band": by_band(results, config),
+        "by_sector": by_sector(results),
     }
+    if oracle and policy.name != SCRIPTED:
+        reference = run_episodes(ScriptedPolicy(), seeds, config, goal_ned_m, progress)
+        report["oracle_success_rate"] = summarise(reference)["success_rate"]
+        report["oracle_mean_time_to_goal_s"] = summarise(reference)["mean_time_to_goal_s"]
+        report["time_vs_oracle"] = time_vs_oracle(results, reference)
+    report["episode_results"] = [asdict(e) for e in results]
+    return report

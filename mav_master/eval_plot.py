@@ -1,0 +1,68 @@
+"""``eval --plot``: a polar map of where a policy delivers, over distance and bearing."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from mav_master.evaluate import SECTOR_DEG
+
+
+def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_png: Path) -> None:
+    """Each cell a Table I band by a 45° sector, coloured by its success rate; each episode a
+    dot at its goal (filled: delivered). Ahead of the start heading is up, right is right."""
+    from flightsim.plot import plt
+
+    episodes = report["episode_results"]
+    farthest = max([e["distance_m"] for e in episodes] + [1.0])
+    # The bands out to the first edge beyond the farthest goal.
+    edges = [r for r in band_edges_m if r < farthest]
+    edges.append(next((r for r in band_edges_m if r >= farthest and math.isfinite(r)), farthest))
+    far = edges[-1]
+    half = math.radians(SECTOR_DEG / 2.0)
+    theta = np.radians(np.arange(-180.0, 180.0 + SECTOR_DEG, SECTOR_DEG)) - half
+    rate = np.full((len(edges) - 1, len(theta) - 1), np.nan)
+    for i, (low, high) in enumerate(zip(edges, edges[1:], strict=False)):
+        for j in range(len(theta) - 1):
+            inside = [
+                e["outcome"] == "goal"
+                for e in episodes
+                if low <= e["distance_m"] < high
+                and theta[j] <= _wrapped(math.radians(e["bearing_deg"]), theta[0]) < theta[j + 1]
+            ]
+            if inside:
+                rate[i, j] = sum(inside) / len(inside)
+    fig = plt.figure(figsize=(6.5, 6.5))
+    ax = fig.add_subplot(projection="polar")
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)  # clockwise: a bearing to the right is to the right
+    mesh = ax.pcolormesh(theta, edges, np.ma.masked_invalid(rate), cmap="RdYlGn", vmin=0, vmax=1)
+    for won, marker in ((True, "o"), (False, "x")):
+        chosen = [e for e in episodes if (e["outcome"] == "goal") is won]
+        ax.scatter(
+            [math.radians(e["bearing_deg"]) for e in chosen],
+            [e["distance_m"] for e in chosen],
+            s=10,
+            marker=marker,
+            c="k" if won else "crimson",
+            lw=0.8,
+            label="delivered" if won else "not delivered",
+        )
+    ax.set_rlim(0, far)
+    ax.set_title(
+        f"{report['policy']}: success {report['success_rate']:.0%} of {report['episodes']}\n"
+        "goal distance (m) and bearing from the start heading",
+        fontsize=10,
+    )
+    fig.colorbar(mesh, ax=ax, shrink=0.7, pad=0.1, label="success rate per band and sector")
+    ax.legend(loc="lower left", bbox_to_anchor=(-0.15, -0.12), fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+
+
+def _wrapped(angle_rad: float, low_rad: float) -> float:
+    """``angle_rad`` moved by whole turns into [low_rad, low_rad + 2 pi)."""
+    return low_rad + (angle_rad - low_rad) % (2.0 * math.pi)

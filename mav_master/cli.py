@@ -10,6 +10,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import secrets
 import signal
 import sys
@@ -93,6 +94,13 @@ def _parser() -> argparse.ArgumentParser:
         choices=LEARNER_NAMES,
         default="master",
         help="master (the paper's) or independent (two separate agents)",
+    )
+    tr.add_argument(
+        "--workers",
+        type=whole(1, 64),
+        default=min(2, os.cpu_count() or 1),
+        help="env processes flying each round's episodes at once (default: 2, or 1 on one "
+        "core); the run is the same on any number",
     )
     _scenario_argument(tr)
 
@@ -178,7 +186,15 @@ def _train(args: argparse.Namespace, config: MasterConfig) -> int:
 
     learner_config = load_learner(args.config).with_scenario(args.scenario)
     episodes = args.episodes if args.episodes is not None else learner_config.train.episodes
-    result = train(learner_config, args.out, episodes, args.seed, args.learner, args.resume)
+    result = train(
+        learner_config,
+        args.out,
+        episodes,
+        args.seed,
+        args.learner,
+        args.resume,
+        workers=args.workers,
+    )
     last = result.history[-1] if result.history else {}
     print(
         f"trained {result.episodes} episodes; moving success {last.get('moving_success', 0):.0%}"

@@ -196,6 +196,15 @@ class DdqnAgent:
         self.optimizer.step()
         return float(loss.item())
 
+    def snapshot(self) -> dict[str, object]:
+        """What acting needs (the online network and the normaliser), for ``act_as``."""
+        return {"online": self.online.state_dict(), "norm": self.norm.state_dict()}
+
+    def act_as(self, snapshot: dict[str, object]) -> None:
+        """Act from now on as the agent ``snapshot`` was taken of."""
+        self.online.load_state_dict(snapshot["online"])
+        self.norm.load_state_dict(snapshot["norm"])
+
     def sync_target(self) -> None:
         self.target.load_state_dict(self.online.state_dict())
 

@@ -75,6 +75,7 @@ class DdqnConfig:
     epsilon_end: float
     epsilon_decay_episodes: int
     target_update_episodes: int
+    round_episodes: int
     updates_per_step: float
     per_step_updates: bool
     huber_delta: float

@@ -9,10 +9,13 @@ history) and are written atomically every ``checkpoint_every`` episodes and at t
 from __future__ import annotations
 
 import csv
+import multiprocessing
 import os
 import tempfile
 from collections import deque
-from dataclasses import dataclass
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +40,7 @@ LOG_COLUMNS = [
 ]
 CHECKPOINT = "checkpoint.pt"
 DEMO_SEED_OFFSET = 500_000  # demonstration episodes are seeded apart from training ones
+EXPLORE_SEED_OFFSET = 250_000  # and each episode's exploration apart from its env
 POLICY = "policy.pt"
 
 
@@ -82,6 +86,117 @@ def curriculum_options(episode: int, config: LearnerConfig) -> dict[str, float] 
     return {"goal_distance_max_m": near + (far - near) * (episode + 1) / n}
 
 
+@dataclass(frozen=True)
+class EpisodePlan:
+    """One episode to fly: its seeds, its exploration, and the agents to act as."""
+
+    seed: int  # the env's reset seed
+    options: dict[str, float] | None
+    explore_seed: int  # the exploration's own random stream
+    epsilon: float
+    guided: float  # an exploring step takes the oracle's action this often (1: a demonstration)
+    snapshots: list[dict[str, object]] | None  # each agent's when it starts (None: act live)
+
+
+@dataclass
+class FlownEpisode:
+    """What an episode gathered: each step's observation shares, actions and reward."""
+
+    parts: list[list[np.ndarray]]  # one more than the steps: the first observation too
+    actions: list[list[int]] = field(default_factory=list)
+    rewards: list[float] = field(default_factory=list)
+    terminated: bool = False
+    outcome: str | None = None
+
+
+class EpisodeRunner:
+    """An env and an acting copy of the learner: flies planned episodes, in this process or
+    in a worker's. An episode acts with the network it started with throughout."""
+
+    def __init__(
+        self, config: LearnerConfig, learner_name: str, learner: Learner | None = None
+    ) -> None:
+        torch.set_num_threads(1)
+        self.learner = learner or LEARNERS[learner_name](config.ddqn)
+        self.env = MasterSlaveCarryEnv(config, action_mode=self.learner.env_action_mode)
+        self.oracle = ScriptedPolicy()
+
+    def fly(
+        self, plan: EpisodePlan, on_step: Callable[[FlownEpisode], None] | None = None
+    ) -> FlownEpisode:
+        """The episode ``plan`` describes; ``on_step`` is told of every step as it is flown."""
+        learner, env = self.learner, self.env
+        for agent, snapshot in zip(learner.agents, plan.snapshots or [], strict=True):
+            agent.act_as(snapshot)
+        rng = np.random.default_rng(plan.explore_seed)
+        obs, _ = env.reset(seed=plan.seed, options=plan.options)
+        flown = FlownEpisode([learner.split(obs)])
+        done = False
+        while not done:
+            if rng.random() < plan.epsilon * plan.guided:
+                # A guided exploring step: the oracle's action, as each agent's share of it.
+                actions = learner.own_actions(self.oracle.act(obs, env.situation()))
+            else:
+                explore = plan.epsilon * (1.0 - plan.guided)
+                parts = flown.parts[-1]
+                actions = [
+                    a.act(p, explore, rng) for a, p in zip(learner.agents, parts, strict=True)
+                ]
+            obs, reward, terminated, truncated, info = env.step(learner.join(actions))
+            flown.parts.append(learner.split(obs))
+            flown.actions.append(actions)
+            flown.rewards.append(float(reward))
+            done = terminated or truncated
+            flown.terminated, flown.outcome = terminated, info.get("outcome")
+            if on_step is not None:
+                on_step(flown)
+        return flown
+
+
+_worker_runner: EpisodeRunner | None = None  # a worker process's own runner
+
+
+def _start_worker(config: LearnerConfig, learner_name: str) -> None:
+    global _worker_runner
+    _worker_runner = EpisodeRunner(config, learner_name)
+
+
+def _fly_in_worker(plan: EpisodePlan) -> FlownEpisode:
+    return _worker_runner.fly(plan)
+
+
+class Fleet:
+    """Flies a round of planned episodes on ``workers`` processes (1: in this one). Each
+    episode depends only on its plan, so a round gives the same episodes on any number.
+    With ``live``, episodes act with that learner itself, in this process."""
+
+    def __init__(
+        self, config: LearnerConfig, learner_name: str, workers: int, live: Learner | None
+    ) -> None:
+        self._local = EpisodeRunner(config, learner_name, live) if workers == 1 else None
+        self._pool = (
+            None
+            if workers == 1
+            else ProcessPoolExecutor(
+                workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_start_worker,
+                initargs=(config, learner_name),
+            )
+        )
+
+    def fly(
+        self, plans: list[EpisodePlan], on_step: Callable[[FlownEpisode], None] | None = None
+    ) -> list[FlownEpisode]:
+        if self._pool is None:
+            return [self._local.fly(plan, on_step) for plan in plans]
+        return list(self._pool.map(_fly_in_worker, plans))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+
+
 def train(
     config: LearnerConfig,
     out_dir: Path,
@@ -90,52 +205,72 @@ def train(
     learner_name: str = "master",
     resume: bool = False,
     progress: bool = True,
+    workers: int = 1,
 ) -> TrainResult:
+    """Train in rounds of ``round_episodes``: each round's episodes are flown with the
+    networks as they were at its start (on ``workers`` processes at once), then learnt from
+    in episode order. The run is the same for any number of workers. With
+    ``per_step_updates``, each episode learns as it goes instead, in this process."""
+    per_step = config.ddqn.per_step_updates
+    if per_step and workers > 1:
+        raise UserError(
+            "per_step_updates learns between the steps of an episode, in one process: "
+            "train with --workers 1"
+        )
+    round_episodes = 1 if per_step else config.ddqn.round_episodes
     torch.set_num_threads(1)
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(seed)  # before the networks are built: their first weights come from it
     rng = np.random.default_rng(seed)
     learner = LEARNERS[learner_name](config.ddqn)
-    env = MasterSlaveCarryEnv(config, action_mode=learner.env_action_mode)
     history: list[dict[str, object]] = []
     start = 0
     if resume:
         start, history = _restore(out_dir / CHECKPOINT, learner, rng, seed, learner_name)
     elif (out_dir / CHECKPOINT).exists():
         raise UserError(f"{out_dir} holds a run already: use --resume, or another --out")
-    else:
-        _demonstrate(env, learner, config.ddqn.demo_episodes, seed)
-    _rewrite_log(out_dir / "log.csv", history)
-    from torch.utils.tensorboard import SummaryWriter  # the heavy import, once it is needed
-
-    writer = SummaryWriter(out_dir / "tensorboard", purge_step=start)
-    bar = _progress(progress, start, episodes)
-    window = deque(
-        (int(h["success"]) for h in history[-config.train.success_window :]),
-        maxlen=config.train.success_window,
-    )
+    fleet = Fleet(config, learner_name, workers, learner if per_step else None)
     try:
-        for episode in range(start, episodes):
-            row = _episode(env, learner, config, rng, episode, seed)
-            window.append(int(row["success"]))
-            row["moving_success"] = sum(window) / len(window)
-            history.append(row)
-            _append_log(out_dir / "log.csv", row)
-            for key in ("return", "steps", "moving_success", "epsilon", "loss"):
-                writer.add_scalar(f"train/{key}", float(row[key]), episode)
-            bar.set_postfix(
-                ep=episode + 1,
-                ret=f"{row['return']:.0f}",
-                success=f"{row['moving_success']:.0%}",
-                eps=f"{row['epsilon']:.2f}",
-            )
-            bar.update(1)
-            done = episode + 1
-            if done % config.train.checkpoint_every == 0 or done == episodes:
-                _checkpoint(out_dir, learner, rng, done, history, seed, learner_name)
+        if not resume:
+            _demonstrate(fleet, learner, config, seed)
+        _rewrite_log(out_dir / "log.csv", history)
+        from torch.utils.tensorboard import SummaryWriter  # the heavy import, once it is needed
+
+        writer = SummaryWriter(out_dir / "tensorboard", purge_step=start)
+        bar = _progress(progress, start, episodes)
+        window = deque(
+            (int(h["success"]) for h in history[-config.train.success_window :]),
+            maxlen=config.train.success_window,
+        )
+        try:
+            for first in range(start, episodes, round_episodes):
+                indices = range(first, min(first + round_episodes, episodes))
+                plans = [_plan(learner, config, i, first, seed, per_step) for i in indices]
+                stepper = PerStepLearning(learner, config, rng) if per_step else None
+                for episode, flown in zip(indices, fleet.fly(plans, stepper), strict=True):
+                    row = _learn_from(learner, config, rng, episode, flown, plans[0], stepper)
+                    window.append(int(row["success"]))
+                    row["moving_success"] = sum(window) / len(window)
+                    history.append(row)
+                    _append_log(out_dir / "log.csv", row)
+                    for key in ("return", "steps", "moving_success", "epsilon", "loss"):
+                        writer.add_scalar(f"train/{key}", float(row[key]), episode)
+                    bar.set_postfix(
+                        ep=episode + 1,
+                        ret=f"{row['return']:.0f}",
+                        success=f"{row['moving_success']:.0%}",
+                        eps=f"{row['epsilon']:.2f}",
+                    )
+                    bar.update(1)
+                done = indices[-1] + 1
+                every = config.train.checkpoint_every
+                if done // every > first // every or done == episodes:
+                    _checkpoint(out_dir, learner, rng, done, history, seed, learner_name)
+        finally:
+            bar.close()
+            writer.close()
     finally:
-        bar.close()
-        writer.close()
+        fleet.close()
     atomic_save(
         {
             "learner": learner_name,
@@ -148,86 +283,101 @@ def train(
     return TrainResult(len(history), history, out_dir)
 
 
-def _episode(
-    env, learner, config: LearnerConfig, rng, episode: int, seed: int
-) -> dict[str, object]:  # noqa: ANN001
-    c = config.ddqn
-    epsilon = epsilon_at(episode, config)
-    obs, _ = env.reset(
-        seed=episode_seed(seed, episode), options=curriculum_options(episode, config)
+def _plan(
+    learner: Learner, config: LearnerConfig, episode: int, first: int, seed: int, live: bool
+) -> EpisodePlan:
+    """Training episode ``episode`` of the round from ``first``: seeded by its index,
+    explored as the schedule says at the round's start."""
+    return EpisodePlan(
+        episode_seed(seed, episode),
+        curriculum_options(episode, config),
+        episode_seed(seed, EXPLORE_SEED_OFFSET + episode),
+        epsilon_at(first, config),
+        config.ddqn.guided_exploration,
+        None if live else [a.snapshot() for a in learner.agents],
     )
-    parts = _first_observation(learner, obs)
-    total, steps, losses, owed = 0.0, 0, [], 0.0
-    done = False
-    info: dict[str, object] = {}
-    oracle = ScriptedPolicy()
-    while not done:
-        if rng.random() < epsilon * c.guided_exploration:
-            # A guided exploring step: the oracle's action, as each agent's share of it.
-            actions = learner.own_actions(oracle.act(obs, env.situation()))
-        else:
-            explore = epsilon * (1.0 - c.guided_exploration)
-            actions = [a.act(p, explore, rng) for a, p in zip(learner.agents, parts, strict=True)]
-        obs, reward, terminated, truncated, info = env.step(learner.join(actions))
-        parts = _record(learner, parts, actions, reward, obs, terminated)
-        total, steps = total + reward, steps + 1
-        done = terminated or truncated
-        if c.per_step_updates:
-            owed += c.updates_per_step
-            losses += _learn(learner, rng, int(owed), c.learning_starts)
-            owed -= int(owed)
-    if not c.per_step_updates:
-        losses += _learn(learner, rng, round(steps * c.updates_per_step), c.learning_starts)
+
+
+class PerStepLearning:
+    """``per_step_updates``: each transition is stored, and learnt from, as it is flown."""
+
+    def __init__(self, learner: Learner, config: LearnerConfig, rng: np.random.Generator):
+        self.learner, self.config, self.rng = learner, config, rng
+        self.owed = 0.0
+        self.losses: list[float] = []
+
+    def __call__(self, flown: FlownEpisode) -> None:
+        c = self.config.ddqn
+        step = len(flown.rewards) - 1
+        _record(self.learner, flown, range(step, step + 1))
+        self.owed += c.updates_per_step
+        self.losses += _learn(self.learner, self.rng, int(self.owed), c.learning_starts)
+        self.owed -= int(self.owed)
+
+
+def _learn_from(
+    learner: Learner,
+    config: LearnerConfig,
+    rng: np.random.Generator,
+    episode: int,
+    flown: FlownEpisode,
+    plan: EpisodePlan,
+    stepper: PerStepLearning | None,
+) -> dict[str, object]:
+    """Store the episode's transitions, learn from them (§II.A: after the episode, unless
+    ``stepper`` did as it flew), and refresh the target networks every
+    ``target_update_episodes``; returns its log row."""
+    c = config.ddqn
+    if stepper is None:
+        steps = len(flown.rewards)
+        _record(learner, flown, range(steps))
+        losses = _learn(learner, rng, round(steps * c.updates_per_step), c.learning_starts)
+    else:
+        losses = stepper.losses
     if (episode + 1) % c.target_update_episodes == 0:
         for agent in learner.agents:
             agent.sync_target()
     return {
         "episode": episode + 1,
-        "steps": steps,
-        "return": round(total, 3),
-        "outcome": info.get("outcome"),
-        "success": int(info.get("outcome") == "goal"),
+        "steps": len(flown.rewards),
+        "return": round(sum(flown.rewards), 3),
+        "outcome": flown.outcome,
+        "success": int(flown.outcome == "goal"),
         "moving_success": 0.0,
-        "epsilon": round(epsilon, 4),
+        "epsilon": round(plan.epsilon, 4),
         "loss": round(float(np.mean(losses)), 6) if losses else 0.0,
     }
 
 
-def _demonstrate(env: MasterSlaveCarryEnv, learner: Learner, episodes: int, seed: int) -> None:
-    """Put ``episodes`` of the scripted oracle's flying into every agent's replay buffer."""
-    oracle = ScriptedPolicy()
-    for k in range(episodes):
-        obs, _ = env.reset(seed=episode_seed(seed, DEMO_SEED_OFFSET + k))
-        parts = _first_observation(learner, obs)
-        done = False
-        while not done:
-            own = learner.own_actions(oracle.act(obs, env.situation()))
-            obs, reward, terminated, truncated, _ = env.step(learner.join(own))
-            parts = _record(learner, parts, own, reward, obs, terminated)
-            done = terminated or truncated
+def _demonstrate(fleet: Fleet, learner: Learner, config: LearnerConfig, seed: int) -> None:
+    """Put ``demo_episodes`` of the scripted oracle's flying into every agent's replay buffer."""
+    plans = [
+        EpisodePlan(
+            episode_seed(seed, DEMO_SEED_OFFSET + k),
+            None,
+            episode_seed(seed, EXPLORE_SEED_OFFSET + DEMO_SEED_OFFSET + k),
+            1.0,
+            1.0,
+            [a.snapshot() for a in learner.agents],
+        )
+        for k in range(config.ddqn.demo_episodes)
+    ]
+    for flown in fleet.fly(plans):
+        _record(learner, flown, range(len(flown.rewards)))
 
 
-def _first_observation(learner: Learner, obs: np.ndarray) -> list[np.ndarray]:
-    parts = learner.split(obs)
-    for agent, part in zip(learner.agents, parts, strict=True):
-        agent.norm.update(part)
-    return parts
-
-
-def _record(
-    learner: Learner,
-    parts: list[np.ndarray],
-    actions: list[int],
-    reward: float,
-    obs: np.ndarray,
-    terminated: bool,
-) -> list[np.ndarray]:
-    """Store each agent's transition to ``obs``; returns each agent's share of ``obs``."""
-    next_parts = learner.split(obs)
-    for agent, part, action, nxt in zip(learner.agents, parts, actions, next_parts, strict=True):
-        agent.buffer.add(part, action, reward, nxt, terminated)
-        agent.norm.update(nxt)
-    return next_parts
+def _record(learner: Learner, flown: FlownEpisode, steps: range) -> None:
+    """Each agent's transitions of ``steps`` into its replay buffer, and its observations
+    into its normaliser, in the order they were flown."""
+    last = len(flown.rewards) - 1
+    for i, agent in enumerate(learner.agents):
+        if steps.start == 0:
+            agent.norm.update(flown.parts[0][i])
+        for t in steps:
+            nxt = flown.parts[t + 1][i]
+            done = flown.terminated and t == last
+            agent.buffer.add(flown.parts[t][i], flown.actions[t][i], flown.rewards[t], nxt, done)
+            agent.norm.update(nxt)
 
 
 def _learn(

@@ -27,13 +27,9 @@ sys.meta_path.insert(0, _Absent())
 
 def _run(code: str, blocked: tuple[str, ...] = ()) -> tuple[int, set[str], str]:
     """Run ``code`` (which sets ``rc``) in a fresh interpreter: (rc, top-level modules, stderr)."""
-    script = (
-        _BLOCKER.format(blocked=set(blocked))
-        + code
-        + (
-            "\nimport json, sys\n"
-            "print(json.dumps({'rc': rc, 'modules': sorted({m.split('.')[0] for m in sys.modules})}))"
-        )
+    script = _BLOCKER.format(blocked=set(blocked)) + code + (
+        "\nimport json, sys\n"
+        "print(json.dumps({'rc': rc, 'modules': sorted({m.split('.')[0] for m in sys.modules})}))"
     )
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr

@@ -19,7 +19,7 @@ from mav_master.learner_config import DEFAULT_LEARNER
 
 TINY = {
     'start = "ground"': 'start = "airborne"',
-    "max_steps = 60 ": "max_steps = 12 ",
+    "max_steps = 80 ": "max_steps = 12 ",
     "learning_starts = 200 ": "learning_starts = 20 ",
     "demo_episodes = 20 ": "demo_episodes = 1 ",
     "checkpoint_every = 25": "checkpoint_every = 2",
@@ -42,6 +42,8 @@ def tiny_config(tmp_path) -> Path:
 
 def _train(config: Path, out: Path, episodes: int, *extra: str) -> None:
     args = ["train", "--config", str(config), "--episodes", str(episodes), "--seed", "7"]
+    if "--workers" not in extra:
+        args += ["--workers", "1"]
     assert main([*args, "--out", str(out), *extra]) == 0
 
 
@@ -72,11 +74,33 @@ def test_a_tiny_training_run_writes_everything(tiny_config, tmp_path, capsys) ->
     assert {"mean_time_to_goal_s", "path_efficiency", "peak_swing_m", "drops"} <= set(report)
 
 
+def test_a_policy_file_records_its_frame_and_is_refused_in_another(
+    tiny_config, tmp_path, capsys
+) -> None:
+    out = tmp_path / "run"
+    _train(tiny_config, out, 1)
+    assert torch.load(out / "policy.pt", weights_only=True)["frame"] == "goal-heading"
+    paper = ["eval", "--policy", str(out / "policy.pt"), "--scenario", "paper", "--episodes", "1"]
+    assert main([*paper, "--config", str(tiny_config)]) == 2
+    err = capsys.readouterr().err
+    assert "learned its state in the 'goal-heading' frame" in err and "'home'" in err
+    assert "Traceback" not in err
+
+
 def test_the_same_seed_gives_the_same_run(tiny_config, tmp_path) -> None:
     _train(tiny_config, tmp_path / "a", 3)
     _train(tiny_config, tmp_path / "b", 3)
     assert _log(tmp_path / "a") == _log(tmp_path / "b")
     for x, y in zip(_weights(tmp_path / "a"), _weights(tmp_path / "b"), strict=True):
+        assert torch.equal(x, y)
+
+
+def test_two_env_workers_give_the_run_one_gives(tiny_config, tmp_path) -> None:
+    """A round's episodes act with the network of its start, so workers change only speed."""
+    _train(tiny_config, tmp_path / "one", 4, "--workers", "1")
+    _train(tiny_config, tmp_path / "two", 4, "--workers", "2")
+    assert _log(tmp_path / "one") == _log(tmp_path / "two")
+    for x, y in zip(_weights(tmp_path / "one"), _weights(tmp_path / "two"), strict=True):
         assert torch.equal(x, y)
 
 

@@ -12,6 +12,8 @@ import csv
 import multiprocessing
 import os
 import tempfile
+import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -42,6 +44,7 @@ CHECKPOINT = "checkpoint.pt"
 DEMO_SEED_OFFSET = 500_000  # demonstration episodes are seeded apart from training ones
 EXPLORE_SEED_OFFSET = 250_000  # and each episode's exploration apart from its env
 POLICY = "policy.pt"
+PARENT_CHECK_S = 1.0  # how often a worker checks that its trainer still runs (wall clock)
 
 
 def episode_seed(run_seed: int, episode: int) -> int:
@@ -156,9 +159,17 @@ class EpisodeRunner:
 _worker_runner: EpisodeRunner | None = None  # a worker process's own runner
 
 
-def _start_worker(config: LearnerConfig, learner_name: str) -> None:
+def _start_worker(config: LearnerConfig, learner_name: str, parent_pid: int) -> None:
     global _worker_runner
+    threading.Thread(target=_exit_with, args=(parent_pid,), daemon=True).start()
     _worker_runner = EpisodeRunner(config, learner_name)
+
+
+def _exit_with(parent_pid: int) -> None:
+    """A worker whose trainer was killed exits too, instead of flying on as an orphan."""
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_CHECK_S)
+    os._exit(1)
 
 
 def _fly_in_worker(plan: EpisodePlan) -> FlownEpisode:
@@ -181,7 +192,7 @@ class Fleet:
                 workers,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_start_worker,
-                initargs=(config, learner_name),
+                initargs=(config, learner_name, os.getpid()),
             )
         )
 

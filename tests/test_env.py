@@ -41,7 +41,9 @@ def test_the_same_seed_gives_the_same_episode() -> None:
 def test_the_episode_takes_off_from_the_ground_and_info_carries_the_truth() -> None:
     env = MasterSlaveCarryEnv()  # the default start: the ground, as in the paper
     obs, info = env.reset(seed=3)
-    assert obs[3] > 4.0 and obs[10] > 4.0  # z (up) of both drones after the take-off
+    # z (up, from the goal at carrying height) of both drones: the take-off reached it
+    assert abs(obs[3]) < 0.6 and abs(obs[10]) < 0.6
+    assert env.situation().distance_m > 4.0  # the goal is 5-35 m away
     assert info["payload_attached"] and -info["payload_ned_m"][2] > 1.0
     _, reward, terminated, truncated, info = env.step(0)
     assert not terminated and not truncated and reward > 0

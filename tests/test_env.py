@@ -68,8 +68,26 @@ def test_the_scripted_oracle_solves_the_default_scenario() -> None:
     assert report["drops"] == 0 and report["collisions"] == 0
 
 
+@pytest.mark.parametrize("bearing_deg", [180.0, -170.0])
+def test_the_oracle_reaches_the_farthest_goal_behind_well_within_the_step_limit(
+    bearing_deg: float,
+) -> None:
+    """The scenario's worst case, 35 m behind: a turn-around and the whole way, in time."""
+    env = MasterSlaveCarryEnv()
+    far = env.learner.scenario.goal_distance_max_m
+    bearing = np.radians(30.0 + bearing_deg)
+    goal = (far * np.cos(bearing), far * np.sin(bearing), -env.master.mission.takeoff_alt_m)
+    obs, _ = env.reset(seed=8, options={"goal_ned_m": goal, "heading_deg": 30.0})
+    oracle, steps, done = ScriptedPolicy(), 0, False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(oracle.act(obs, env.situation()))
+        steps, done = steps + 1, terminated or truncated
+    assert info["outcome"] == "goal"
+    assert steps <= 0.8 * env.learner.scenario.max_steps, steps
+
+
 def test_the_shipped_policy_loads_and_picks_actions() -> None:
-    policy = load_policy("default")
+    policy = load_policy("default", "goal-heading")
     assert policy.name == str(SHIPPED_POLICY) and policy.action_mode == "master"
     env = MasterSlaveCarryEnv(start="airborne")
     obs, _ = env.reset(seed=2)

@@ -23,7 +23,7 @@ TINY = {
     "learning_starts = 200 ": "learning_starts = 20 ",
     "demo_episodes = 20 ": "demo_episodes = 1 ",
     "checkpoint_every = 25": "checkpoint_every = 2",
-    "episodes = 900": "episodes = 3",
+    "episodes = 500": "episodes = 3",
     "eval_episodes = 20 ": "eval_episodes = 2 ",
     "epsilon_decay_episodes = 120 ": "epsilon_decay_episodes = 4 ",
 }

@@ -9,6 +9,8 @@ import numpy as np
 
 from mav_master.evaluate import SECTOR_DEG
 
+ARC_STEPS = 12
+
 
 def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_png: Path) -> None:
     """Each cell a Table I band by a 45° sector, coloured by its success rate; each episode a
@@ -38,7 +40,16 @@ def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_p
     ax = fig.add_subplot(projection="polar")
     ax.set_theta_zero_location("N")
     ax.set_theta_direction(-1)  # clockwise: a bearing to the right is to the right
-    mesh = ax.pcolormesh(theta, edges, np.ma.masked_invalid(rate), cmap="RdYlGn", vmin=0, vmax=1)
+    # Each sector drawn in ARC_STEPS slices, so that its cells are arcs, not polygons.
+    fine = np.linspace(theta[0], theta[-1], (len(theta) - 1) * ARC_STEPS + 1)
+    mesh = ax.pcolormesh(
+        fine,
+        edges,
+        np.ma.masked_invalid(np.repeat(rate, ARC_STEPS, axis=1)),
+        cmap="RdYlGn",
+        vmin=0,
+        vmax=1,
+    )
     for won, marker in ((True, "o"), (False, "x")):
         chosen = [e for e in episodes if (e["outcome"] == "goal") is won]
         ax.scatter(
@@ -51,8 +62,9 @@ def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_p
             label="delivered" if won else "not delivered",
         )
     ax.set_rlim(0, far)
+    name = Path(str(report["policy"])).name
     ax.set_title(
-        f"{report['policy']}: success {report['success_rate']:.0%} of {report['episodes']}\n"
+        f"{name}: success {report['success_rate']:.0%} of {report['episodes']}\n"
         "goal distance (m) and bearing from the start heading",
         fontsize=10,
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import signal
 import subprocess
@@ -10,12 +11,17 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
+from mav_master.actions import Action
 from mav_master.cli import main
 from mav_master.compare import episodes_to
-from mav_master.learner_config import DEFAULT_LEARNER
+from mav_master.evaluate import evaluation_seeds, run_episodes, summarise
+from mav_master.learner_config import DEFAULT_LEARNER, load_learner
+from mav_master.policy_file import LearnedPolicy
+from mav_master.train import train
 
 TINY = {
     'start = "ground"': 'start = "airborne"',
@@ -27,6 +33,8 @@ TINY = {
     "eval_episodes = 20 ": "eval_episodes = 2 ",
     "epsilon_decay_episodes = 120 ": "epsilon_decay_episodes = 4 ",
 }
+
+SHORT_EPISODES, SHORT_DEMOS = 60, 10  # the short run on the wide scenario
 
 
 @pytest.fixture
@@ -154,3 +162,34 @@ def test_episodes_to_80_ignores_windows_the_oracle_guided() -> None:
     assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=50) == 101
     assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=0) == 10
     assert episodes_to(0.9, guided_then_learned, window=10, unguided_from=50) is None
+
+
+class RandomPolicy:
+    """Each action drawn uniformly: the floor a learner has to rise above."""
+
+    name = "random"
+    action_mode = "master"
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, observation: np.ndarray, situation: object) -> Action:
+        return Action(int(self.rng.integers(3)))
+
+
+@pytest.mark.slow
+def test_a_short_training_run_on_the_wide_scenario_beats_a_random_policy(tmp_path) -> None:
+    """Goals 5-35 m at any bearing: a few minutes of training already delivers where random
+    actions do not, on evaluation seeds it never trained on."""
+    config = load_learner()
+    config = dataclasses.replace(
+        config,
+        scenario=dataclasses.replace(config.scenario, start="airborne"),
+        ddqn=dataclasses.replace(config.ddqn, demo_episodes=SHORT_DEMOS, epsilon_decay_episodes=30),
+    )
+    train(config, tmp_path / "run", SHORT_EPISODES, seed=5, progress=False, workers=2)
+    learned = LearnedPolicy(tmp_path / "run" / "policy.pt", config.scenario.frame)
+    seeds = evaluation_seeds(31, 12)
+    trained = summarise(run_episodes(learned, seeds, config))
+    floor = summarise(run_episodes(RandomPolicy(0), seeds, config))
+    assert trained["success_rate"] >= floor["success_rate"] + 0.4, (trained, floor)

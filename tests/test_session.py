@@ -17,6 +17,8 @@ from mav_master.policies import load_policy
 from mav_master.replay import replay
 from mav_master.session import Child
 
+BEHIND = (-26.0, -15.0)  # 30 m from home, 150 deg left of the start heading
+
 
 def _children(pattern: str) -> list[int]:
     found = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True)
@@ -35,10 +37,16 @@ def _port_free(port: int) -> bool:
 
 
 @pytest.mark.slow
-def test_the_main_job_delivers_and_leaves_a_complete_run_folder(tmp_path) -> None:
-    """What ``make demo`` runs: the shipped policy to the default goal."""
+@pytest.mark.parametrize("goal", [None, BEHIND], ids=["default-goal", "30m-behind"])
+def test_the_main_job_delivers_and_leaves_a_complete_run_folder(
+    tmp_path, goal: tuple[float, float] | None
+) -> None:
+    """What ``make demo`` runs: the shipped policy to the default goal, and to a goal 30 m
+    away behind the pair's start heading (north)."""
     out = tmp_path / "run"
     args = [sys.executable, "-m", "mav_master.cli", "session", "--out", str(out)]
+    if goal is not None:
+        args.append(f"--goal={goal[0]:g},{goal[1]:g}")
     done = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "[flying     ]" in done.stdout and "summary:" in done.stdout
@@ -53,11 +61,11 @@ def test_the_main_job_delivers_and_leaves_a_complete_run_folder(tmp_path) -> Non
     assert (out / "truth.csv").exists() and (out / "tracks.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "radio.key").stat().st_mode & 0o777 == 0o600
     assert _port_free(5760) and _port_free(5770)
-    policy = load_policy("default")
+    policy = load_policy("default", "goal-heading")
     # Replay re-derives the shipped policy's decisions from the master's own two logs.
     config = load_master()
     logs = [out / "tlogs" / f"master-{link}.tlog" for link in ("autopilot", "radio")]
-    result = replay(logs, config, tmp_path / "replay", config.mission.goal_ned_m(), policy)
+    result = replay(logs, config, tmp_path / "replay", config.mission.goal_ned_m(goal), policy)
     assert result.compared >= 10 and result.agreement >= 0.9, result.agreement
 
 

@@ -34,7 +34,7 @@ TINY = {
     "epsilon_decay_episodes = 120 ": "epsilon_decay_episodes = 4 ",
 }
 
-SHORT_EPISODES, SHORT_DEMOS = 60, 10  # the short run on the wide scenario
+SHORT_EPISODES, SHORT_DECAY = 120, 60  # the short run on the wide scenario
 
 
 @pytest.fixture
@@ -179,17 +179,17 @@ class RandomPolicy:
 
 @pytest.mark.slow
 def test_a_short_training_run_on_the_wide_scenario_beats_a_random_policy(tmp_path) -> None:
-    """Goals 5-35 m at any bearing: a few minutes of training already delivers where random
-    actions do not, on evaluation seeds it never trained on."""
+    """Goals 5-35 m at any bearing: a quarter of the default budget already delivers where
+    random actions do not, on evaluation seeds it never trained on."""
     config = load_learner()
     config = dataclasses.replace(
         config,
         scenario=dataclasses.replace(config.scenario, start="airborne"),
-        ddqn=dataclasses.replace(config.ddqn, demo_episodes=SHORT_DEMOS, epsilon_decay_episodes=30),
+        ddqn=dataclasses.replace(config.ddqn, epsilon_decay_episodes=SHORT_DECAY),
     )
     train(config, tmp_path / "run", SHORT_EPISODES, seed=5, progress=False, workers=2)
     learned = LearnedPolicy(tmp_path / "run" / "policy.pt", config.scenario.frame)
-    seeds = evaluation_seeds(31, 12)
+    seeds = evaluation_seeds(31, 16)
     trained = summarise(run_episodes(learned, seeds, config))
     floor = summarise(run_episodes(RandomPolicy(0), seeds, config))
     assert trained["success_rate"] >= floor["success_rate"] + 0.4, (trained, floor)

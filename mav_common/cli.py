@@ -4,18 +4,29 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from collections.abc import Callable
 from typing import NoReturn
 
 from mav_common.errors import UserError
 
+# argparse's test for "a negative number, so a value", widened to comma-separated numbers.
+_NUMBER = r"(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?"
+NUMBER_LIST = re.compile(rf"^-{_NUMBER}(,-?{_NUMBER})*$")
+
 
 class ArgumentParser(argparse.ArgumentParser):
     """argparse, but a bad argument is one line on stderr (``PROG: error: ...``) and exit 2.
 
-    Subcommand parsers are of the same class, so every level of a command behaves alike.
+    Subcommand parsers are of the same class, so every level of a command behaves alike. A
+    list of numbers that starts with a minus (``--goal -26,-15``, a goal behind home) is a
+    value, as a lone negative number already is, not an unknown option.
     """
+
+    def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003 (argparse's own)
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NUMBER_LIST
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}\n")

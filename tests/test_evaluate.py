@@ -68,3 +68,11 @@ def test_eval_prints_json_tables_and_draws_the_polar_map(tmp_path, capsys) -> No
     report = json.loads(capsys.readouterr().out)
     assert {"by_band", "by_sector", "episode_results"} <= set(report)
     assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_goal_behind_home_is_a_value_not_an_unknown_option(capsys) -> None:  # noqa: ANN001
+    """``--goal -26,-15`` (south-west of home) reads as the goal, as a lone -26 would."""
+    args = ["eval", "--policy", "scripted", "--episodes", "1", "--goal", "-6,-2", "--json"]
+    assert main(args) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["episode_results"][0]["distance_m"] == pytest.approx(math.hypot(6, 2))

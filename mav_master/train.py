@@ -2,6 +2,9 @@
 
 Each episode is seeded from the run's seed and its index, so the same seed gives the same run,
 and a run resumed from a checkpoint repeats exactly what an uninterrupted one would have done.
+Episodes are flown in rounds, each with the networks as they were at the round's start, on
+``--workers`` env processes at once; the trainer learns from them in episode order, so the
+number of workers changes the wall time and nothing else.
 Checkpoints hold everything (networks, optimisers, replay buffers, normalisers, RNG states,
 history) and are written atomically every ``checkpoint_every`` episodes and at the end.
 """
@@ -129,8 +132,9 @@ class EpisodeRunner:
     ) -> FlownEpisode:
         """The episode ``plan`` describes; ``on_step`` is told of every step as it is flown."""
         learner, env = self.learner, self.env
-        for agent, snapshot in zip(learner.agents, plan.snapshots or [], strict=True):
-            agent.act_as(snapshot)
+        if plan.snapshots is not None:
+            for agent, snapshot in zip(learner.agents, plan.snapshots, strict=True):
+                agent.act_as(snapshot)
         rng = np.random.default_rng(plan.explore_seed)
         obs, _ = env.reset(seed=plan.seed, options=plan.options)
         flown = FlownEpisode([learner.split(obs)])

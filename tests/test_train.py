@@ -112,6 +112,19 @@ def test_two_env_workers_give_the_run_one_gives(tiny_config, tmp_path) -> None:
         assert torch.equal(x, y)
 
 
+def test_per_step_updates_learn_inside_an_episode_in_one_process(
+    tiny_config, tmp_path, capsys
+) -> None:
+    text = tiny_config.read_text().replace("per_step_updates = false", "per_step_updates = true")
+    per_step = tmp_path / "per_step.toml"
+    per_step.write_text(text)
+    _train(per_step, tmp_path / "run", 2)
+    assert [int(r["episode"]) for r in _log(tmp_path / "run")] == [1, 2]
+    args = ["train", "--config", str(per_step), "--episodes", "2", "--workers", "2"]
+    assert main([*args, "--out", str(tmp_path / "two")]) == 2
+    assert "train with --workers 1" in capsys.readouterr().err
+
+
 def test_a_run_killed_and_resumed_ends_where_an_uninterrupted_one_does(
     tiny_config, tmp_path
 ) -> None:

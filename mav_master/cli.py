@@ -10,7 +10,6 @@ import argparse
 import dataclasses
 import json
 import math
-import os
 import secrets
 import signal
 import sys
@@ -98,9 +97,9 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument(
         "--workers",
         type=whole(1, 64),
-        default=min(2, os.cpu_count() or 1),
-        help="env processes flying each round's episodes at once (default: 2, or 1 on one "
-        "core); the run is the same on any number",
+        default=1,
+        help="env processes flying each round's episodes at once (up to ddqn.round_episodes "
+        "of them); the run is the same on any number",
     )
     _scenario_argument(tr)
 

@@ -244,7 +244,8 @@ def train(
         start, history = _restore(out_dir / CHECKPOINT, learner, rng, seed, learner_name)
     elif (out_dir / CHECKPOINT).exists():
         raise UserError(f"{out_dir} holds a run already: use --resume, or another --out")
-    fleet = Fleet(config, learner_name, workers, learner if per_step else None)
+    # A round of N episodes keeps at most N workers busy.
+    fleet = Fleet(config, learner_name, min(workers, round_episodes), learner if per_step else None)
     try:
         if not resume:
             _demonstrate(fleet, learner, config, seed)

@@ -32,6 +32,7 @@ TINY = {
     "episodes = 500": "episodes = 3",
     "eval_episodes = 20 ": "eval_episodes = 2 ",
     "epsilon_decay_episodes = 120 ": "epsilon_decay_episodes = 4 ",
+    "round_episodes = 1 ": "round_episodes = 2 ",  # rounds for two workers to share
 }
 
 SHORT_EPISODES, SHORT_DECAY = 120, 60  # the short run on the wide scenario

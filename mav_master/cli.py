@@ -210,6 +210,11 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
     learner_config = load_learner(args.config).with_scenario(args.scenario)
     goal = config.mission.goal_ned_m(args.goal) if args.goal is not None else None
     policy = load_policy(args.policy, learner_config.scenario.frame)
+    if args.plot is not None:
+        try:  # before the episodes are flown: a plot that cannot be written stops nothing late
+            args.plot.touch()
+        except OSError as exc:
+            raise UserError(f"cannot write the plot {args.plot}: {exc.strerror}") from None
     report = evaluate(policy, args.episodes, args.seed, learner_config, not args.json, goal)
     if args.plot is not None:
         from mav_master.eval_plot import plot_success_map

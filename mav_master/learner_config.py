@@ -82,6 +82,10 @@ class DdqnConfig:
     max_grad_norm: float
     reward_scale: float
 
+    def __post_init__(self) -> None:
+        require(self.round_episodes >= 1, "ddqn.round_episodes must be at least 1")
+        require(self.target_update_episodes >= 1, "ddqn.target_update_episodes must be at least 1")
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -90,6 +94,9 @@ class TrainConfig:
     checkpoint_every: int
     eval_episodes: int
     success_window: int
+
+    def __post_init__(self) -> None:
+        require(self.curriculum_episodes >= 0, "train.curriculum_episodes must not be negative")
 
 
 @dataclass(frozen=True)

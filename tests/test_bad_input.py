@@ -13,6 +13,8 @@ import pytest
 
 from flightsim.cli import main as flightsim_main
 from mav_master.cli import main as master_main
+from mav_master.config import DEFAULT_MASTER
+from mav_master.learner_config import DEFAULT_LEARNER
 from mav_master.policies import SHIPPED_POLICY
 from mav_slave.cli import main as slave_main
 
@@ -23,6 +25,12 @@ FILES: dict[str, bytes] = {
     "truncated.pt": SHIPPED_POLICY.read_bytes()[: SHIPPED_POLICY.stat().st_size // 2],
     "truncated.toml": b'[link]\nsysid = 1\ncompid = "',
     "key": b"a passphrase\n",
+    "home-frame.toml": DEFAULT_MASTER.read_bytes().replace(
+        b'frame = "goal-heading"', b'frame = "home"'
+    ),
+    "no-rounds.toml": DEFAULT_LEARNER.read_bytes().replace(
+        b"round_episodes = 1 ", b"round_episodes = 0 "
+    ),
 }
 
 
@@ -62,15 +70,21 @@ def _cases() -> list[tuple[str, Callable[[list[str]], int], list[str]]]:
         ("fly: goal out of reach", m, ["fly", *key, "--goal", "1e9,0"]),
         ("fly: goal underground", m, ["fly", *key, "--goal", "5,5,-3"]),
         ("fly: malformed goal", m, ["fly", *key, "--goal", "1,2,3,4"]),
+        ("fly: policy of another frame", m, ["--params", "{d}/home-frame.toml", "fly", *key]),
         ("train: garbage config", m, ["train", "--config", "{d}/garbage", "--out", "{d}/run"]),
         ("train: no episodes", m, ["train", "--episodes", "0", "--out", "{d}/run"]),
         ("train: nothing to resume", m, ["train", "--resume", "--out", "{d}/none"]),
+        ("train: no workers", m, ["train", "--workers", "0", "--out", "{d}/run"]),
+        ("train: rounds of none", m, ["train", "--config", "{d}/no-rounds.toml"]),
+        ("train: unknown scenario", m, ["train", "--scenario", "moon", "--out", "{d}/run"]),
         ("eval: text policy", m, ["eval", "--policy", "{d}/text"]),
         ("eval: empty policy", m, ["eval", "--policy", "{d}/empty"]),
         ("eval: truncated policy", m, ["eval", "--policy", "{d}/truncated.pt"]),
         ("eval: missing policy", m, ["eval", "--policy", "{d}/missing.pt"]),
         ("eval: negative episodes", m, ["eval", "--episodes", "-3"]),
         ("eval: goal out of reach", m, ["eval", "--goal", "1e9,0"]),
+        ("eval: policy of another frame", m, ["eval", "--scenario", "paper"]),
+        ("eval: unwritable plot", m, ["eval", "--episodes", "1", "--plot", "{d}/key/map.png"]),
         ("session: NaN speed-up", m, ["session", "--speedup", "nan"]),
         ("session: goal out of reach", m, ["session", "--goal", "1e9,0"]),
         ("session: garbage policy", m, ["session", "--policy", "{d}/garbage"]),

@@ -127,7 +127,8 @@ def by_band(episodes: list[EpisodeResult], config: LearnerConfig) -> list[dict[s
 
 
 def by_sector(episodes: list[EpisodeResult]) -> list[dict[str, object]]:
-    centres = [-135.0, -90.0, -45.0, 0.0, 45.0, 90.0, 135.0, 180.0]
+    sectors = round(360.0 / SECTOR_DEG)
+    centres = [SECTOR_DEG * k for k in range(1 - sectors // 2, sectors // 2 + 1)]  # to 180
     rows = []
     for centre in centres:
         inside = [e for e in episodes if sector_of(e.bearing_deg) == centre]
@@ -171,8 +172,9 @@ def evaluate(
     }
     if oracle and policy.name != SCRIPTED:
         reference = run_episodes(ScriptedPolicy(), seeds, config, goal_ned_m, progress)
-        report["oracle_success_rate"] = summarise(reference)["success_rate"]
-        report["oracle_mean_time_to_goal_s"] = summarise(reference)["mean_time_to_goal_s"]
+        oracle_summary = summarise(reference)
+        report["oracle_success_rate"] = oracle_summary["success_rate"]
+        report["oracle_mean_time_to_goal_s"] = oracle_summary["mean_time_to_goal_s"]
         report["time_vs_oracle"] = time_vs_oracle(results, reference)
     report["episode_results"] = [asdict(e) for e in results]
     return report

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mav_master.evaluate import SECTOR_DEG
+from mav_master.evaluate import SECTOR_DEG, sector_of
 
 ARC_STEPS = 12
 
@@ -25,17 +25,16 @@ def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_p
     far = edges[-1]
     half = math.radians(SECTOR_DEG / 2.0)
     theta = np.radians(np.arange(-180.0, 180.0 + SECTOR_DEG, SECTOR_DEG)) - half
-    rate = np.full((len(edges) - 1, len(theta) - 1), np.nan)
-    for i, (low, high) in enumerate(zip(edges, edges[1:], strict=False)):
-        for j in range(len(theta) - 1):
-            inside = [
-                e["outcome"] == "goal"
-                for e in episodes
-                if low <= e["distance_m"] < high
-                and theta[j] <= _wrapped(math.radians(e["bearing_deg"]), theta[0]) < theta[j + 1]
-            ]
-            if inside:
-                rate[i, j] = sum(inside) / len(inside)
+    # Each episode in the cell of its band and of its sector as eval's tables file it; column
+    # 0 is the sector behind (-180°).
+    seen, won = np.zeros((2, len(edges) - 1, len(theta) - 1))
+    for e in episodes:
+        band = int(np.searchsorted(edges, e["distance_m"], side="right")) - 1
+        if 0 <= band < len(edges) - 1:
+            column = round((sector_of(e["bearing_deg"]) + 180.0) / SECTOR_DEG) % (len(theta) - 1)
+            seen[band, column] += 1
+            won[band, column] += e["outcome"] == "goal"
+    rate = np.where(seen > 0, won / np.maximum(seen, 1), np.nan)
     fig = plt.figure(figsize=(6.5, 6.5))
     ax = fig.add_subplot(projection="polar")
     ax.set_theta_zero_location("N")
@@ -74,7 +73,3 @@ def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_p
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
 
-
-def _wrapped(angle_rad: float, low_rad: float) -> float:
-    """``angle_rad`` moved by whole turns into [low_rad, low_rad + 2 pi)."""
-    return low_rad + (angle_rad - low_rad) % (2.0 * math.pi)

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import math
+from pathlib import Path
 
 import pytest
 from conftest import HOVER_ALT_M
 from waits import height_m, wait_disarmed, wait_event, wait_groundspeed
 
 from flightsim import pattern
+from flightsim.cli import main as flightsim_main
 from flightsim.world import World
 from mav_common.geo import wrap_pi
 from mav_common.protocol import Mode
@@ -229,3 +232,28 @@ def test_same_seed_same_flight(tmp_path, world_config, copter_params, seed: int)
     assert first == second
     assert gps_a == gps_b
     assert gps_a != gps_c
+
+
+DEMO_REFERENCE = Path(__file__).parent / "data" / "demo-seed3-truth.csv"
+POSITION_TOLERANCE_M = 0.001
+
+
+def test_demo_flies_the_reference_flight(tmp_path) -> None:
+    """``flightsim demo --seed 3`` flies the committed reference flight: every tenth row of
+    its truth log (5 Hz) within 1 mm in every position, and the object's state the same.
+
+    The reference was written by the simulator before its speed-up; a change that alters the
+    flight, such as a step reordered or a sensor drawn at another time, fails here.
+    """
+    assert flightsim_main(["demo", "--seed", "3", "--out", str(tmp_path)]) == 0
+    with open(tmp_path / "truth.csv", newline="") as fh:
+        flown = list(csv.DictReader(fh))[::10]
+    with open(DEMO_REFERENCE, newline="") as fh:
+        reference = list(csv.DictReader(fh))
+    assert len(flown) == len(reference)
+    worst_m = 0.0
+    for row, ref in zip(flown, reference, strict=True):
+        assert row["t_s"] == ref["t_s"] and row["payload_attached"] == ref["payload_attached"]
+        diffs = [abs(float(row[k]) - float(v)) for k, v in ref.items() if k.endswith("_m")]
+        worst_m = max(worst_m, *diffs)
+    assert worst_m <= POSITION_TOLERANCE_M, f"{worst_m:.4f} m from the reference flight"

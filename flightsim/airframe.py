@@ -21,6 +21,7 @@ from typing import NamedTuple
 import jsbsim
 
 from flightsim.copter_params import CopterParams
+from flightsim.payload import TetherEnd
 from mav_common.errors import UserError
 from mav_common.geo import EARTH_RADIUS_M, GeoOrigin
 
@@ -266,9 +267,8 @@ class Airframe:
         set_q(rate_targets_frd_rps[1])
         set_r(rate_targets_frd_rps[2])
 
-    def apply_force_ned(self, force_ned_n: tuple[float, float, float]) -> None:
+    def apply_force_ned(self, fn: float, fe: float, fd: float) -> None:
         """The tether force at the attach point, in the local NED frame, newtons."""
-        fn, fe, fd = force_ned_n
         mag = math.sqrt(fn * fn + fe * fe + fd * fd)
         set_mag, set_x, set_y, set_z = self._set_force
         set_mag(mag / LBF_N)
@@ -290,31 +290,39 @@ class Airframe:
     def velocity_ned_mps(self) -> tuple[float, float, float]:
         return self._vn() * FT_M, self._ve() * FT_M, self._vd() * FT_M
 
-    def attach_point_ned_m(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """Attach point position and velocity, NED (the body's rotation is included)."""
-        pn, pe, pd = self.position_ned_m()
+    def attach_point(self, offset_ned_m: tuple[float, float, float]) -> TetherEnd:
+        """The attach point's position (local NED plus ``offset_ned_m``; the body's rotation
+        included) and velocity (the centre of gravity's), flat."""
+        lat0, east = self._lat0_rad, self._east_m_per_rad
         phi, theta, psi = self._phi(), self._theta(), self._psi()
         z = self._attach_z_m
         # Third column of the body-to-NED rotation, times the offset along body z.
         cphi, sphi = math.cos(phi), math.sin(phi)
         cth, sth = math.cos(theta), math.sin(theta)
         cpsi, spsi = math.cos(psi), math.sin(psi)
-        on = z * (cphi * sth * cpsi + sphi * spsi)
-        oe = z * (cphi * sth * spsi - sphi * cpsi)
-        od = z * (cphi * cth)
-        return (pn + on, pe + oe, pd + od), self.velocity_ned_mps()
+        return (
+            (self._lat() - lat0) * EARTH_RADIUS_M + z * (cphi * sth * cpsi + sphi * spsi)
+            + offset_ned_m[0],
+            (self._lon() - self._lon0_rad) * east + z * (cphi * sth * spsi - sphi * cpsi)
+            + offset_ned_m[1],
+            self._alt0_m - self._alt() + z * (cphi * cth) + offset_ned_m[2],
+            self._vn() * FT_M,
+            self._ve() * FT_M,
+            self._vd() * FT_M,
+        )
 
     def state(self) -> AirframeState:
+        g = G_MPS2
         return AirframeState(
-            pos_ned_m=self.position_ned_m(),
-            vel_ned_mps=self.velocity_ned_mps(),
-            roll_rad=self._phi(),
-            pitch_rad=self._theta(),
-            yaw_rad=self._psi(),
-            rates_frd_rps=(self._p(), self._q(), self._r()),
-            specific_force_frd_mps2=(
-                self._nx() * G_MPS2,
-                self._ny() * G_MPS2,
-                -self._nz() * G_MPS2,
+            (
+                (self._lat() - self._lat0_rad) * EARTH_RADIUS_M,
+                (self._lon() - self._lon0_rad) * self._east_m_per_rad,
+                self._alt0_m - self._alt(),
             ),
+            (self._vn() * FT_M, self._ve() * FT_M, self._vd() * FT_M),
+            self._phi(),
+            self._theta(),
+            self._psi(),
+            (self._p(), self._q(), self._r()),
+            (self._nx() * g, self._ny() * g, -self._nz() * g),
         )

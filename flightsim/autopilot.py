@@ -226,9 +226,8 @@ class Autopilot:
         pn, pe, pd = nav.pos_ned_m
         vn, ve, vd = nav.vel_ned_mps
         roll, pitch, yaw = attitude.roll_rad, attitude.pitch_rad, attitude.yaw_rad
-        accel_ne = self.pos_ctrl.update_xy(
-            dt_s, (pn, pe), (vn, ve), t.pos_ne_m, (t.vel_ned_mps[0], t.vel_ned_mps[1])
-        )
+        vel_t = t.vel_ned_mps
+        accel_ne = self.pos_ctrl.update_xy(dt_s, (pn, pe), (vn, ve), t.pos_ne_m, vel_t[0], vel_t[1])
         roll_t, pitch_t = lean_angles(accel_ne, yaw, self.gains.angle_max_rad)
         # Vertical acceleration, NED, from the specific force rotated into the earth frame.
         f = nav.specific_force_frd_mps2
@@ -236,7 +235,7 @@ class Autopilot:
         sp, cp = math.sin(nav.pitch_rad), math.cos(nav.pitch_rad)
         accel_d = -sp * f[0] + sr * cp * f[1] + cr * cp * f[2] + G_MPS2
         self.throttle = self.pos_ctrl.update_z(
-            dt_s, pd, vd, accel_d, t.pos_d_m, t.vel_ned_mps[2], cr * cp
+            dt_s, pd, vd, accel_d, t.pos_d_m, vel_t[2], cr * cp
         )
         rates = self.att_ctrl.update(
             dt_s, (roll, pitch, yaw), roll_t, pitch_t, t.yaw_rate_rps, t.yaw_rad

@@ -45,6 +45,8 @@ class TouchSensor:
         for i, drone in enumerate(drones_ned_m):
             if math.dist(drone, payload_ned_m) < c.payload_touch_radius_m:
                 now[f"payload_drone{i + 1}"] = ("payload_touch", i)
+        if not now and not self.active:
+            return []
         events = [
             Event(time_s, kind, vehicle, name)
             for name, (kind, vehicle) in sorted(now.items())

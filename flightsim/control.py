@@ -43,6 +43,7 @@ class Gains:
     speed_up_mps: float
     speed_dn_mps: float
     accel_xy_mps2: float
+    lean_accel_max_mps2: float  # the horizontal acceleration ANGLE_MAX gives
 
     @classmethod
     def from_params(cls, p: CopterParams) -> Gains:
@@ -75,6 +76,7 @@ class Gains:
             speed_up_mps=p.WPNAV_SPEED_UP / 100.0,
             speed_dn_mps=p.WPNAV_SPEED_DN / 100.0,
             accel_xy_mps2=p.WPNAV_ACCEL / 100.0,
+            lean_accel_max_mps2=G_MPS2 * math.tan(math.radians(p.ANGLE_MAX / 100.0)),
         )
 
 
@@ -105,7 +107,8 @@ class PositionController:
         pos_ne_m: tuple[float, float],
         vel_ne_mps: tuple[float, float],
         pos_target_ne_m: tuple[float, float] | None,
-        vel_target_ne_mps: tuple[float, float],
+        vel_target_n_mps: float,
+        vel_target_e_mps: float,
     ) -> tuple[float, float]:
         """Acceleration target (m/s/s, north and east).
 
@@ -115,7 +118,7 @@ class PositionController:
         """
         g = self.gains
         if pos_target_ne_m is None:
-            ff_n, ff_e = self._shape_xy(vel_target_ne_mps, dt_s)
+            ff_n, ff_e = self._shape_xy(vel_target_n_mps, vel_target_e_mps, dt_s)
             cmd_n, cmd_e = self.vel_cmd_ne
             if self.follow_ne is None:
                 self.follow_ne = [pos_ne_m[0], pos_ne_m[1]]
@@ -132,14 +135,14 @@ class PositionController:
             vel_e = cmd_e + g.pos_xy_p * err_pe
         else:
             self.follow_ne = None
-            vn_t, ve_t = vel_target_ne_mps
+            vn_t, ve_t = vel_target_n_mps, vel_target_e_mps
             vn_t += g.pos_xy_p * (pos_target_ne_m[0] - pos_ne_m[0])
             ve_t += g.pos_xy_p * (pos_target_ne_m[1] - pos_ne_m[1])
             speed = math.hypot(vn_t, ve_t)
             if speed > g.speed_xy_mps:
                 vn_t *= g.speed_xy_mps / speed
                 ve_t *= g.speed_xy_mps / speed
-            ff_n, ff_e = self._shape_xy((vn_t, ve_t), dt_s)
+            ff_n, ff_e = self._shape_xy(vn_t, ve_t, dt_s)
             vel_n, vel_e = self.vel_cmd_ne
         err_n = vel_n - vel_ne_mps[0]
         err_e = vel_e - vel_ne_mps[1]
@@ -156,25 +159,28 @@ class PositionController:
             self.i_ne[1] *= g.vel_xy_imax_mps2 / i_mag
         an = ff_n + g.vel_xy_p * err_n + self.i_ne[0] + g.vel_xy_d * d_n
         ae = ff_e + g.vel_xy_p * err_e + self.i_ne[1] + g.vel_xy_d * d_e
-        a_max = G_MPS2 * math.tan(g.angle_max_rad)
+        a_max = g.lean_accel_max_mps2
         a_mag = math.hypot(an, ae)
         if a_mag > a_max:
             an *= a_max / a_mag
             ae *= a_max / a_mag
         return an, ae
 
-    def _shape_xy(self, vel_target_ne_mps: tuple[float, float], dt_s: float) -> tuple[float, float]:
+    def _shape_xy(
+        self, vn_target_mps: float, ve_target_mps: float, dt_s: float
+    ) -> tuple[float, float]:
         """Move the velocity command toward the target at WPNAV_ACCEL at most; returns the
         command's acceleration (the feed-forward)."""
-        dvn = vel_target_ne_mps[0] - self.vel_cmd_ne[0]
-        dve = vel_target_ne_mps[1] - self.vel_cmd_ne[1]
+        cmd = self.vel_cmd_ne
+        dvn = vn_target_mps - cmd[0]
+        dve = ve_target_mps - cmd[1]
         dv = math.hypot(dvn, dve)
         step = self.gains.accel_xy_mps2 * dt_s
         if dv > step:
             dvn *= step / dv
             dve *= step / dv
-        self.vel_cmd_ne[0] += dvn
-        self.vel_cmd_ne[1] += dve
+        cmd[0] += dvn
+        cmd[1] += dve
         return dvn / dt_s, dve / dt_s
 
     def update_z(

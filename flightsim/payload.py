@@ -8,7 +8,6 @@ it touches the ground again after lift-off.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from flightsim.world_config import PayloadConfig
 
@@ -16,15 +15,8 @@ G_MPS2 = 9.80665
 GROUND_FRICTION = 0.6  # Coulomb coefficient of the object on the ground
 
 Vec3 = tuple[float, float, float]
-
-
-@dataclass
-class PayloadStep:
-    """What one physics step of the object produced."""
-
-    force_on_drone_ned_n: tuple[Vec3, Vec3]
-    tension_n: tuple[float, float]
-    event: str | None  # "lifted", "dropped: tension", "dropped: ground contact" or None
+# One tether's end on a drone: its position (m) and velocity (m/s), NED, flat.
+TetherEnd = tuple[float, float, float, float, float, float]
 
 
 class Payload:
@@ -35,77 +27,61 @@ class Payload:
         self.attached = True
         self.lifted = False
         self.tension_n = (0.0, 0.0)
+        self.force_on_drone_ned_n: tuple[Vec3, Vec3] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
     @property
     def on_ground(self) -> bool:
         return self.pos_ned_m[2] >= 0.0
 
-    def _tether(self, attach_pos: Vec3, attach_vel: Vec3) -> tuple[float, Vec3]:
-        """Tension (N) and the unit vector from the object toward the attach point."""
-        p, v = self.pos_ned_m, self.vel_ned_mps
-        rn, re, rd = attach_pos[0] - p[0], attach_pos[1] - p[1], attach_pos[2] - p[2]
-        length = math.sqrt(rn * rn + re * re + rd * rd)
-        stretch = length - self.config.tether_length_m
-        if stretch <= 0.0 or length == 0.0:
-            return 0.0, (0.0, 0.0, 0.0)
-        un, ue, ud = rn / length, re / length, rd / length
-        rate = (
-            (attach_vel[0] - v[0]) * un + (attach_vel[1] - v[1]) * ue + (attach_vel[2] - v[2]) * ud
-        )
+    def step(self, dt_s: float, ends: tuple[TetherEnd, TetherEnd] | None) -> str | None:
+        """Advance by ``dt_s`` with the two tether ends held fixed (None once the object has
+        dropped); returns the event of the step, if any: "lifted", "dropped: tension" or
+        "dropped: ground contact". ``tension_n`` and ``force_on_drone_ned_n`` (the pull on
+        each drone) are the step's."""
         cfg = self.config
-        tension = cfg.tether_stiffness_n_per_m * stretch + cfg.tether_damping_n_s_per_m * rate
-        return max(tension, 0.0), (un, ue, ud)
-
-    def step(
-        self, dt_s: float, attach: tuple[tuple[Vec3, Vec3], tuple[Vec3, Vec3]] | None
-    ) -> PayloadStep:
-        """Advance by ``dt_s`` with the two attach points' (position, velocity) held fixed.
-
-        ``attach`` may be None once the object has dropped.
-        """
-        cfg = self.config
-        h = dt_s / cfg.substeps
+        substeps = cfg.substeps
+        h = dt_s / substeps
         mass = cfg.mass_kg
         drag = cfg.drag_n_s_per_m
+        weight_n = mass * G_MPS2
         sum_t1 = sum_t2 = 0.0
-        f1 = f2 = (0.0, 0.0, 0.0)
+        t1 = t2 = 0.0
+        u1 = u2 = (0.0, 0.0, 0.0)
         event: str | None = None
         p, v = self.pos_ned_m, self.vel_ned_mps
-        for _ in range(cfg.substeps):
-            if self.attached and attach is not None:
-                t1, u1 = self._tether(*attach[0])
-                t2, u2 = self._tether(*attach[1])
+        for _ in range(substeps):
+            if self.attached and ends is not None:
+                t1, u1 = _tether(p, v, ends[0], cfg)
+                t2, u2 = _tether(p, v, ends[1], cfg)
+                if t1 > cfg.tension_limit_n or t2 > cfg.tension_limit_n:
+                    self.attached = False
+                    event = "dropped: tension"
+                    t1 = t2 = 0.0
             else:
                 t1 = t2 = 0.0
                 u1 = u2 = (0.0, 0.0, 0.0)
-            if max(t1, t2) > cfg.tension_limit_n:
-                self.attached = False
-                event = "dropped: tension"
-                t1 = t2 = 0.0
-            fn = t1 * u1[0] + t2 * u2[0] - drag * v[0]
-            fe = t1 * u1[1] + t2 * u2[1] - drag * v[1]
-            fd = t1 * u1[2] + t2 * u2[2] - drag * v[2] + mass * G_MPS2
-            v[0] += fn / mass * h
-            v[1] += fe / mass * h
-            v[2] += fd / mass * h
-            p[0] += v[0] * h
-            p[1] += v[1] * h
-            p[2] += v[2] * h
+            vn, ve, vd = v
+            vn += (t1 * u1[0] + t2 * u2[0] - drag * vn) / mass * h
+            ve += (t1 * u1[1] + t2 * u2[1] - drag * ve) / mass * h
+            vd += (t1 * u1[2] + t2 * u2[2] - drag * vd + weight_n) / mass * h
+            p[:] = p[0] + vn * h, p[1] + ve * h, p[2] + vd * h
+            v[:] = vn, ve, vd
             if p[2] >= 0.0:
                 self._ground_contact(h)
             sum_t1 += t1
             sum_t2 += t2
-            f1 = (-t1 * u1[0], -t1 * u1[1], -t1 * u1[2])
-            f2 = (-t2 * u2[0], -t2 * u2[1], -t2 * u2[2])
-        height_m = -p[2]
-        if not self.lifted and height_m > cfg.liftoff_height_m:
+        self.force_on_drone_ned_n = (
+            (-t1 * u1[0], -t1 * u1[1], -t1 * u1[2]),
+            (-t2 * u2[0], -t2 * u2[1], -t2 * u2[2]),
+        )
+        if not self.lifted and -p[2] > cfg.liftoff_height_m:
             self.lifted = True
             event = event or "lifted"
         elif self.lifted and self.attached and p[2] >= 0.0:
             self.attached = False
             event = "dropped: ground contact"
-        self.tension_n = (sum_t1 / cfg.substeps, sum_t2 / cfg.substeps)
-        return PayloadStep((f1, f2), self.tension_n, event)
+        self.tension_n = (sum_t1 / substeps, sum_t2 / substeps)
+        return event
 
     def _ground_contact(self, h: float) -> None:
         p, v = self.pos_ned_m, self.vel_ned_mps
@@ -118,3 +94,19 @@ class Payload:
         else:
             v[0] -= v[0] / speed * slow
             v[1] -= v[1] / speed * slow
+
+
+def _tether(
+    p: list[float], v: list[float], end: TetherEnd, cfg: PayloadConfig
+) -> tuple[float, Vec3]:
+    """One tether's tension (N) on the object at ``p`` moving at ``v``, and the unit vector
+    from the object toward the tether's ``end``."""
+    rn, re, rd = end[0] - p[0], end[1] - p[1], end[2] - p[2]
+    length = math.sqrt(rn * rn + re * re + rd * rd)
+    stretch = length - cfg.tether_length_m
+    if stretch <= 0.0 or length == 0.0:
+        return 0.0, (0.0, 0.0, 0.0)
+    un, ue, ud = rn / length, re / length, rd / length
+    rate = (end[3] - v[0]) * un + (end[4] - v[1]) * ue + (end[5] - v[2]) * ud
+    tension = cfg.tether_stiffness_n_per_m * stretch + cfg.tether_damping_n_s_per_m * rate
+    return max(tension, 0.0), (un, ue, ud)

@@ -6,6 +6,7 @@ list lookup; the same seed gives the same samples.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from typing import NamedTuple
 
 import numpy as np
@@ -17,21 +18,18 @@ from mav_common.protocol import GPS_FIX_3D, GPS_FIX_NONE
 
 
 class GaussianBlocks:
-    """Standard-normal rows of a fixed width, drawn from ``rng`` a block at a time."""
+    """Standard-normal rows of a fixed width, drawn from ``rng`` a block at a time:
+    ``row()`` gives the next one."""
 
     def __init__(self, rng: np.random.Generator, width: int, block_rows: int = 512) -> None:
         self._rng = rng
         self._width = width
         self._block_rows = block_rows
-        self._rows: list[list[float]] = []
-        self._next = 0
+        self.row: Callable[[], list[float]] = self._rows().__next__
 
-    def row(self) -> list[float]:
-        if self._next == len(self._rows):
-            self._rows = self._rng.standard_normal((self._block_rows, self._width)).tolist()
-            self._next = 0
-        self._next += 1
-        return self._rows[self._next - 1]
+    def _rows(self) -> Iterator[list[float]]:
+        while True:
+            yield from self._rng.standard_normal((self._block_rows, self._width)).tolist()
 
 
 class GpsSample(NamedTuple):

@@ -95,6 +95,7 @@ class World:
         self._imu_every = rate // config.imu.rate_hz
         self._gps_every = rate // config.gps.rate_hz
         self._ap_every = rate // int(params.SCHED_LOOP_RATE)
+        self._ap_dt_s = self._ap_every * self.dt_s
         self._contact_every = rate // config.contacts.rate_hz
         self._log_every = rate // config.truth_log.rate_hz
         self.seed = config.seed if seed is None else seed
@@ -131,6 +132,8 @@ class World:
                 hang_m = airborne_alt_m - config.airframe.attach_below_cg_m - below_m
             self.payload = Payload(config.payload, (0.0, 0.0, -hang_m))
             self.payload.lifted = airborne_alt_m is not None
+        self._runs = [v.airframe.fdm.run for v in self.vehicles]
+        self._tether_ends = [(v.airframe, v.offset_ned_m) for v in self.vehicles]
         self.touch = TouchSensor(config.contacts, config.airframe.gear_height_m, vehicles)
         self.events: list[Event] = []
         self.step_count = 0
@@ -155,20 +158,17 @@ class World:
         payload = self.payload
         if payload is not None:
             if payload.attached:
-                v1, v2 = self.vehicles
-                (p1, vel1), (p2, vel2) = (
-                    v1.airframe.attach_point_ned_m(),
-                    v2.airframe.attach_point_ned_m(),
-                )
-                result = payload.step(self.dt_s, ((v1.to_world(p1), vel1), (v2.to_world(p2), vel2)))
-                v1.airframe.apply_force_ned(result.force_on_drone_ned_n[0])
-                v2.airframe.apply_force_ned(result.force_on_drone_ned_n[1])
+                (a1, o1), (a2, o2) = self._tether_ends
+                event = payload.step(self.dt_s, (a1.attach_point(o1), a2.attach_point(o2)))
+                (f1, f2) = payload.force_on_drone_ned_n
+                a1.apply_force_ned(*f1)
+                a2.apply_force_ned(*f2)
             else:
-                result = payload.step(self.dt_s, None)
-            if result.event:
-                self._payload_event(result.event)
-        for v in self.vehicles:
-            v.airframe.step()
+                event = payload.step(self.dt_s, None)
+            if event:
+                self._payload_event(event)
+        for run in self._runs:
+            run()
         self.step_count += 1
         self.time_s = self.step_count * self.dt_s
         self._sample(self.step_count)
@@ -181,22 +181,20 @@ class World:
         imu = k % self._imu_every == 0
         gps = k % self._gps_every == 0
         ap = k % self._ap_every == 0
-        if imu or gps or ap:
-            self._states = [v.airframe.state() for v in self.vehicles]
         t = self.time_s
-        for v, state in zip(self.vehicles, self._states, strict=True):
-            if imu:
-                v.imu_sample = v.imu.sample(t, state)
-            if gps:
-                v.gps_sample = v.gps.sample(t, state)
-            if ap:
-                v.attitude = v.ahrs.sample(t, state)
-                out = v.autopilot.update(
-                    t, self._ap_every * self.dt_s, state, v.attitude, v.gps_sample.fix_type
-                )
-                v.airframe.command(
-                    out.armed, out.throttle, out.rate_targets_frd_rps, out.reset_integrators
-                )
+        if imu or gps or ap:
+            self._states = states = [v.airframe.state() for v in self.vehicles]
+            ap_dt_s = self._ap_dt_s
+            for v, state in zip(self.vehicles, states, strict=True):
+                if imu:
+                    v.imu_sample = v.imu.sample(t, state)
+                if gps:
+                    v.gps_sample = v.gps.sample(t, state)
+                if ap:
+                    v.attitude = attitude = v.ahrs.sample(t, state)
+                    v.airframe.command(
+                        *v.autopilot.update(t, ap_dt_s, state, attitude, v.gps_sample.fix_type)
+                    )
         if k % self._contact_every == 0:
             drones = [self.world_position_ned_m(i) for i in range(len(self.vehicles))]
             payload_pos = tuple(self.payload.pos_ned_m) if self.payload else (math.inf,) * 3

@@ -27,6 +27,10 @@ class Action(enum.IntEnum):
     LEFT = 2
 
 
+# The pair's mirror image across its heading turns the other way.
+MIRRORED = {Action.FORWARD: Action.FORWARD, Action.RIGHT: Action.LEFT, Action.LEFT: Action.RIGHT}
+
+
 @dataclass(frozen=True)
 class WheelSpeeds:
     """Forward (+) or backward (-) speed of each drone along the heading, and the yaw rate."""

@@ -232,6 +232,15 @@ class PaperState:
         )
 
 
+MIRROR_SIGNS = np.array([1, 1, -1, 1, -1, 1, -1], dtype=np.float32)  # [d, x, y, z, dR, dP, dY]
+
+
+def mirror_state(state: np.ndarray) -> np.ndarray:
+    """One drone's 7-D state as seen in the pair's mirror image across its x axis (the
+    heading, or north): y, the roll change and the yaw change change sign."""
+    return state * MIRROR_SIGNS
+
+
 class PairObservation:
     """The paper's 14-D input: the master's 7-D state, then the slave's (§II.C.1), both in
     ``frame``, turned (for ``goal-heading``) to the pair's heading.
@@ -251,3 +260,9 @@ class PairObservation:
                 for s, e in zip(self._states, estimators, strict=True)
             ]
         )
+
+    @staticmethod
+    def mirror(obs: np.ndarray) -> np.ndarray:
+        """The 14-D state of the pair's mirror image: the drones swap sides, so the slave's
+        mirrored state comes first."""
+        return np.concatenate([mirror_state(obs[7:]), mirror_state(obs[:7])])

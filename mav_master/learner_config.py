@@ -81,6 +81,7 @@ class DdqnConfig:
     huber_delta: float
     max_grad_norm: float
     reward_scale: float
+    mirror_transitions: bool
 
     def __post_init__(self) -> None:
         require(self.round_episodes >= 1, "ddqn.round_episodes must be at least 1")

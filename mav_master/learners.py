@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mav_master.actions import Action
+from mav_master.actions import MIRRORED, Action
 from mav_master.ddqn import DdqnAgent
+from mav_master.estimator import PairObservation, mirror_state
 from mav_master.learner_config import DdqnConfig
 
 
@@ -31,6 +32,13 @@ class MasterLearner:
         """Each agent's share of a pair action (for demonstrations)."""
         return [int(action)]
 
+    def mirror(self, parts: list[np.ndarray]) -> list[np.ndarray]:
+        """The agents' observations of the pair's mirror image across its heading."""
+        return [PairObservation.mirror(parts[0])]
+
+    def mirror_actions(self, actions: list[int]) -> list[int]:
+        return [int(MIRRORED[Action(actions[0])])]
+
 
 class IndependentLearner:
     name = "independent"
@@ -49,6 +57,13 @@ class IndependentLearner:
         """Each drone's forward (0) or backward (1) in a pair action (for demonstrations)."""
         left, right = {Action.FORWARD: (0, 0), Action.RIGHT: (0, 1), Action.LEFT: (1, 0)}[action]
         return [left, right]
+
+    def mirror(self, parts: list[np.ndarray]) -> list[np.ndarray]:
+        """In the mirror image the drones swap sides: each agent sees the other's mirrored."""
+        return [mirror_state(parts[1]), mirror_state(parts[0])]
+
+    def mirror_actions(self, actions: list[int]) -> list[int]:
+        return [actions[1], actions[0]]
 
 
 Learner = MasterLearner | IndependentLearner

@@ -325,7 +325,7 @@ class PerStepLearning:
     def __call__(self, flown: FlownEpisode) -> None:
         c = self.config.ddqn
         step = len(flown.rewards) - 1
-        _record(self.learner, flown, range(step, step + 1))
+        _record(self.learner, flown, range(step, step + 1), c.mirror_transitions)
         self.owed += c.updates_per_step
         self.losses += _learn(self.learner, self.rng, int(self.owed), c.learning_starts)
         self.owed -= int(self.owed)
@@ -346,7 +346,7 @@ def _learn_from(
     c = config.ddqn
     if stepper is None:
         steps = len(flown.rewards)
-        _record(learner, flown, range(steps))
+        _record(learner, flown, range(steps), c.mirror_transitions)
         losses = _learn(learner, rng, round(steps * c.updates_per_step), c.learning_starts)
     else:
         losses = stepper.losses
@@ -379,21 +379,33 @@ def _demonstrate(fleet: Fleet, learner: Learner, config: LearnerConfig, seed: in
         for k in range(config.ddqn.demo_episodes)
     ]
     for flown in fleet.fly(plans):
-        _record(learner, flown, range(len(flown.rewards)))
+        _record(learner, flown, range(len(flown.rewards)), config.ddqn.mirror_transitions)
 
 
-def _record(learner: Learner, flown: FlownEpisode, steps: range) -> None:
+def _record(learner: Learner, flown: FlownEpisode, steps: range, mirror: bool) -> None:
     """Each agent's transitions of ``steps`` into its replay buffer, and its observations
-    into its normaliser, in the order they were flown."""
+    into its normaliser, in the order they were flown; with ``mirror``, each followed by its
+    mirror image across the pair's heading (the pair, its reward and its physics are
+    left-right symmetric, so the mirrored flight is one it could have flown)."""
     last = len(flown.rewards) - 1
+
+    def views(t: int) -> list[list[np.ndarray]]:
+        parts = flown.parts[t]
+        return [parts, learner.mirror(parts)] if mirror else [parts]
+
+    def actions(t: int) -> list[list[int]]:
+        acts = flown.actions[t]
+        return [acts, learner.mirror_actions(acts)] if mirror else [acts]
+
     for i, agent in enumerate(learner.agents):
         if steps.start == 0:
-            agent.norm.update(flown.parts[0][i])
+            for parts in views(0):
+                agent.norm.update(parts[i])
         for t in steps:
-            nxt = flown.parts[t + 1][i]
             done = flown.terminated and t == last
-            agent.buffer.add(flown.parts[t][i], flown.actions[t][i], flown.rewards[t], nxt, done)
-            agent.norm.update(nxt)
+            for obs, act, nxt in zip(views(t), actions(t), views(t + 1), strict=True):
+                agent.buffer.add(obs[i], act[i], flown.rewards[t], nxt[i], done)
+                agent.norm.update(nxt[i])
 
 
 def _learn(

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from mav_master.actions import MIRRORED, Action
 from mav_master.env import ENV_ID, MasterSlaveCarryEnv
+from mav_master.estimator import PairObservation
 from mav_master.evaluate import evaluate
 from mav_master.learner_config import load_learner
 from mav_master.policies import SHIPPED_POLICY, ScriptedPolicy, load_policy
@@ -36,6 +38,40 @@ def test_the_same_seed_gives_the_same_episode() -> None:
     assert all(np.array_equal(a, b) for a, b in zip(first, second, strict=True))
     other = _rollout(12, actions)
     assert not np.array_equal(first[0], other[0])
+
+
+def test_the_mirrored_flight_sees_the_mirrored_state() -> None:
+    """Flying the mirror image (goal across the heading, every turn the other way) gives the
+    mirror image of the state that training's mirrored transitions store: the drones swap
+    sides, y and the roll and yaw changes change sign. Within the sensors' noise, which does
+    not mirror (from the first decision on: the first state is the estimators' start from
+    one GPS fix); without the mirroring the states would be many metres apart."""
+    actions = [Action.FORWARD, Action.RIGHT, Action.RIGHT, Action.FORWARD, Action.LEFT]
+    options = {"heading_deg": 0.0, "world_seed": 5}
+
+    def fly(goal_e_m: float, turns: list[Action]) -> list[np.ndarray]:
+        env = MasterSlaveCarryEnv(start="airborne")
+        obs, _ = env.reset(seed=3, options={**options, "goal_ned_m": (16.0, goal_e_m, -5.0)})
+        seen = [obs]
+        for a in turns:
+            obs, *_ = env.step(int(a))
+            seen.append(obs)
+        return seen
+
+    flown = fly(9.0, actions)[1:]
+    mirrored = fly(-9.0, [MIRRORED[a] for a in actions])[1:]
+    positions = [1, 2, 3, 8, 9, 10]  # x, y, z of each drone
+    worst = max(
+        np.abs(PairObservation.mirror(a) - b)[positions].max()
+        for a, b in zip(flown, mirrored, strict=True)
+    )
+    unmirrored = max(np.abs(a - b)[positions].max() for a, b in zip(flown, mirrored, strict=True))
+    assert worst < 1.5 < 5.0 < unmirrored, (worst, unmirrored)
+    yaw_changes = [
+        (PairObservation.mirror(a)[6], b[6]) for a, b in zip(flown, mirrored, strict=True)
+    ]
+    assert all(abs(m - b) < 0.05 for m, b in yaw_changes)
+    assert any(abs(b) > 0.1 for _, b in yaw_changes)  # the pair did turn
 
 
 def test_the_episode_takes_off_from_the_ground_and_info_carries_the_truth() -> None:

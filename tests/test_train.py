@@ -15,13 +15,14 @@ import numpy as np
 import pytest
 import torch
 
-from mav_master.actions import Action
+from mav_master.actions import MIRRORED, Action
 from mav_master.cli import main
 from mav_master.compare import episodes_to
+from mav_master.estimator import PairObservation
 from mav_master.evaluate import evaluation_seeds, run_episodes, summarise
 from mav_master.learner_config import DEFAULT_LEARNER, load_learner
 from mav_master.policy_file import LearnedPolicy
-from mav_master.train import train
+from mav_master.train import CHECKPOINT, train
 
 TINY = {
     'start = "ground"': 'start = "airborne"',
@@ -102,6 +103,29 @@ def test_the_same_seed_gives_the_same_run(tiny_config, tmp_path) -> None:
     assert _log(tmp_path / "a") == _log(tmp_path / "b")
     for x, y in zip(_weights(tmp_path / "a"), _weights(tmp_path / "b"), strict=True):
         assert torch.equal(x, y)
+
+
+def test_each_transition_is_stored_with_its_mirror_image(tiny_config, tmp_path) -> None:
+    """With ``mirror_transitions`` the replay buffer holds every flown transition followed by
+    its mirror image: the same reward, the mirrored states, the turn the other way."""
+    _train(tiny_config, tmp_path / "run", 2)
+    buffer = torch.load(tmp_path / "run" / CHECKPOINT, weights_only=False)["agents"][0]["buffer"]
+    obs, nxt, actions = buffer["obs"], buffer["next_obs"], buffer["actions"]
+    assert len(obs) % 2 == 0 and len(obs) > 0
+    for i in range(0, len(obs), 2):
+        assert np.array_equal(PairObservation.mirror(obs[i]), obs[i + 1])
+        assert np.array_equal(PairObservation.mirror(nxt[i]), nxt[i + 1])
+        assert actions[i + 1] == MIRRORED[Action(actions[i])]
+    assert np.array_equal(buffer["rewards"][::2], buffer["rewards"][1::2])
+    assert {Action.RIGHT, Action.LEFT} <= set(actions.tolist())
+
+    unmirrored = tiny_config.read_text().replace(
+        "mirror_transitions = true ", "mirror_transitions = false "
+    )
+    tiny_config.write_text(unmirrored)
+    _train(tiny_config, tmp_path / "plain", 2)
+    plain = torch.load(tmp_path / "plain" / CHECKPOINT, weights_only=False)["agents"][0]["buffer"]
+    assert 2 * len(plain["obs"]) == len(obs)
 
 
 def test_two_env_workers_give_the_run_one_gives(tiny_config, tmp_path) -> None:

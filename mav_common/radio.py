@@ -1,7 +1,10 @@
 """The companions' MAVLink links: MAVLink 2 connections, the signing key, refused frames.
 
-The slave enforces the radio link's signing and the master uses the same key and link rules,
-so both import this module.
+Both ends of the radio link sign what they send with the shared key and refuse what is not
+signed with it: the master's commands down, the slave's forwarded telemetry up. MAVLink 2
+signing is per link, so the slave signs its drone's telemetry again on the radio link, keeping
+the autopilot's ids and sequence numbers. The links from each companion to its own flight
+controller stay unsigned, as a stock ArduCopter expects.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ import os
 from pathlib import Path
 
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.errors import ConfigError, UserError
 
@@ -45,6 +49,28 @@ def rejection_reason(frame: bytes, key: bytes) -> str:
     if h.digest()[:6] != frame[-6:]:
         return "wrong key"
     return "replayed or stale timestamp"
+
+
+def refusal(bad: mavlink.MAVLink_bad_data, key: bytes) -> str:
+    """Why a frame that pymavlink returned as BAD_DATA on a signed link was refused."""
+    if "signature" in getattr(bad, "reason", ""):
+        return rejection_reason(bytes(bad.data), key)
+    return "bad frame"
+
+
+def signed_forward(link: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> bytes:
+    """``msg`` packed again on ``link`` (set up to sign), as its sender sent it: with the
+    sender's sysid, compid and sequence number, and ``link``'s signature."""
+    own = link.srcSystem, link.srcComponent, link.seq
+    link.srcSystem, link.srcComponent, link.seq = (
+        msg.get_srcSystem(),
+        msg.get_srcComponent(),
+        msg.get_seq(),
+    )
+    try:
+        return bytes(msg.pack(link))
+    finally:
+        link.srcSystem, link.srcComponent, link.seq = own
 
 
 def open_link(url: str, sysid: int, compid: int, what: str) -> mavutil.mavfile:

@@ -24,7 +24,13 @@ from mav_master.config import FRAMES, EstimatorConfig
 
 G_MPS2 = 9.80665
 MAX_IMU_GAP_S = 0.5  # a longer gap between IMU samples: the estimate is lost, restart from GPS
-REJECTIONS_BEFORE_RESET = 5  # this many GPS fixes in a row outside the gate: restart from GPS
+# The estimate is given up for GPS only when the gate has accepted no fix for this long on the
+# drone's own IMU clock, and rejected at least REJECTIONS_BEFORE_RESET in that time: then the
+# estimate, not the GPS, is wrong. Counting time rather than messages means that a flood of
+# forged fixes between real ones cannot force a restart: each real fix that agrees with the
+# IMU-predicted motion resets the clock.
+RESTART_AFTER_S = 2.0
+REJECTIONS_BEFORE_RESET = 5
 IMU_TYPES = ("SCALED_IMU", "RAW_IMU", "SCALED_IMU2")
 # What a master asks each autopilot to send at ``imu_rate_hz`` (SET_MESSAGE_INTERVAL).
 FAST_STREAMS = (mavlink.MAVLINK_MSG_ID_SCALED_IMU, mavlink.MAVLINK_MSG_ID_ATTITUDE)
@@ -67,7 +73,8 @@ class DroneEstimator:
         self.gps_accepted = 0
         self.gps_rejected = 0
         self.resets = 0
-        self._rejected_in_a_row = 0
+        self._rejected_since_accepted = 0
+        self._accepted_s = 0.0  # IMU time of the last accepted fix (or of the start)
 
     # --- inputs -----------------------------------------------------------------------------
 
@@ -131,20 +138,25 @@ class DroneEstimator:
         s = _H @ self.ekf.P @ _H.T + self.ekf.R
         if mahalanobis(z, _hx(self.ekf.x), s) > self.config.gate_sigma:
             self.gps_rejected += 1
-            self._rejected_in_a_row += 1
-            if self._rejected_in_a_row >= REJECTIONS_BEFORE_RESET:
+            self._rejected_since_accepted += 1
+            if (
+                self._rejected_since_accepted >= REJECTIONS_BEFORE_RESET
+                and self.time_s - self._accepted_s >= RESTART_AFTER_S
+            ):
                 self.resets += 1
                 self._start_from(z)  # not an outlier any more: the estimate was wrong
             return
-        self._rejected_in_a_row = 0
         self.ekf.update(z, _h_jacobian, _hx)
         self.gps_accepted += 1
+        self._rejected_since_accepted = 0
+        self._accepted_s = self.time_s
 
     def _start_from(self, z: np.ndarray) -> None:
         self.ekf.x = np.append(z, 0.0)
         self.ekf.P = np.diag([*np.diag(self.ekf.R), 1.0])
         self.initialised = True
-        self._rejected_in_a_row = 0
+        self._rejected_since_accepted = 0
+        self._accepted_s = self.time_s
 
     # --- outputs ----------------------------------------------------------------------------
 

@@ -71,6 +71,7 @@ class FlightLog:
             "ekf_cpu_per_message_us": (
                 1e6 * link.ekf_cpu_s / link.ekf_messages if link.ekf_messages else None
             ),
+            "radio_dropped": dict(link.transport.dropped),
             "goal_s": self.goal_s,
             "flight_time_s": (
                 None

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from collections.abc import Callable
 from typing import Protocol
 
@@ -30,6 +31,8 @@ class MissionError(UserError):
 
 
 class Transport(Protocol):
+    dropped: Counter[str]  # frames refused on the radio link, by reason
+
     def receive(self, wait_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
         """What arrived within ``wait_s``, each message with the sysid of the drone whose link
         carried it. Raises MissionError when a link fails."""

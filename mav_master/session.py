@@ -230,6 +230,7 @@ def _summary(
     summary["cpu_per_decision_master_us"] = master.get("cpu_per_decision_us") if master else None
     summary["cpu_per_command_slave_us"] = slave.get("cpu_per_command_us") if slave else None
     summary["radio_dropped"] = slave.get("dropped") if slave else None
+    summary["radio_dropped_master"] = master.get("radio_dropped") if master else None
     summary["sitl_links"] = [
         line
         for line in _lines(out_dir / "sitl.log")

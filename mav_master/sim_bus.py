@@ -8,6 +8,8 @@ would on a link. Time is the world's: receiving advances it in lockstep.
 
 from __future__ import annotations
 
+from collections import Counter
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.mavlink_vehicle import MavlinkVehicle
@@ -32,6 +34,7 @@ class SimBus:
         self._decoder.robust_parsing = True
         self._encoder = mavlink.MAVLink(None, srcSystem=source[0], srcComponent=source[1])
         self._replies: list[tuple[int, mavlink.MAVLink_message]] = []
+        self.dropped: Counter[str] = Counter()  # no radio in-process: nothing to refuse
 
     def _roundtrip(self, frame: bytes) -> list[mavlink.MAVLink_message]:
         return self._decoder.parse_buffer(frame) or []

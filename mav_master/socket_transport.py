@@ -1,13 +1,19 @@
-"""The live transport: the master's own autopilot link, and the signed radio link to the slave."""
+"""The live transport: the master's own autopilot link, and the signed radio link to the slave.
+
+Both directions of the radio link are signed: what arrives on it unsigned, signed with
+another key or replayed is dropped and counted by reason in ``dropped``, as the slave does.
+"""
 
 from __future__ import annotations
 
 import select
 import time
+from collections import Counter
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mav_common.radio import refusal
 from mav_common.tlog import TlogWriter
 from mav_master.pair_link import MissionError
 
@@ -30,7 +36,9 @@ class SocketTransport:
         self.radio = radio
         self.master_sysid = master_sysid
         self.slave_sysid = slave_sysid
-        radio.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=_telemetry_ok)
+        radio.setup_signing(key, sign_outgoing=True)
+        self.key = key
+        self.dropped: Counter[str] = Counter()
         self.tlogs = tlogs or {}
         self._own_heard_wall = time.monotonic()
 
@@ -43,6 +51,9 @@ class SocketTransport:
                 self._own_heard_wall = time.monotonic()
                 out.append((self.master_sysid, msg))
             while (msg := self.radio.recv_msg()) is not None:
+                if msg.get_type() == "BAD_DATA":
+                    self.dropped[refusal(msg, self.key)] += 1
+                    continue
                 self._log("radio", msg)
                 out.append((self.slave_sysid, msg))
         except OSError as exc:
@@ -65,7 +76,3 @@ class SocketTransport:
         if tlog is not None and msg.get_type() != "BAD_DATA":
             tlog.write(bytes(msg.get_msgbuf()))
 
-
-def _telemetry_ok(mav: mavlink.MAVLink, msg_id: int) -> bool:
-    """The slave forwards its autopilot's telemetry unprocessed, so it arrives unsigned."""
-    return True

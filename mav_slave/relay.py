@@ -1,6 +1,7 @@
-"""The slave's relay: telemetry up unprocessed, the master's checked commands down, failsafe.
+"""The slave's relay: telemetry up, signed, the master's checked commands down, failsafe.
 
-Only MAVLink-2-signed messages from the master's sysid and compid pass, and only those on the
+Telemetry goes up as the autopilot sent it, signed again for the radio link. Only
+MAVLink-2-signed messages from the master's sysid and compid pass down, and only those on the
 allow-list with finite values inside the limits; everything else is dropped and counted. If
 nothing valid arrives from the master for FS_TIMEOUT (the autopilot's simulated clock), the
 relay holds its drone in BRAKE, and lands it after ``land_after_s`` more.
@@ -18,7 +19,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.protocol import AUTOPILOT_COMPID, IGNORE_ACC, IGNORE_POS, Mode, set_mode
-from mav_common.radio import rejection_reason
+from mav_common.radio import refusal, signed_forward
 from mav_common.tlog import TlogWriter
 from mav_slave.config import LimitsConfig, SlaveConfig
 
@@ -70,7 +71,7 @@ class Relay:
         self.autopilot = autopilot
         self.radio = radio
         self.key = key
-        radio.setup_signing(key, sign_outgoing=False)
+        radio.setup_signing(key, sign_outgoing=True)
         self.tlogs = tlogs or {}
         self.stats = RelayStats()
         self.time_s: float | None = None  # the autopilot's clock
@@ -105,18 +106,15 @@ class Relay:
                 self.time_s = boot_ms / 1000.0
             if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID:
                 self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-        # Up the radio link, unprocessed.
-        self.radio.write(frame)
-        self._log("radio", frame)
+        # Up the radio link, as the autopilot sent it, signed for the radio link.
+        up = signed_forward(self.radio.mav, msg)
+        self.radio.write(up)
+        self._log("radio", up)
         self.stats.telemetry_up += 1
 
     def _from_radio(self, msg: mavlink.MAVLink_message) -> None:
         if msg.get_type() == "BAD_DATA":
-            reason = getattr(msg, "reason", "")
-            if "signature" in reason:
-                self.stats.dropped[rejection_reason(bytes(msg.data), self.key)] += 1
-            else:
-                self.stats.dropped["bad frame"] += 1
+            self.stats.dropped[refusal(msg, self.key)] += 1
             return
         self._log("radio", bytes(msg.get_msgbuf()))
         started = time.process_time()

@@ -127,6 +127,67 @@ def test_the_gate_rejects_a_gps_outlier(flight: Flight) -> None:
     assert np.linalg.norm(est.pos_ned_m - before) < 0.01
 
 
+def test_a_flood_of_forged_fixes_between_real_ones_cannot_move_the_estimate(
+    flight: Flight,
+) -> None:
+    """Eight fixes 12 m east for every real one, as fast as the real ones come: the gate
+    rejects them all, and since each real fix agrees with the IMU-predicted motion, the
+    estimate never restarts on the forgery. Its error stays what it was without them."""
+    est = flight.estimator
+    normal_m = 0.0
+    for _ in range(4):
+        flight.fly(0.5)
+        normal_m = max(normal_m, flight.error_m())
+    forged = 0
+
+    def feed_with_forgeries(msg: mavlink.MAVLink_message) -> None:
+        nonlocal forged
+        Flight._feed(flight, msg)
+        if msg.get_srcSystem() == 1 and msg.get_type() == "GPS_RAW_INT" and msg.fix_type >= 3:
+            n, e, d = est.origin.to_ned(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3)
+            lat, lon, alt = est.origin.to_geodetic(n, e + 12.0, d)
+            fake = mavlink.MAVLink_gps_raw_int_message(
+                msg.time_usec, 3, int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
+                msg.eph, msg.epv, msg.vel, msg.cog, msg.satellites_visible,
+            )  # fmt: skip
+            for _ in range(8):
+                est.feed(fake)
+                forged += 1
+
+    flight._feed = feed_with_forgeries  # type: ignore[method-assign]
+    worst_m = 0.0
+    for _ in range(20):
+        flight.fly(0.5)
+        worst_m = max(worst_m, flight.error_m())
+    assert forged >= 8 * 40
+    assert est.resets == 0 and est.gps_rejected >= forged
+    assert worst_m < max(1.0, 2 * normal_m), f"the estimate moved {worst_m:.2f} m"
+
+
+def test_a_real_jump_of_the_gps_restarts_the_estimate_after_two_seconds(flight: Flight) -> None:
+    """When every fix disagrees with the estimate for two seconds of IMU time, the estimate
+    is what was wrong: it restarts from the GPS."""
+    est = flight.estimator
+    flight.fly(1.0)
+    shift_e_m = 12.0
+
+    def jumped(msg: mavlink.MAVLink_message) -> None:
+        if msg.get_srcSystem() == 1 and msg.get_type() == "GPS_RAW_INT" and msg.fix_type >= 3:
+            n, e, d = est.origin.to_ned(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3)
+            lat, lon, alt = est.origin.to_geodetic(n, e + shift_e_m, d)
+            msg.lat, msg.lon, msg.alt = int(lat * 1e7), int(lon * 1e7), int(alt * 1000)
+        if msg.get_srcSystem() == 1:
+            est.feed(msg)
+
+    flight._feed = jumped  # type: ignore[method-assign]
+    flight.fly(1.5)
+    assert est.resets == 0  # 1.5 s of disagreement: still an outlier
+    flight.fly(1.5)
+    assert est.resets == 1
+    truth_e = flight.world.states[0].pos_ned_m[1]
+    assert abs(est.pos_ned_m[1] - (truth_e + shift_e_m)) < 1.5
+
+
 def test_the_paper_state_has_seven_values_per_drone(flight: Flight) -> None:
     flight.fly(1.0)
     goal = np.array([10.0, 0.0, -5.0])

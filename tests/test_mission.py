@@ -5,13 +5,18 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import signal
+import socket
+import time
+from pathlib import Path
 
 import pytest
 from mav_client import SimLink
 from processes import make_key, master_fly, sitl, slave
 from pymavlink import mavutil
 
+from mav_common.geo import GeoOrigin
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
 from mav_common.radio import load_key, open_link
 from mav_master.cli import main as master_main
@@ -186,3 +191,72 @@ def test_stale_telemetry_from_the_slave_aborts_to_a_hold_then_a_landing(stack) -
         if msg.get_srcSystem() == 1 and (not modes or modes[-1] != msg.custom_mode):
             modes.append(msg.custom_mode)
     assert modes[-3:] == [4, 17, 9], f"drone 1 went through modes {modes}, not BRAKE then LAND"
+
+
+def _udp_ports_of(pid: int) -> list[int]:
+    """The local UDP ports of process ``pid``'s sockets (from /proc, as ``ss -unp`` reads)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        target = os.readlink(fd)
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    ports = []
+    for line in Path("/proc/net/udp").read_text().splitlines()[1:]:
+        fields = line.split()
+        if fields[9] in inodes:
+            ports.append(int(fields[1].split(":")[1], 16))
+    return ports
+
+
+def _radio_port(master) -> int:
+    """The master's radio socket's local port, once its first send has bound it."""
+    for _ in range(100):
+        ports = _udp_ports_of(master.proc.pid)
+        if ports:
+            (port,) = ports
+            return port
+        time.sleep(0.1)
+    raise AssertionError("the master's radio socket never sent")
+
+
+@pytest.mark.slow
+def test_forged_telemetry_up_the_radio_link_is_refused_and_the_mission_delivers(stack) -> None:
+    """The attack on the uplink: a second ground station reads drone 2's real GPS and, for
+    each fix, sends eight copies 12 m east into the master's radio socket, as drone 2's
+    autopilot. The master refuses them (they are not signed with the link's key), delivers
+    the object by the truth log, and counts what it dropped."""
+    workdir, key, sim, relay = stack
+    master = master_fly(workdir, key, "--goal", f"{GOAL[0]},{GOAL[1]}")
+    master.wait_for("waiting for both drones", 60.0)
+    port = _radio_port(master)
+    spy = SimLink(5770, 2)
+    forger = mavutil.mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    home = None
+    forged = 0
+    while master.proc.poll() is None:
+        msg = spy.recv()
+        if msg.get_type() != "GPS_RAW_INT" or msg.fix_type < 3:
+            continue
+        home = home or GeoOrigin(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3)
+        n, e, d = home.to_ned(msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3)
+        lat, lon, alt = home.to_geodetic(n, e + 12.0, d)
+        fake = forger.gps_raw_int_encode(
+            msg.time_usec, 3, int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
+            msg.eph, msg.epv, msg.vel, msg.cog, msg.satellites_visible,
+        )  # fmt: skip
+        for _ in range(8):
+            out.sendto(fake.pack(forger), ("127.0.0.1", port))
+            forged += 1
+    assert master.wait(10) == 0, master.text
+    sim.stop()
+    rows = _truth(workdir / "truth.csv")
+    best = min(
+        math.hypot(float(r["payload_n_m"]) - GOAL[0], float(r["payload_e_m"]) - GOAL[1])
+        for r in rows
+        if r["payload_attached"] == "1"
+    )
+    assert best < load_master().mission.goal_radius_m
+    dropped = json.loads((workdir / "master.json").read_text())["radio_dropped"]
+    # Those sent after the master's last read are never counted: most are.
+    assert forged > 100 and dropped.get("unsigned", 0) >= forged // 2, (forged, dropped)

@@ -170,6 +170,8 @@ def check(msg: mavlink.MAVLink_message, config: SlaveConfig) -> str | None:
         return None
     if getattr(msg, "target_system", None) != link.sysid:
         return "not for this drone"
+    if kind == "COMMAND_LONG":
+        return _check_command(msg, limits)
     values = [v for v in msg.to_dict().values() if isinstance(v, float)]
     if not all(math.isfinite(v) for v in values):
         return "non-finite value"
@@ -183,8 +185,6 @@ def check(msg: mavlink.MAVLink_message, config: SlaveConfig) -> str | None:
         return None
     if kind == "SET_MODE":
         return None if _mode_allowed(msg.custom_mode) else "mode not allowed"
-    if kind == "COMMAND_LONG":
-        return _check_command(msg, limits)
     return "not on the allow-list"
 
 
@@ -192,6 +192,10 @@ def _check_command(msg: mavlink.MAVLink_message, limits: LimitsConfig) -> str | 
     cmd = msg.command
     if cmd not in _ALLOWED_COMMANDS:
         return "command not on the allow-list"
+    for i in range(1, 8):
+        value = getattr(msg, f"param{i}")
+        if not math.isfinite(value) and not (math.isnan(value) and _nan_allowed(cmd, i)):
+            return "non-finite value"
     if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 not in (0.0, 1.0):
         return "bad arm parameter"
     if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param2 != 0.0:
@@ -201,6 +205,14 @@ def _check_command(msg: mavlink.MAVLink_message, limits: LimitsConfig) -> str | 
     if cmd == mavlink.MAV_CMD_DO_SET_MODE and not _mode_allowed(msg.param2):
         return "mode not allowed"
     return None
+
+
+def _nan_allowed(command: int, param: int) -> bool:
+    """MAVLink gives NaN a meaning in this param of ``command``: the param is reserved or empty
+    (ignored), or NaN means "unchanged" (as "NaN to use the current system yaw" of
+    NAV_TAKEOFF's and NAV_LAND's yaw), by the command's definition in pymavlink's dialect."""
+    text = mavlink.enums["MAV_CMD"][command].param.get(param, "Reserved")
+    return text.startswith(("Reserved", "Empty")) or "NaN to use" in text
 
 
 def _mode_allowed(custom_mode: float) -> bool:

@@ -15,6 +15,7 @@ G_MPS2 = 9.80665
 GROUND_FRICTION = 0.6  # Coulomb coefficient of the object on the ground
 
 Vec3 = tuple[float, float, float]
+NO_PULL: tuple[Vec3, Vec3] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 # One tether's end on a drone: its position (m) and velocity (m/s), NED, flat.
 TetherEnd = tuple[float, float, float, float, float, float]
 
@@ -27,7 +28,7 @@ class Payload:
         self.attached = True
         self.lifted = False
         self.tension_n = (0.0, 0.0)
-        self.force_on_drone_ned_n: tuple[Vec3, Vec3] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        self.force_on_drone_ned_n: tuple[Vec3, Vec3] = NO_PULL
 
     @property
     def on_ground(self) -> bool:
@@ -70,16 +71,18 @@ class Payload:
                 self._ground_contact(h)
             sum_t1 += t1
             sum_t2 += t2
-        self.force_on_drone_ned_n = (
-            (-t1 * u1[0], -t1 * u1[1], -t1 * u1[2]),
-            (-t2 * u2[0], -t2 * u2[1], -t2 * u2[2]),
-        )
         if not self.lifted and -p[2] > cfg.liftoff_height_m:
             self.lifted = True
             event = event or "lifted"
         elif self.lifted and self.attached and p[2] >= 0.0:
             self.attached = False
             event = "dropped: ground contact"
+        # A released tether pulls no more: its last pull must not stay on the drone.
+        self.force_on_drone_ned_n = (
+            ((-t1 * u1[0], -t1 * u1[1], -t1 * u1[2]), (-t2 * u2[0], -t2 * u2[1], -t2 * u2[2]))
+            if self.attached
+            else NO_PULL
+        )
         self.tension_n = (sum_t1 / substeps, sum_t2 / substeps)
         return event
 

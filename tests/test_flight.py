@@ -242,7 +242,7 @@ def test_demo_flies_the_reference_flight(tmp_path) -> None:
     """``flightsim demo --seed 3`` flies the committed reference flight: every tenth row of
     its truth log (5 Hz) within 1 mm in every position, and the object's state the same.
 
-    The reference was written by the simulator before its speed-up; a change that alters the
+    The simulator's speed-up left this flight byte-identical; a change that alters the
     flight, such as a step reordered or a sensor drawn at another time, fails here.
     """
     assert flightsim_main(["demo", "--seed", "3", "--out", str(tmp_path)]) == 0
@@ -257,3 +257,39 @@ def test_demo_flies_the_reference_flight(tmp_path) -> None:
         diffs = [abs(float(row[k]) - float(v)) for k, v in ref.items() if k.endswith("_m")]
         worst_m = max(worst_m, *diffs)
     assert worst_m <= POSITION_TOLERANCE_M, f"{worst_m:.4f} m from the reference flight"
+
+
+LANDED_DRIFT_LIMIT_M = 0.1
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("with_object", [True, False], ids=["object-set-down", "object-dropped"])
+def test_a_landed_drone_stays_where_it_touched_down(
+    world_config, copter_params, seed: int, with_object: bool
+) -> None:
+    """Both drones, told to land while flying a turning leg at 2 m/s, stay within 0.1 m of
+    where they touched down for 60 s disarmed: with the object set down beside them (its
+    tethers released at the touch: no pull of theirs may stay on the drones), and with the
+    object dropped at the lift (a tension limit below the hover tension)."""
+    config = world_config
+    if not with_object:
+        config = dataclasses.replace(
+            world_config, payload=dataclasses.replace(world_config.payload, tension_limit_n=1.5)
+        )
+    world = World(config, copter_params, seed=seed, heading_deg=30.0 * seed)
+    pattern.take_off(world, HOVER_ALT_M)
+    pattern.fly_legs(world, pattern.BOX[:4])
+    for v in world.vehicles:
+        assert v.autopilot.set_mode(Mode.LAND) is None
+    touched: dict[int, tuple[float, float, float]] = {}
+    while any(v.autopilot.armed for v in world.vehicles):
+        world.run(0.02)
+        for i, v in enumerate(world.vehicles):
+            if v.autopilot.landed and i not in touched:
+                touched[i] = world.world_position_ned_m(i)
+        assert world.time_s < 200.0, "the pair did not land"
+    assert world.payload.attached is False and world.payload.on_ground
+    world.run(60.0)
+    for i, start in touched.items():
+        drift_m = math.dist(start[:2], world.world_position_ned_m(i)[:2])
+        assert drift_m < LANDED_DRIFT_LIMIT_M, f"drone {i + 1} slid {drift_m:.2f} m"

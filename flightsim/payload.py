@@ -1,8 +1,13 @@
 """The carried object: a point mass on two spring-damper tethers, simulated in plain Python.
 
 Each tether pulls only under tension. The object rests on flat ground at d = 0 until the
-tethers lift it. It drops (the tethers are released) when a tension exceeds the limit, or when
-it touches the ground again after lift-off.
+tethers lift it. Its state is one of three words:
+
+- *attached*: on its tethers, carried or waiting to be lifted;
+- *set down*: back on the ground after a lift, slower than ``set_down_speed_mps``, still on
+  its tethers (a landing, or a delivery at the goal); lifting it again makes it attached;
+- *dropped*: the tethers released, by a tension over the limit or by an impact with the
+  ground faster than ``set_down_speed_mps``.
 """
 
 from __future__ import annotations
@@ -26,7 +31,8 @@ class Payload:
         self.pos_ned_m = list(start_ned_m)
         self.vel_ned_mps = [0.0, 0.0, 0.0]
         self.attached = True
-        self.lifted = False
+        self.lifted = False  # off the ground since its last lift-off
+        self.set_down = False
         self.tension_n = (0.0, 0.0)
         self.force_on_drone_ned_n: tuple[Vec3, Vec3] = NO_PULL
 
@@ -34,11 +40,18 @@ class Payload:
     def on_ground(self) -> bool:
         return self.pos_ned_m[2] >= 0.0
 
+    @property
+    def state(self) -> str:
+        """ "attached", "set down" or "dropped" (see the module's docstring)."""
+        if not self.attached:
+            return "dropped"
+        return "set down" if self.set_down else "attached"
+
     def step(self, dt_s: float, ends: tuple[TetherEnd, TetherEnd] | None) -> str | None:
         """Advance by ``dt_s`` with the two tether ends held fixed (None once the object has
-        dropped); returns the event of the step, if any: "lifted", "dropped: tension" or
-        "dropped: ground contact". ``tension_n`` and ``force_on_drone_ned_n`` (the pull on
-        each drone) are the step's."""
+        dropped); returns the event of the step, if any: "lifted", "set_down", "dropped:
+        tension" or "dropped: ground contact". ``tension_n`` and ``force_on_drone_ned_n``
+        (the pull on each drone) are the step's."""
         cfg = self.config
         substeps = cfg.substeps
         h = dt_s / substeps
@@ -49,6 +62,7 @@ class Payload:
         t1 = t2 = 0.0
         u1 = u2 = (0.0, 0.0, 0.0)
         event: str | None = None
+        impact_mps = 0.0  # the fastest descent that met the ground in this step
         p, v = self.pos_ned_m, self.vel_ned_mps
         for _ in range(substeps):
             if self.attached and ends is not None:
@@ -68,15 +82,21 @@ class Payload:
             p[:] = p[0] + vn * h, p[1] + ve * h, p[2] + vd * h
             v[:] = vn, ve, vd
             if p[2] >= 0.0:
+                impact_mps = max(impact_mps, vd)
                 self._ground_contact(h)
             sum_t1 += t1
             sum_t2 += t2
         if not self.lifted and -p[2] > cfg.liftoff_height_m:
-            self.lifted = True
+            self.lifted, self.set_down = True, False
             event = event or "lifted"
         elif self.lifted and self.attached and p[2] >= 0.0:
-            self.attached = False
-            event = "dropped: ground contact"
+            self.lifted = False
+            if impact_mps > cfg.set_down_speed_mps:
+                self.attached = False
+                event = "dropped: ground contact"
+            else:
+                self.set_down = True
+                event = "set_down"
         # A released tether pulls no more: its last pull must not stay on the drone.
         self.force_on_drone_ned_n = (
             ((-t1 * u1[0], -t1 * u1[1], -t1 * u1[2]), (-t2 * u2[0], -t2 * u2[1], -t2 * u2[2]))

@@ -23,16 +23,22 @@ class Track:
     d_m: list[float]
 
 
-def read_truth(path: Path) -> dict[str, list[float]]:
-    """Numeric columns of a truth log (the ``contacts`` column is left out)."""
+TEXT_COLUMNS = ("contacts", "payload_state")  # the truth log's columns of words
+
+
+def read_truth(path: Path) -> dict[str, list]:
+    """A truth log's columns: numbers (NaN where empty), and TEXT_COLUMNS as strings."""
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
     if not rows:
         return {}
     return {
-        key: [float(r[key]) if r[key] != "" else float("nan") for r in rows]
+        key: (
+            [r[key] for r in rows]
+            if key in TEXT_COLUMNS
+            else [float(r[key]) if r[key] != "" else float("nan") for r in rows]
+        )
         for key in rows[0]
-        if key != "contacts"
     }
 
 

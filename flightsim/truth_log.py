@@ -17,7 +17,7 @@ def truth_columns(vehicles: int) -> list[str]:
         cols += [f"{v}_roll_rad", f"{v}_pitch_rad", f"{v}_yaw_rad", f"{v}_armed"]
     cols += ["payload_n_m", "payload_e_m", "payload_d_m"]
     cols += ["payload_vn_mps", "payload_ve_mps", "payload_vd_mps"]
-    cols += ["tension1_n", "tension2_n", "contacts", "payload_attached"]
+    cols += ["tension1_n", "tension2_n", "contacts", "payload_state"]
     return cols
 
 

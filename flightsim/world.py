@@ -211,9 +211,9 @@ class World:
         p = self.payload
         if p is not None:
             row += [*p.pos_ned_m, *p.vel_ned_mps, *p.tension_n]
-            row += [";".join(sorted(self.touch.active)), int(p.attached)]
+            row += [";".join(sorted(self.touch.active)), p.state]
         else:
-            row += [""] * 8 + [";".join(sorted(self.touch.active)), 0]
+            row += [""] * 8 + [";".join(sorted(self.touch.active)), ""]
         return row
 
     def run(self, seconds: float, clock: Clock | None = None) -> None:

@@ -55,10 +55,12 @@ class PayloadConfig:
     tension_limit_n: float
     drag_n_s_per_m: float
     liftoff_height_m: float
+    set_down_speed_mps: float
     substeps: int
 
     def __post_init__(self) -> None:
         require(self.mass_kg > 0.0, "payload.mass_kg must be positive")
+        require(self.set_down_speed_mps > 0.0, "payload.set_down_speed_mps must be positive")
         require(self.tether_length_m > 0.0, "payload.tether_length_m must be positive")
         require(
             self.tether_stiffness_n_per_m > 0.0, "payload.tether_stiffness_n_per_m must be positive"

@@ -199,7 +199,7 @@ def _summary(
         carried = [
             i
             for i in range(len(mid_n))
-            if t["payload_attached"][i] == 1.0 and -t["payload_d_m"][i] > 0.5
+            if t["payload_state"][i] == "attached" and -t["payload_d_m"][i] > 0.5
         ]
         swing = max(
             (
@@ -224,6 +224,7 @@ def _summary(
                 "path_efficiency": straight / path if path > 0 and outcome == "delivered" else None,
                 "peak_object_swing_m": swing,
                 "object_closest_to_goal_m": miss,
+                "object_state": t["payload_state"][-1],  # attached, set down or dropped
             }
         )
     summary["success"] = outcome == "delivered" and bool(master and master.get("delivered"))

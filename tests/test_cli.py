@@ -29,7 +29,7 @@ def test_demo_writes_a_truth_log_and_a_picture(tmp_path, capsys) -> None:
     with open(out / "truth.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert list(rows[0]) == truth_columns(2)
-    for col in ("t_s", "v1_n_m", "v1_e_m", "v1_d_m", "v2_n_m", "payload_d_m", "payload_attached"):
+    for col in ("t_s", "v1_n_m", "v1_e_m", "v1_d_m", "v2_n_m", "payload_d_m", "payload_state"):
         assert col in rows[0]
     times = [float(r["t_s"]) for r in rows]
     assert min(b - a for a, b in zip(times, times[1:], strict=False)) <= 1.0 / 50 + 1e-6
@@ -37,8 +37,9 @@ def test_demo_writes_a_truth_log_and_a_picture(tmp_path, capsys) -> None:
     first = rows[0]
     assert abs(float(first["v1_e_m"]) + 1.0) < 0.05 and abs(float(first["v2_e_m"]) - 1.0) < 0.05
     assert float(first["payload_d_m"]) == 0.0
-    attached = [int(r["payload_attached"]) for r in rows]
-    assert attached[0] == 1 and attached[-1] == 0  # set down at landing
+    states = [r["payload_state"] for r in rows]
+    assert states[0] == "attached" and states[-1] == "set down"  # set down at landing, not dropped
+    assert "dropped" not in states
     assert max(-float(r["payload_d_m"]) for r in rows) > 2.0
 
 

@@ -104,8 +104,9 @@ def test_take_off_lifts_the_object_and_land_disarms(pair: World) -> None:
         assert height_m(world, i) < 0.3
     kinds = [e.kind for e in world.events]
     assert kinds.count("drone_ground") == 2
-    # Set down on the ground after lift-off, the object counts as dropped.
-    assert not world.payload.attached
+    # Brought down at the landing speed, the object is set down, not dropped.
+    assert world.payload.state == "set down"
+    assert "payload_set_down" in kinds and "payload_dropped" not in kinds
 
 
 def test_guid_timeout_stops_the_vehicle(airborne_pair: World) -> None:
@@ -158,17 +159,40 @@ def test_object_drops_when_a_tether_is_overloaded(world_config, copter_params) -
     assert world.payload.on_ground
 
 
-def test_object_drops_when_it_touches_the_ground_in_flight(airborne_pair: World) -> None:
-    """Descending until the hanging object touches the ground drops it."""
+def _lower_until_the_object_touches(world: World, descent_mps: float) -> None:
+    for _ in range(120):
+        _send_velocity(world, (0.0, 0.0, descent_mps))
+        world.run(0.25)
+        if world.payload.on_ground:
+            return
+    raise AssertionError("the object never reached the ground")
+
+
+def test_an_object_lowered_fast_onto_the_ground_in_flight_is_dropped(airborne_pair: World) -> None:
+    """Descending at 1.5 m/s until the hanging object hits the ground drops it."""
     world = airborne_pair
-    for _ in range(20):
-        _send_velocity(world, (0.0, 0.0, 0.5))
-        world.run(0.5)
-        if not world.payload.attached:
-            break
+    _lower_until_the_object_touches(world, 1.5)
     drops = [e for e in world.events if e.kind == "payload_dropped"]
     assert [e.detail for e in drops] == ["ground contact"]
+    assert world.payload.state == "dropped"
     assert all(height_m(world, i) > 1.0 for i in range(2)), "the drones came down too"
+
+
+def test_an_object_lowered_gently_is_set_down_and_lifted_again(airborne_pair: World) -> None:
+    """At 0.5 m/s the object is set down, still on its tethers; climbing lifts it again."""
+    world = airborne_pair
+    _lower_until_the_object_touches(world, 0.5)
+    world.run(0.5)
+    assert world.payload.state == "set down"
+    assert [e.kind for e in world.events if e.kind.startswith("payload")] == [
+        "payload_lifted",
+        "payload_set_down",
+    ]
+    for _ in range(12):
+        _send_velocity(world, (0.0, 0.0, -0.5))
+        world.run(0.25)
+    assert world.payload.state == "attached" and -world.payload.pos_ned_m[2] > 0.3
+    assert world.events[-1].kind == "payload_lifted"
 
 
 def test_drones_flying_together_report_a_collision(airborne_pair: World) -> None:
@@ -253,7 +277,7 @@ def test_demo_flies_the_reference_flight(tmp_path) -> None:
     assert len(flown) == len(reference)
     worst_m = 0.0
     for row, ref in zip(flown, reference, strict=True):
-        assert row["t_s"] == ref["t_s"] and row["payload_attached"] == ref["payload_attached"]
+        assert row["t_s"] == ref["t_s"] and row["payload_state"] == ref["payload_state"]
         diffs = [abs(float(row[k]) - float(v)) for k, v in ref.items() if k.endswith("_m")]
         worst_m = max(worst_m, *diffs)
     assert worst_m <= POSITION_TOLERANCE_M, f"{worst_m:.4f} m from the reference flight"
@@ -288,7 +312,8 @@ def test_a_landed_drone_stays_where_it_touched_down(
             if v.autopilot.landed and i not in touched:
                 touched[i] = world.world_position_ned_m(i)
         assert world.time_s < 200.0, "the pair did not land"
-    assert world.payload.attached is False and world.payload.on_ground
+    assert world.payload.state == ("set down" if with_object else "dropped")
+    assert world.payload.on_ground
     world.run(60.0)
     for i, start in touched.items():
         drift_m = math.dist(start[:2], world.world_position_ned_m(i)[:2])

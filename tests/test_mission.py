@@ -53,7 +53,9 @@ def test_the_scripted_master_delivers_the_object_to_the_goal(stack) -> None:
     sim.stop()
     radius = load_master().mission.goal_radius_m
     rows = _truth(workdir / "truth.csv")
-    carried = [r for r in rows if r["payload_attached"] == "1" and -float(r["payload_d_m"]) > 1.0]
+    carried = [
+        r for r in rows if r["payload_state"] == "attached" and -float(r["payload_d_m"]) > 1.0
+    ]
     best = min(
         math.hypot(float(r["payload_n_m"]) - GOAL[0], float(r["payload_e_m"]) - GOAL[1])
         for r in carried
@@ -254,7 +256,7 @@ def test_forged_telemetry_up_the_radio_link_is_refused_and_the_mission_delivers(
     best = min(
         math.hypot(float(r["payload_n_m"]) - GOAL[0], float(r["payload_e_m"]) - GOAL[1])
         for r in rows
-        if r["payload_attached"] == "1"
+        if r["payload_state"] == "attached"
     )
     assert best < load_master().mission.goal_radius_m
     dropped = json.loads((workdir / "master.json").read_text())["radio_dropped"]

@@ -92,7 +92,7 @@ def test_both_take_off_with_the_object_fly_guided_velocity_and_land(sitl, links,
     assert code == 0
     rows = _truth(tmp_path / "truth.csv")
     carried = [r for r in rows if -float(r["payload_d_m"]) > 2.0]
-    assert carried and all(r["payload_attached"] == "1" for r in carried), out
+    assert carried and all(r["payload_state"] == "attached" for r in carried), out
 
 
 def test_guid_timeout_stops_the_vehicle_on_sim_time(links) -> None:

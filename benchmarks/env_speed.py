@@ -4,7 +4,9 @@ second, for one env and for a vector of N env processes (gymnasium's AsyncVector
     python benchmarks/env_speed.py [--steps 400] [--workers 1,2] [--json]
 
 Each env flies seeded random actions of the default scenario, from the ground: episodes end
-and reset as training's do. Every step is one action period of simulated time. The figures
+and reset as training's do. Every step is one action period of simulated time; the simulated
+seconds counted are those periods, while the wall time also holds each reset's take-off. The
+figures
 for one and two workers come from the same run on the same machine; their ratio is what a
 second core buys training.
 """

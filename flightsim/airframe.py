@@ -30,6 +30,7 @@ LBF_N = 4.4482216152605
 G_MPS2 = 9.80665
 RATE_MIXER_XML = Path(__file__).resolve().parent / "aircraft" / "rate_mixer.xml"
 WRAPPER_NAME = "carry_quad"
+TURBULENCE_MILSPEC = 3  # atmosphere/turb-type: MIL-F-8785C, Dryden spectrum
 
 # Files of the packaged model the wrapper includes; its FlightControl.xml is replaced by
 # rate_mixer.xml, and its sensor systems (absent from the package) are not needed.
@@ -57,6 +58,9 @@ _READ = (
     "accelerations/Nx",
     "accelerations/Ny",
     "accelerations/Nz",
+    "atmosphere/total-wind-north-fps",
+    "atmosphere/total-wind-east-fps",
+    "atmosphere/total-wind-down-fps",
 )
 _WRITE = (
     "ap/armed",
@@ -224,6 +228,11 @@ class Airframe:
             get["accelerations/Ny"],
             get["accelerations/Nz"],
         )
+        self._wn, self._we, self._wd = (
+            get["atmosphere/total-wind-north-fps"],
+            get["atmosphere/total-wind-east-fps"],
+            get["atmosphere/total-wind-down-fps"],
+        )
         self._set_armed = put["ap/armed"]
         self._set_throttle = put["ap/throttle"]
         self._set_reset = put["ap/rate-i-reset"]
@@ -238,6 +247,23 @@ class Airframe:
             put["external_reactions/tether/y"],
             put["external_reactions/tether/z"],
         )
+
+    def set_wind(
+        self, velocity_ne_mps: tuple[float, float], w20_mps: float, severity: int, seed: int
+    ) -> None:
+        """JSBSim's steady wind and Milspec (Dryden) turbulence, its random numbers from
+        ``seed``."""
+        fdm = self.fdm
+        fdm["simulation/randomseed"] = seed
+        fdm["atmosphere/wind-north-fps"] = velocity_ne_mps[0] / FT_M
+        fdm["atmosphere/wind-east-fps"] = velocity_ne_mps[1] / FT_M
+        fdm["atmosphere/turb-type"] = TURBULENCE_MILSPEC
+        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20_mps / FT_M
+        fdm["atmosphere/turbulence/milspec/severity"] = severity
+
+    def air_velocity_ned_mps(self) -> tuple[float, float, float]:
+        """The air's velocity where the drone is, steady wind and turbulence together."""
+        return self._wn() * FT_M, self._we() * FT_M, self._wd() * FT_M
 
     def _node(self, name: str) -> jsbsim.FGPropertyNode:
         node = self.fdm.get_property_manager().get_node(name)
@@ -301,9 +327,11 @@ class Airframe:
         cth, sth = math.cos(theta), math.sin(theta)
         cpsi, spsi = math.cos(psi), math.sin(psi)
         return (
-            (self._lat() - lat0) * EARTH_RADIUS_M + z * (cphi * sth * cpsi + sphi * spsi)
+            (self._lat() - lat0) * EARTH_RADIUS_M
+            + z * (cphi * sth * cpsi + sphi * spsi)
             + offset_ned_m[0],
-            (self._lon() - self._lon0_rad) * east + z * (cphi * sth * spsi - sphi * cpsi)
+            (self._lon() - self._lon0_rad) * east
+            + z * (cphi * sth * spsi - sphi * cpsi)
             + offset_ned_m[1],
             self._alt0_m - self._alt() + z * (cphi * cth) + offset_ned_m[2],
             self._vn() * FT_M,

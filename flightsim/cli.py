@@ -17,8 +17,8 @@ from flightsim.contacts import Event
 from flightsim.copter_params import DEFAULT_PARM, load_parm
 from flightsim.sitl import Sitl
 from flightsim.world import World
-from flightsim.world_config import DEFAULT_WORLD, HomeConfig, load_world
-from mav_common.cli import ArgumentParser, number, run_command, whole
+from flightsim.world_config import DEFAULT_WORLD, HomeConfig, WorldConfig, load_world, with_wind
+from mav_common.cli import ArgumentParser, number, run_command, whole, wind_ne
 
 DEMO_ALT_M = 5.0
 
@@ -30,6 +30,13 @@ def _world_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", type=Path, default=DEFAULT_WORLD, help="world TOML file")
     parser.add_argument(
         "--seed", type=whole(0, 2**31 - 1), default=None, help="noise seed (default: world.toml)"
+    )
+    parser.add_argument(
+        "--wind",
+        type=wind_ne,
+        default=None,
+        metavar="N,E",
+        help="steady wind, the air's velocity north and east in m/s (default: world.toml)",
     )
 
 
@@ -85,12 +92,16 @@ def _home(text: str) -> tuple[float, float, float, float]:
     return lat, lon, alt, hdg
 
 
+def _world_config(args: argparse.Namespace) -> WorldConfig:
+    return with_wind(load_world(args.world), args.wind)
+
+
 def _build_world(args: argparse.Namespace, truth_log: Path | None = None) -> World:
-    return World(load_world(args.world), load_parm(args.params), args.seed, truth_log=truth_log)
+    return World(_world_config(args), load_parm(args.params), args.seed, truth_log=truth_log)
 
 
 def _sitl(args: argparse.Namespace) -> int:
-    config = load_world(args.world)
+    config = _world_config(args)
     heading = None
     if args.home is not None:
         lat, lon, alt, heading = args.home

@@ -47,11 +47,13 @@ class Payload:
             return "dropped"
         return "set down" if self.set_down else "attached"
 
-    def step(self, dt_s: float, ends: tuple[TetherEnd, TetherEnd] | None) -> str | None:
+    def step(
+        self, dt_s: float, ends: tuple[TetherEnd, TetherEnd] | None, air_ned_mps: Vec3
+    ) -> str | None:
         """Advance by ``dt_s`` with the two tether ends held fixed (None once the object has
-        dropped); returns the event of the step, if any: "lifted", "set_down", "dropped:
-        tension" or "dropped: ground contact". ``tension_n`` and ``force_on_drone_ned_n``
-        (the pull on each drone) are the step's."""
+        dropped), its drag against air moving at ``air_ned_mps``; returns the event of the
+        step, if any: "lifted", "set_down", "dropped: tension" or "dropped: ground contact".
+        ``tension_n`` and ``force_on_drone_ned_n`` (the pull on each drone) are the step's."""
         cfg = self.config
         substeps = cfg.substeps
         h = dt_s / substeps
@@ -63,6 +65,7 @@ class Payload:
         u1 = u2 = (0.0, 0.0, 0.0)
         event: str | None = None
         impact_mps = 0.0  # the fastest descent that met the ground in this step
+        air_n, air_e, air_d = air_ned_mps
         p, v = self.pos_ned_m, self.vel_ned_mps
         for _ in range(substeps):
             if self.attached and ends is not None:
@@ -76,9 +79,9 @@ class Payload:
                 t1 = t2 = 0.0
                 u1 = u2 = (0.0, 0.0, 0.0)
             vn, ve, vd = v
-            vn += (t1 * u1[0] + t2 * u2[0] - drag * vn) / mass * h
-            ve += (t1 * u1[1] + t2 * u2[1] - drag * ve) / mass * h
-            vd += (t1 * u1[2] + t2 * u2[2] - drag * vd + weight_n) / mass * h
+            vn += (t1 * u1[0] + t2 * u2[0] - drag * (vn - air_n)) / mass * h
+            ve += (t1 * u1[1] + t2 * u2[1] - drag * (ve - air_e)) / mass * h
+            vd += (t1 * u1[2] + t2 * u2[2] - drag * (vd - air_d) + weight_n) / mass * h
             p[:] = p[0] + vn * h, p[1] + ve * h, p[2] + vd * h
             v[:] = vn, ve, vd
             if p[2] >= 0.0:

@@ -23,6 +23,7 @@ from mav_common.geo import GeoOrigin
 from mav_common.protocol import GPS_FIX_NONE
 
 Vec3 = tuple[float, float, float]
+STILL_AIR: Vec3 = (0.0, 0.0, 0.0)
 
 
 class Vehicle:
@@ -54,6 +55,14 @@ class Vehicle:
         )
         self.params = params
         self.airframe.set_gains(params)
+        wind = world.wind
+        if not wind.calm:
+            self.airframe.set_wind(
+                wind.velocity_ne_mps,
+                wind.turbulence_w20_mps,
+                wind.turbulence_severity,
+                (world.seed * 2 + index) % 2**31,
+            )
         self.autopilot = Autopilot(params)
         self.gps = Gps(world.gps, self.origin, rng)
         self.imu = Imu(world.imu, rng)
@@ -159,12 +168,13 @@ class World:
         if payload is not None:
             if payload.attached:
                 (a1, o1), (a2, o2) = self._tether_ends
-                event = payload.step(self.dt_s, (a1.attach_point(o1), a2.attach_point(o2)))
+                ends = (a1.attach_point(o1), a2.attach_point(o2))
+                event = payload.step(self.dt_s, ends, self._air_at_payload())
                 (f1, f2) = payload.force_on_drone_ned_n
                 a1.apply_force_ned(*f1)
                 a2.apply_force_ned(*f2)
             else:
-                event = payload.step(self.dt_s, None)
+                event = payload.step(self.dt_s, None, self._air_at_payload())
             if event:
                 self._payload_event(event)
         for run in self._runs:
@@ -172,6 +182,13 @@ class World:
         self.step_count += 1
         self.time_s = self.step_count * self.dt_s
         self._sample(self.step_count)
+
+    def _air_at_payload(self) -> tuple[float, float, float]:
+        """The air the object moves through: still, or the mean of what both drones meet."""
+        if self.config.wind.calm:
+            return STILL_AIR
+        (n1, e1, d1), (n2, e2, d2) = (v.airframe.air_velocity_ned_mps() for v in self.vehicles)
+        return (n1 + n2) / 2.0, (e1 + e2) / 2.0, (d1 + d2) / 2.0
 
     def _payload_event(self, event: str) -> None:
         kind, _, detail = event.partition(": ")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -112,6 +114,27 @@ class AhrsConfig:
 
 
 @dataclass(frozen=True)
+class WindConfig:
+    velocity_ne_mps: tuple[float, float]
+    turbulence_w20_mps: float
+    turbulence_severity: int
+
+    def __post_init__(self) -> None:
+        require(
+            len(self.velocity_ne_mps) == 2 and math.hypot(*self.velocity_ne_mps) <= 20.0,
+            "wind.velocity_ne_mps is [north, east], at most 20 m/s",
+        )
+        require(
+            0.0 <= self.turbulence_w20_mps <= 30.0, "wind.turbulence_w20_mps lies within 0..30"
+        )
+        require(0 <= self.turbulence_severity <= 7, "wind.turbulence_severity lies within 0..7")
+
+    @property
+    def calm(self) -> bool:
+        return self.velocity_ne_mps == (0.0, 0.0) and self.turbulence_severity == 0
+
+
+@dataclass(frozen=True)
 class TruthLogConfig:
     rate_hz: int
 
@@ -131,6 +154,7 @@ class WorldConfig:
     gps: GpsConfig
     imu: ImuConfig
     ahrs: AhrsConfig
+    wind: WindConfig
     truth_log: TruthLogConfig
 
 
@@ -141,6 +165,17 @@ def check_divides(physics_hz: int, rates_hz: dict[str, float]) -> None:
             raise ConfigError(
                 f"{name} = {rate:g} Hz does not divide physics.rate_hz = {physics_hz} Hz"
             )
+
+
+def with_wind(config: WorldConfig, velocity_ne_mps: tuple[float, float] | None) -> WorldConfig:
+    """``config`` with its steady wind replaced (None: as it is); checked as the file is."""
+    if velocity_ne_mps is None:
+        return config
+    try:
+        wind = dataclasses.replace(config.wind, velocity_ne_mps=tuple(velocity_ne_mps))
+    except ValueError as exc:
+        raise ConfigError(f"--wind: {exc}") from None
+    return dataclasses.replace(config, wind=wind)
 
 
 def load_world(path: Path = DEFAULT_WORLD) -> WorldConfig:

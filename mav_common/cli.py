@@ -66,6 +66,17 @@ def whole(low: int = 0, high: int = sys.maxsize) -> Callable[[str], int]:
     return parse
 
 
+def wind_ne(text: str) -> tuple[float, float]:
+    """An argparse type: the air's velocity N,E in m/s ("0,5": from the west, at 5 m/s)."""
+    try:
+        north, east = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N,E in m/s, got {text!r}") from None
+    if not (math.isfinite(north) and math.isfinite(east)):
+        raise argparse.ArgumentTypeError(f"expected N,E in m/s, got {text!r}")
+    return north, east
+
+
 def run_command(prog: str, command: Callable[[], int]) -> int:
     """Run a command-line program's work: a UserError becomes one line on stderr and exit
     status 2, Ctrl-C exit status 130; never a traceback."""

@@ -17,13 +17,14 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from mav_common.cli import ArgumentParser, number, run_command, whole
+from mav_common.cli import ArgumentParser, number, run_command, whole, wind_ne
 from mav_common.errors import UserError
 from mav_master.actions import Action
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
 from mav_master.learner_config import DEFAULT_LEARNER, LEARNER_NAMES, SCENARIO_NAMES
 from mav_master.policies import DEFAULT, load_policy
 
+WIND_HELP = "steady wind, the air's velocity north and east in m/s (default: world.toml)"
 
 def _goal(text: str) -> tuple[float, ...]:
     try:
@@ -111,6 +112,7 @@ def _parser() -> argparse.ArgumentParser:
         "--goal", type=_goal, default=None, help="N,E[,ALT]: one goal (default: the scenario's)"
     )
     ev.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
+    ev.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument(
         "--plot", type=Path, default=None, metavar="FILE", help="draw a polar success map (PNG)"
@@ -126,6 +128,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     ses.add_argument("--goal", type=_goal, default=None, help="N,E metres from home")
     ses.add_argument("--policy", default=DEFAULT, help="'default', 'scripted' or a file")
+    ses.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
     ses.add_argument("--out", type=Path, default=None, help="run folder (default runs/session-*)")
 
     cmp_ = sub.add_parser("compare", help="train both learners on several seeds; compare them")
@@ -215,7 +218,12 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
             args.plot.touch()
         except OSError as exc:
             raise UserError(f"cannot write the plot {args.plot}: {exc.strerror}") from None
-    report = evaluate(policy, args.episodes, args.seed, learner_config, not args.json, goal)
+    from flightsim.world_config import load_world, with_wind
+
+    world = with_wind(load_world(), args.wind)
+    report = evaluate(
+        policy, args.episodes, args.seed, learner_config, not args.json, goal, world=world
+    )
     if args.plot is not None:
         from mav_master.eval_plot import plot_success_map
 
@@ -373,7 +381,7 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     print("watch live: mavproxy.py --master udpin:0.0.0.0:14550 (drone 1), 14560 (drone 2)")
     signal.signal(signal.SIGTERM, _interrupt)  # stop the children as on Ctrl-C
     summary = run_session(
-        out, args.speedup, goal, args.policy, lambda line: print(line, flush=True)
+        out, args.speedup, goal, args.policy, lambda line: print(line, flush=True), args.wind
     )
     print("summary:")
     for key, value in summary.items():

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 
 from tqdm import tqdm
 
+from flightsim.world_config import WorldConfig
 from mav_common.geo import wrap_pi
 from mav_master.env import MasterSlaveCarryEnv
 from mav_master.learner_config import LearnerConfig
@@ -47,10 +48,12 @@ def run_episodes(
     config: LearnerConfig,
     goal_ned_m: tuple[float, float, float] | None = None,
     progress: bool = False,
+    world: WorldConfig | None = None,
 ) -> list[EpisodeResult]:
-    """``policy`` flown once from each of ``seeds`` (over one fixed goal, if given)."""
+    """``policy`` flown once from each of ``seeds`` (over one fixed goal, if given) in
+    ``world`` (default: params/world.toml)."""
     options = {"goal_ned_m": goal_ned_m} if goal_ned_m is not None else None
-    env = MasterSlaveCarryEnv(config, action_mode=policy.action_mode)
+    env = MasterSlaveCarryEnv(config, world=world, action_mode=policy.action_mode)
     results = []
     for seed in tqdm(seeds, disable=not progress, unit="ep", desc=policy.name):
         obs, info = env.reset(seed=seed, options=options)
@@ -157,12 +160,13 @@ def evaluate(
     progress: bool = False,
     goal_ned_m: tuple[float, float, float] | None = None,
     oracle: bool = True,
+    world: WorldConfig | None = None,
 ) -> dict[str, object]:
     """The summary of ``policy`` over seeded episodes, its ``by_band`` and ``by_sector``
     tables, and (``oracle``, for a policy other than the oracle) its time against the
     scripted oracle's on the same seeds. ``"episode_results"`` holds each episode."""
     seeds = evaluation_seeds(seed, episodes)
-    results = run_episodes(policy, seeds, config, goal_ned_m, progress)
+    results = run_episodes(policy, seeds, config, goal_ned_m, progress, world)
     report: dict[str, object] = {
         "policy": policy.name,
         "seed": seed,
@@ -171,7 +175,7 @@ def evaluate(
         "by_sector": by_sector(results),
     }
     if oracle and policy.name != SCRIPTED:
-        reference = run_episodes(ScriptedPolicy(), seeds, config, goal_ned_m, progress)
+        reference = run_episodes(ScriptedPolicy(), seeds, config, goal_ned_m, progress, world)
         oracle_summary = summarise(reference)
         report["oracle_success_rate"] = oracle_summary["success_rate"]
         report["oracle_mean_time_to_goal_s"] = oracle_summary["mean_time_to_goal_s"]

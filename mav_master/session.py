@@ -118,6 +118,7 @@ def run_session(
     goal: tuple[float, ...],
     policy: str,
     report: Callable[[str], None] = print,
+    wind_ne_mps: tuple[float, float] | None = None,
 ) -> dict[str, object]:
     out_dir.mkdir(parents=True, exist_ok=True)
     key = out_dir / "radio.key"
@@ -137,6 +138,8 @@ def run_session(
 
         sitl_args = ["sitl", "--speedup", f"{speedup:g}", "--tlog", str(tlogs)]
         sitl_args += ["--truth-log", str(out_dir / "truth.csv")]
+        if wind_ne_mps is not None:
+            sitl_args += ["--wind", ",".join(f"{w:g}" for w in wind_ne_mps)]
         sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running at")
         slave_args = ["--key-file", str(key), "--tlog", str(tlogs)]
         slave_args += ["--stats", str(out_dir / "slave.json")]

@@ -58,6 +58,9 @@ def _cases() -> list[tuple[str, Callable[[list[str]], int], list[str]]]:
         ("bench: NaN seconds", f, ["bench", "--sim-seconds", "nan"]),
         ("bench: huge seconds", f, ["bench", "--sim-seconds", "1e300"]),
         ("bench: text parameters", f, ["bench", "--params", "{d}/garbage"]),
+        ("bench: malformed wind", f, ["bench", "--wind", "west"]),
+        ("sitl: NaN wind", f, ["sitl", "--wind", "nan,0"]),
+        ("demo: hurricane", f, ["demo", "--wind", "0,60"]),
         # mav-master
         ("master: truncated params", m, ["--params", "{d}/truncated.toml", "keygen", "{d}/k"]),
         ("map: NaN heading", m, ["map", "--action", "left", "--heading-deg", "nan"]),
@@ -84,6 +87,8 @@ def _cases() -> list[tuple[str, Callable[[list[str]], int], list[str]]]:
         ("eval: negative episodes", m, ["eval", "--episodes", "-3"]),
         ("eval: goal out of reach", m, ["eval", "--goal", "1e9,0"]),
         ("eval: policy of another frame", m, ["eval", "--scenario", "paper"]),
+        ("eval: wind of three parts", m, ["eval", "--wind", "1,2,3"]),
+        ("session: hurricane", m, ["session", "--wind", "60,0"]),
         ("eval: unwritable plot", m, ["eval", "--episodes", "1", "--plot", "{d}/key/map.png"]),
         ("session: NaN speed-up", m, ["session", "--speedup", "nan"]),
         ("session: goal out of reach", m, ["session", "--goal", "1e9,0"]),

@@ -318,3 +318,53 @@ def test_a_landed_drone_stays_where_it_touched_down(
     for i, start in touched.items():
         drift_m = math.dist(start[:2], world.world_position_ned_m(i)[:2])
         assert drift_m < LANDED_DRIFT_LIMIT_M, f"drone {i + 1} slid {drift_m:.2f} m"
+
+
+def _windy(world_config, north_mps: float, east_mps: float, severity: int = 0):
+    wind = dataclasses.replace(
+        world_config.wind,
+        velocity_ne_mps=(north_mps, east_mps),
+        turbulence_w20_mps=7.7 if severity else 0.0,
+        turbulence_severity=severity,
+    )
+    return dataclasses.replace(world_config, wind=wind)
+
+
+def test_a_steady_wind_leans_the_hovering_pair_into_it_and_pushes_the_object_downwind(
+    world_config, copter_params
+) -> None:
+    """5 m/s from the south (JSBSim's atmosphere): both drones pitch into it, still hold
+    their place within 0.5 m, and the object's drag carries it downwind of the pair."""
+
+    def hover(config) -> tuple[float, float, float]:
+        world = World(config, copter_params, seed=2)
+        pattern.take_off(world, HOVER_ALT_M)
+        world.run(15.0)
+        start = [world.world_position_ned_m(i) for i in range(2)]
+        world.run(10.0)
+        drift = max(math.dist(start[i][:2], world.world_position_ned_m(i)[:2]) for i in range(2))
+        mid_n = (world.world_position_ned_m(0)[0] + world.world_position_ned_m(1)[0]) / 2.0
+        return world.states[0].pitch_rad, world.payload.pos_ned_m[0] - mid_n, drift
+
+    calm_pitch, calm_offset_m, _ = hover(world_config)
+    pitch, offset_m, drift_m = hover(_windy(world_config, 5.0, 0.0))
+    assert pitch > calm_pitch + math.radians(1.0)  # nose up: leaning back, south, into it
+    assert offset_m > calm_offset_m + 0.05
+    assert drift_m < 0.5
+
+
+def test_turbulence_is_seeded_like_everything_else(world_config, copter_params) -> None:
+    """Light turbulence (JSBSim's Milspec model) shakes the pair; one seed, one flight."""
+
+    def fly(seed: int) -> list[float]:
+        world = World(_windy(world_config, 0.0, 5.0, severity=3), copter_params, seed=seed)
+        pattern.take_off(world, HOVER_ALT_M)
+        track = []
+        for _ in range(100):
+            world.run(0.1)
+            track.append(world.vehicles[0].airframe.air_velocity_ned_mps()[1])
+        return track
+
+    first, again, other = fly(4), fly(4), fly(5)
+    assert first == again and first != other
+    assert max(first) - min(first) > 0.2  # gusts, not a steady 5 m/s

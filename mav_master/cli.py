@@ -112,6 +112,9 @@ def _parser() -> argparse.ArgumentParser:
         "--goal", type=_goal, default=None, help="N,E[,ALT]: one goal (default: the scenario's)"
     )
     ev.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
+    ev.add_argument(
+        "--world", type=Path, default=None, help="world TOML file (default: the bundled one)"
+    )
     ev.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument(
@@ -220,7 +223,7 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
             raise UserError(f"cannot write the plot {args.plot}: {exc.strerror}") from None
     from flightsim.world_config import load_world, with_wind
 
-    world = with_wind(load_world(), args.wind)
+    world = with_wind(load_world(*([args.world] if args.world else [])), args.wind)
     report = evaluate(
         policy, args.episodes, args.seed, learner_config, not args.json, goal, world=world
     )

@@ -1,4 +1,5 @@
-"""The ``flightsim`` command: ``demo`` (a short flight of the pair), ``sitl`` and ``bench``."""
+"""The ``flightsim`` command: ``demo`` (a short flight of the pair), ``sitl``, ``radio`` and
+``bench``."""
 
 from __future__ import annotations
 
@@ -15,10 +16,12 @@ from pathlib import Path
 from flightsim import pattern
 from flightsim.contacts import Event
 from flightsim.copter_params import DEFAULT_PARM, load_parm
+from flightsim.radio import Faults, Outage, RadioChannel
 from flightsim.sitl import Sitl
 from flightsim.world import World
 from flightsim.world_config import DEFAULT_WORLD, HomeConfig, WorldConfig, load_world, with_wind
-from mav_common.cli import ArgumentParser, number, run_command, whole, wind_ne
+from mav_common.cli import ArgumentParser, number, outage, run_command, whole, wind_ne
+from mav_common.errors import UserError
 
 DEMO_ALT_M = 5.0
 
@@ -70,6 +73,38 @@ def _parser() -> argparse.ArgumentParser:
     )
     sitl.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
     sitl.add_argument("--truth-log", type=Path, default=None, metavar="FILE", help="truth CSV")
+    radio = sub.add_parser(
+        "radio", help="the radio channel between the companions, with seeded loss, latency, outages"
+    )
+    radio.add_argument("--listen", type=whole(1, 65535), default=14701, help="the master's side")
+    radio.add_argument(
+        "--to", type=whole(1, 65535), default=14700, help="the slave's UDP port on 127.0.0.1"
+    )
+    radio.add_argument(
+        "--speedup",
+        type=number(0.0, 1000.0, low_open=True),
+        default=1.0,
+        help="the SITL's speed-up: latency is simulated time (default 1)",
+    )
+    radio.add_argument(
+        "--loss", type=number(0.0, 0.99), default=0.0, help="probability a frame is lost"
+    )
+    radio.add_argument(
+        "--latency-ms", type=number(0.0, 10_000.0), default=0.0, help="each frame's delay, ms"
+    )
+    radio.add_argument(
+        "--jitter-ms", type=number(0.0, 10_000.0), default=0.0, help="± this on the delay, uniform"
+    )
+    radio.add_argument(
+        "--outage",
+        type=outage,
+        action="append",
+        default=[],
+        metavar="START_S:DURATION_S",
+        help="no frame passes from START_S for DURATION_S (simulated); repeatable",
+    )
+    radio.add_argument("--seed", type=whole(0, 2**31 - 1), default=0)
+    radio.add_argument("--stats", type=Path, default=None, metavar="FILE", help="JSON summary")
     bench = sub.add_parser("bench", help="measure the lockstep real-time factor")
     _world_args(bench)
     bench.add_argument(
@@ -94,6 +129,30 @@ def _home(text: str) -> tuple[float, float, float, float]:
 
 def _world_config(args: argparse.Namespace) -> WorldConfig:
     return with_wind(load_world(args.world), args.wind)
+
+
+def _radio(args: argparse.Namespace) -> int:
+    try:
+        outages = tuple(Outage(*o) for o in args.outage)
+        faults = Faults(args.loss, args.latency_ms, args.jitter_ms, outages)
+    except ValueError as exc:
+        raise UserError(f"radio: {exc}") from None
+    try:
+        channel = RadioChannel(args.listen, ("127.0.0.1", args.to), faults, args.speedup, args.seed)
+    except OSError as exc:
+        raise UserError(f"radio: cannot listen on UDP {args.listen} ({exc.strerror})") from None
+    signal.signal(signal.SIGINT, lambda *_: channel.stop())
+    signal.signal(signal.SIGTERM, lambda *_: channel.stop())
+    print(f"radio: relaying UDP {args.listen} <-> {args.to}", flush=True)
+    try:
+        channel.run()
+    finally:
+        channel.close()
+    stats = channel.stats.as_dict()
+    print(f"radio: {json.dumps(stats)}", flush=True)
+    if args.stats is not None:
+        args.stats.write_text(json.dumps(stats, indent=2))
+    return 0
 
 
 def _build_world(args: argparse.Namespace, truth_log: Path | None = None) -> World:
@@ -199,7 +258,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    command = {"demo": _demo, "bench": _bench, "sitl": _sitl}[args.command]
+    command = {"demo": _demo, "bench": _bench, "sitl": _sitl, "radio": _radio}[args.command]
     return run_command("flightsim", lambda: command(args))
 
 

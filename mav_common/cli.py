@@ -77,6 +77,17 @@ def wind_ne(text: str) -> tuple[float, float]:
     return north, east
 
 
+def outage(text: str) -> tuple[float, float]:
+    """An argparse type: START_S:DURATION_S, a radio outage on simulated time."""
+    try:
+        start, duration = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected START_S:DURATION_S, got {text!r}") from None
+    if not (math.isfinite(start + duration) and start >= 0.0 and duration > 0.0):
+        raise argparse.ArgumentTypeError(f"expected START_S:DURATION_S, got {text!r}")
+    return start, duration
+
+
 def run_command(prog: str, command: Callable[[], int]) -> int:
     """Run a command-line program's work: a UserError becomes one line on stderr and exit
     status 2, Ctrl-C exit status 130; never a traceback."""

@@ -26,6 +26,7 @@ from flightsim.plot import plot_tracks, read_truth, truth_tracks
 from mav_common.errors import UserError
 
 STOP_WAIT_S = 20.0  # wall seconds a child gets to stop after SIGINT before it is killed
+RADIO_PORT = 14701  # the faulty radio channel's master side, when there is one
 
 
 @dataclass
@@ -119,7 +120,10 @@ def run_session(
     policy: str,
     report: Callable[[str], None] = print,
     wind_ne_mps: tuple[float, float] | None = None,
+    radio_faults: list[str] | None = None,
 ) -> dict[str, object]:
+    """Fly the three processes (and, with ``radio_faults``, ``flightsim radio``'s arguments,
+    the faulty radio channel between the companions) into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     key = out_dir / "radio.key"
     _write_key(key)
@@ -145,6 +149,11 @@ def run_session(
         slave_args += ["--stats", str(out_dir / "slave.json")]
         slave = launch("mav-slave", "mav_slave.cli", slave_args, "slave.log", "mav-slave: relaying")
         master_args = ["fly", "--policy", policy, "--goal", goal_arg, "--key-file", str(key)]
+        if radio_faults:
+            radio_args = ["radio", "--speedup", f"{speedup:g}", "--listen", str(RADIO_PORT)]
+            radio_args += [*radio_faults, "--stats", str(out_dir / "radio.json")]
+            launch("flightsim radio", "flightsim.cli", radio_args, "radio.log", "radio: relaying")
+            master_args += ["--slave", f"udpout:127.0.0.1:{RADIO_PORT}"]
         master_args += ["--progress", "json"]
         master_args += ["--tlog", str(tlogs), "--stats", str(out_dir / "master.json")]
         master = launch("mav-master fly", "mav_master.cli", master_args, "master.log", None)
@@ -235,6 +244,7 @@ def _summary(
     summary["cpu_per_command_slave_us"] = slave.get("cpu_per_command_us") if slave else None
     summary["radio_dropped"] = slave.get("dropped") if slave else None
     summary["radio_dropped_master"] = master.get("radio_dropped") if master else None
+    summary["radio_channel"] = _json(out_dir / "radio.json")  # what a faulty channel did
     summary["sitl_links"] = [
         line
         for line in _lines(out_dir / "sitl.log")

@@ -1,0 +1,153 @@
+"""``flightsim radio``: the radio channel between the companions, with seeded faults.
+
+A UDP relay placed between the master (which sends to ``--listen``) and the slave (at
+``--to``). Every datagram, in both directions, is lost with probability ``loss``, delayed by
+``latency_ms`` ± ``jitter_ms`` (uniform), and lost whole during each outage. Latency is
+simulated time, as the rest of the world: at a speed-up of S it waits 1/S as long on the
+wall clock. Outages start and end on simulated time, which the relay reads from the drones'
+own telemetry as it passes (the newest ``time_boot_ms``). The frames are carried as bytes:
+the relay never decodes what it forwards, so signatures pass through untouched.
+"""
+
+from __future__ import annotations
+
+import heapq
+import random
+import selectors
+import socket
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+MAX_DATAGRAM = 65535
+
+
+@dataclass(frozen=True)
+class Outage:
+    start_s: float
+    duration_s: float
+
+    def covers(self, sim_s: float) -> bool:
+        return self.start_s <= sim_s < self.start_s + self.duration_s
+
+
+@dataclass(frozen=True)
+class Faults:
+    loss: float = 0.0
+    latency_ms: float = 0.0
+    jitter_ms: float = 0.0
+    outages: tuple[Outage, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.loss < 1.0:
+            raise ValueError("the loss is a probability below 1")
+        if self.latency_ms < 0.0 or not 0.0 <= self.jitter_ms <= self.latency_ms:
+            raise ValueError("the latency is not negative, and the jitter at most the latency")
+
+
+@dataclass
+class ChannelStats:
+    """What the channel did, per direction ("down": master to slave, "up": the reverse)."""
+
+    passed: Counter[str] = field(default_factory=Counter)
+    lost: Counter[str] = field(default_factory=Counter)
+    in_outage: Counter[str] = field(default_factory=Counter)
+    delayed: Counter[str] = field(default_factory=Counter)
+    delay_ms_sum: Counter[str] = field(default_factory=Counter)
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "passed": dict(self.passed),
+            "lost_at_random": dict(self.lost),
+            "lost_in_outages": dict(self.in_outage),
+            "mean_delay_ms": {
+                k: round(self.delay_ms_sum[k] / n, 2) for k, n in self.delayed.items() if n
+            },
+        }
+
+
+class RadioChannel:
+    """The relay: ``run()`` forwards until ``stop()``."""
+
+    def __init__(
+        self, listen_port: int, to: tuple[str, int], faults: Faults, speedup: float, seed: int
+    ) -> None:
+        self.faults = faults
+        self.speedup = speedup
+        self.rng = random.Random(seed)
+        self.stats = ChannelStats()
+        self.sim_time_s = 0.0
+        self.stopping = False
+        self.master_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.master_side.bind(("127.0.0.1", listen_port))
+        self.slave_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.slave_side.connect(to)
+        self.master_addr: tuple[str, int] | None = None
+        self._clock = mavlink.MAVLink(None)
+        self._clock.robust_parsing = True
+        self._queue: list[tuple[float, int, str, bytes]] = []  # (due wall s, order, way, data)
+        self._order = 0
+        self.selector = selectors.DefaultSelector()
+        self.selector.register(self.master_side, selectors.EVENT_READ, "down")
+        self.selector.register(self.slave_side, selectors.EVENT_READ, "up")
+
+    def stop(self) -> None:
+        self.stopping = True
+
+    def run(self) -> None:
+        while not self.stopping:
+            timeout = 0.05
+            if self._queue:
+                timeout = max(0.0, min(timeout, self._queue[0][0] - time.monotonic()))
+            for key, _ in self.selector.select(timeout):
+                self._receive(key.fileobj, key.data)
+            self._release()
+
+    def _receive(self, sock: socket.socket, way: str) -> None:
+        try:
+            data, addr = sock.recvfrom(MAX_DATAGRAM)
+        except OSError:
+            return  # nobody listening yet on the far side: as a radio, nothing is owed
+        if way == "down":
+            self.master_addr = addr
+        else:
+            self._read_clock(data)
+        f = self.faults
+        if any(o.covers(self.sim_time_s) for o in f.outages):
+            self.stats.in_outage[way] += 1
+            return
+        if self.rng.random() < f.loss:
+            self.stats.lost[way] += 1
+            return
+        delay_ms = f.latency_ms + self.rng.uniform(-f.jitter_ms, f.jitter_ms)
+        self.stats.delayed[way] += 1
+        self.stats.delay_ms_sum[way] += delay_ms
+        self._order += 1
+        due = time.monotonic() + delay_ms / 1000.0 / self.speedup
+        heapq.heappush(self._queue, (due, self._order, way, data))
+
+    def _read_clock(self, data: bytes) -> None:
+        for msg in self._clock.parse_buffer(data) or []:
+            boot_ms = getattr(msg, "time_boot_ms", None)
+            if boot_ms is not None:
+                self.sim_time_s = max(self.sim_time_s, boot_ms / 1000.0)
+
+    def _release(self) -> None:
+        now = time.monotonic()
+        while self._queue and self._queue[0][0] <= now:
+            _, _, way, data = heapq.heappop(self._queue)
+            try:
+                if way == "down":
+                    self.slave_side.send(data)
+                elif self.master_addr is not None:
+                    self.master_side.sendto(data, self.master_addr)
+            except OSError:
+                continue
+            self.stats.passed[way] += 1
+
+    def close(self) -> None:
+        self.selector.close()
+        self.master_side.close()
+        self.slave_side.close()

@@ -69,7 +69,12 @@ def set_mode(sysid: int, mode: Mode) -> mavlink.MAVLink_command_long_message:
     return command_long(sysid, mavlink.MAV_CMD_DO_SET_MODE, *mode_params(mode))
 
 
-def command_long(sysid: int, command: int, *params: float) -> mavlink.MAVLink_command_long_message:
-    """COMMAND_LONG to ``sysid``'s autopilot; missing params are 0."""
+def command_long(
+    sysid: int, command: int, *params: float, confirmation: int = 0
+) -> mavlink.MAVLink_command_long_message:
+    """COMMAND_LONG to ``sysid``'s autopilot; missing params are 0. A re-send of an unanswered
+    command counts up ``confirmation``, as the MAVLink command protocol asks."""
     padded = [float(p) for p in params] + [0.0] * (7 - len(params))
-    return mavlink.MAVLink_command_long_message(sysid, AUTOPILOT_COMPID, command, 0, *padded)
+    return mavlink.MAVLink_command_long_message(
+        sysid, AUTOPILOT_COMPID, command, min(confirmation, 255), *padded
+    )

@@ -44,6 +44,7 @@ class MissionConfig:
     goal_radius_m: float
     settle_s: float
     stale_s: float
+    radio_lost_land_s: float
     ready_timeout_s: float
     ready_pos_sigma_m: float
     max_flight_s: float

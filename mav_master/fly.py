@@ -2,8 +2,10 @@
 in training.
 
 Wait for both drones to be healthy, take both off together, fly one decision period at a time
-(the setpoints re-sent between decisions), hold at the goal, land both. If either drone's
-telemetry goes stale, or anything is refused, hold both in BRAKE, then land them.
+(the setpoints re-sent between decisions), hold at the goal, land both. Commands are re-sent
+until answered. If drone 2 goes unheard (the radio link), hold both until it is heard again,
+then carry on; if it stays unheard past ``radio_lost_land_s``, if the own autopilot goes
+unheard, or if anything is refused, hold both in BRAKE, then land them.
 ``mav-master fly`` runs ``Mission.fly`` over sockets; ``MasterSlaveCarry-v0`` runs
 ``prepare``, ``take_off`` and ``fly_period`` over the in-process ``SimBus``.
 """
@@ -33,6 +35,7 @@ from mav_master.policies import Policy, Situation
 ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort
 LAND_TIMEOUT_S = 120.0
 TAKEOFF_TIMEOUT_S = 60.0
+CLIMBING_MPS = 0.2  # a drone rising faster than this has taken off
 GOAL = "goal"  # what fly_period returns when the pair reached the goal
 
 
@@ -40,7 +43,8 @@ GOAL = "goal"  # what fly_period returns when the pair reached the goal
 class Progress:
     """One step of the mission, for a person (``text``) and for a program (``as_json``)."""
 
-    phase: str  # waiting, take-off, flying, at the goal, landing, landed, abort
+    # waiting, take-off, flying, radio lost, radio back, at the goal, landing, landed, abort
+    phase: str
     t_s: float
     text: str
     action: str | None = None
@@ -144,7 +148,12 @@ class Mission:
         self._say("take-off", f"GUIDED, arm and take off both to {alt:g} m")
         link.command(self.both, mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED))
         link.command(self.both, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-        link.command(self.both, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt)
+        link.command(
+            self.both,
+            mavlink.MAV_CMD_NAV_TAKEOFF,
+            *(0, 0, 0, 0, 0, 0, alt),
+            done_already=lambda s: -link.estimators[s].vel_ned_mps[2] > CLIMBING_MPS,
+        )
         self.log.takeoff_s = link.time_s
         link.wait_until(
             lambda: all(
@@ -253,6 +262,40 @@ class Mission:
         return [self.link.estimators[s] for s in self.both]
 
     def _check_links(self) -> None:
+        """The own autopilot unheard ends the mission; drone 2 unheard (the radio link) is
+        ridden out."""
         stale = self.link.stale()
+        if self.link.master_sysid in stale:
+            raise MissionError(f"telemetry from drone {self.link.master_sysid} is stale")
         if stale:
-            raise MissionError(f"telemetry from drone {stale[0]} is stale")
+            self._ride_out_radio_outage()
+
+    def _ride_out_radio_outage(self) -> None:
+        """Hold both (the own drone surely, drone 2 if a setpoint gets through; otherwise its
+        relay holds it after FS_TIMEOUT) until drone 2 is heard and estimated again; then put
+        it back in GUIDED and carry on. Unheard past ``radio_lost_land_s``: MissionError."""
+        link, cfg = self.link, self.config
+        slave = link.slave_sysid
+        since_s = link.last_seen_s.get(slave, link.time_s)
+        give_up_s = cfg.mission.radio_lost_land_s
+        self._say("radio lost", f"drone {slave} unheard since t = {since_s:.1f} s: holding both")
+        resend_s = 1.0 / cfg.actions.resend_hz
+        next_send_s = link.time_s
+        while slave in link.stale() or not link.estimators[slave].initialised:
+            if link.time_s - since_s > give_up_s:
+                raise MissionError(
+                    f"radio link to drone {slave} lost: unheard for more than {give_up_s:g} s "
+                    f"(an outage from t = {since_s:.1f} s)"
+                )
+            if link.master_sysid in link.stale():
+                raise MissionError(f"telemetry from drone {link.master_sysid} is stale")
+            if link.time_s >= next_send_s:
+                self._send(HOLD)
+                next_send_s = link.time_s + resend_s
+            link.poll()
+        if link.modes.get(slave) != Mode.GUIDED:
+            link.command((slave,), mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED))
+        self._say(
+            "radio back",
+            f"drone {slave} heard again after {link.time_s - since_s:.1f} s: GUIDED, carrying on",
+        )

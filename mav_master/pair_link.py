@@ -24,6 +24,7 @@ from mav_master.estimator import FAST_STREAMS, DroneEstimator
 
 POLL_S = 0.02  # the longest wait for input: wall time live, simulated time in-process
 ACK_TIMEOUT_S = 5.0  # simulated seconds for every addressed drone to acknowledge a command
+ACK_RETRY_S = 0.5  # an unanswered command is sent again this often (simulated), until then
 
 
 class MissionError(UserError):
@@ -53,6 +54,7 @@ class PairLink:
         self.homes: dict[int, tuple[float, float, float]] = {}
         self.gps_fix: dict[int, int] = {}
         self.armed: dict[int, bool] = {}
+        self.modes: dict[int, int] = {}  # each drone's Copter mode, from its heartbeat
         self.estimators: dict[int, DroneEstimator] = {}
         self.origin: GeoOrigin | None = None
         self._acks: dict[tuple[int, int], int] = {}
@@ -95,6 +97,7 @@ class PairLink:
             self._acks[(sysid, msg.command)] = msg.result
         elif kind == "HEARTBEAT":
             self.armed[sysid] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.modes[sysid] = msg.custom_mode
         elif kind == "HOME_POSITION":
             self.homes[sysid] = home_of(msg)
         elif kind == "GPS_RAW_INT":
@@ -147,18 +150,41 @@ class PairLink:
     def send(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
         self.transport.send(sysid, msg)
 
-    def command(self, sysids: tuple[int, ...], command: int, *params: float) -> None:
-        """COMMAND_LONG to each drone at once; wait for every ACK and require ACCEPTED."""
+    def command(
+        self,
+        sysids: tuple[int, ...],
+        command: int,
+        *params: float,
+        done_already: Callable[[int], bool] = lambda sysid: False,
+    ) -> None:
+        """COMMAND_LONG to each drone at once; wait for every ACK and require ACCEPTED.
+
+        A drone that has not answered is sent the command again every ACK_RETRY_S, so that a
+        lossy link costs time, not the mission. Since the first ACCEPTED may be the one lost,
+        a refusal of a re-sent command counts as done when ``done_already(sysid)`` says the
+        first one took effect (a take-off that is already climbing, say)."""
         for sysid in sysids:
             self._acks.pop((sysid, command), None)
-            self.send(sysid, command_long(sysid, command, *params))
+        sent = 0
+        next_send_s = -math.inf
+
+        def answered() -> bool:
+            nonlocal sent, next_send_s
+            waiting = [s for s in sysids if (s, command) not in self._acks]
+            if waiting and self.time_s >= next_send_s:
+                for sysid in waiting:
+                    self.send(sysid, command_long(sysid, command, *params, confirmation=sent))
+                sent += 1
+                next_send_s = self.time_s + ACK_RETRY_S
+            return not waiting
+
         name = mavlink.enums["MAV_CMD"][command].name
-        self.wait_until(
-            lambda: all((s, command) in self._acks for s in sysids),
-            ACK_TIMEOUT_S,
-            f"{name} acknowledged",
-        )
-        refused = {s: self._acks[(s, command)] for s in sysids if self._acks[(s, command)] != 0}
+        self.wait_until(answered, ACK_TIMEOUT_S, f"{name} acknowledged")
+        refused = {
+            s: self._acks[(s, command)]
+            for s in sysids
+            if self._acks[(s, command)] != 0 and not (sent > 1 and done_already(s))
+        }
         if refused:
             results = ", ".join(
                 f"drone {s}: {mavlink.enums['MAV_RESULT'][r].name}" for s, r in refused.items()

@@ -234,9 +234,7 @@ class Autopilot:
         sr, cr = math.sin(nav.roll_rad), math.cos(nav.roll_rad)
         sp, cp = math.sin(nav.pitch_rad), math.cos(nav.pitch_rad)
         accel_d = -sp * f[0] + sr * cp * f[1] + cr * cp * f[2] + G_MPS2
-        self.throttle = self.pos_ctrl.update_z(
-            dt_s, pd, vd, accel_d, t.pos_d_m, vel_t[2], cr * cp
-        )
+        self.throttle = self.pos_ctrl.update_z(dt_s, pd, vd, accel_d, t.pos_d_m, vel_t[2], cr * cp)
         rates = self.att_ctrl.update(
             dt_s, (roll, pitch, yaw), roll_t, pitch_t, t.yaw_rate_rps, t.yaw_rad
         )

@@ -20,7 +20,14 @@ from flightsim.radio import Faults, Outage, RadioChannel
 from flightsim.sitl import Sitl
 from flightsim.world import World
 from flightsim.world_config import DEFAULT_WORLD, HomeConfig, WorldConfig, load_world, with_wind
-from mav_common.cli import ArgumentParser, number, outage, run_command, whole, wind_ne
+from mav_common.cli import (
+    ArgumentParser,
+    add_radio_faults,
+    number,
+    run_command,
+    whole,
+    wind_ne,
+)
 from mav_common.errors import UserError
 
 DEMO_ALT_M = 5.0
@@ -86,24 +93,7 @@ def _parser() -> argparse.ArgumentParser:
         default=1.0,
         help="the SITL's speed-up: latency is simulated time (default 1)",
     )
-    radio.add_argument(
-        "--loss", type=number(0.0, 0.99), default=0.0, help="probability a frame is lost"
-    )
-    radio.add_argument(
-        "--latency-ms", type=number(0.0, 10_000.0), default=0.0, help="each frame's delay, ms"
-    )
-    radio.add_argument(
-        "--jitter-ms", type=number(0.0, 10_000.0), default=0.0, help="± this on the delay, uniform"
-    )
-    radio.add_argument(
-        "--outage",
-        type=outage,
-        action="append",
-        default=[],
-        metavar="START_S:DURATION_S",
-        help="no frame passes from START_S for DURATION_S (simulated); repeatable",
-    )
-    radio.add_argument("--seed", type=whole(0, 2**31 - 1), default=0)
+    add_radio_faults(radio)
     radio.add_argument("--stats", type=Path, default=None, metavar="FILE", help="JSON summary")
     bench = sub.add_parser("bench", help="measure the lockstep real-time factor")
     _world_args(bench)

@@ -124,9 +124,7 @@ class WindConfig:
             len(self.velocity_ne_mps) == 2 and math.hypot(*self.velocity_ne_mps) <= 20.0,
             "wind.velocity_ne_mps is [north, east], at most 20 m/s",
         )
-        require(
-            0.0 <= self.turbulence_w20_mps <= 30.0, "wind.turbulence_w20_mps lies within 0..30"
-        )
+        require(0.0 <= self.turbulence_w20_mps <= 30.0, "wind.turbulence_w20_mps lies within 0..30")
         require(0 <= self.turbulence_severity <= 7, "wind.turbulence_severity lies within 0..7")
 
     @property

@@ -88,6 +88,56 @@ def outage(text: str) -> tuple[float, float]:
     return start, duration
 
 
+RADIO_FAULTS = ("loss", "latency_ms", "jitter_ms", "outage", "seed")
+
+
+def add_radio_faults(parser: argparse._ActionsContainer, prefix: str = "") -> None:
+    """The faulty radio channel's options: ``flightsim radio``'s, and ``mav-master
+    session``'s with the prefix "radio-", which it hands on to ``flightsim radio``."""
+    parser.add_argument(
+        f"--{prefix}loss",
+        type=number(0.0, 0.99),
+        default=0.0,
+        help="each frame lost with this probability",
+    )
+    parser.add_argument(
+        f"--{prefix}latency-ms",
+        type=number(0.0, 10_000.0),
+        default=0.0,
+        help="each frame's delay, ms",
+    )
+    parser.add_argument(
+        f"--{prefix}jitter-ms",
+        type=number(0.0, 10_000.0),
+        default=0.0,
+        help="± this on the delay, uniform",
+    )
+    parser.add_argument(
+        f"--{prefix}outage",
+        type=outage,
+        action="append",
+        default=[],
+        metavar="START_S:DURATION_S",
+        help="no frame passes, either way, from START_S for DURATION_S (simulated); repeatable",
+    )
+    parser.add_argument(f"--{prefix}seed", type=whole(0, 2**31 - 1), default=0, help="its seed")
+
+
+def radio_fault_argv(args: argparse.Namespace, prefix: str) -> list[str]:
+    """``flightsim radio``'s arguments for the faults in ``args`` (read with ``prefix``);
+    empty when there are none."""
+    values = {name: getattr(args, prefix.replace("-", "_") + name) for name in RADIO_FAULTS}
+    if not (values["loss"] or values["latency_ms"] or values["outage"]):
+        return []
+    if values["jitter_ms"] > values["latency_ms"]:
+        raise UserError(f"--{prefix}jitter-ms must not exceed --{prefix}latency-ms")
+    argv = ["--loss", f"{values['loss']:g}", "--seed", str(values["seed"])]
+    argv += ["--latency-ms", f"{values['latency_ms']:g}", "--jitter-ms", f"{values['jitter_ms']:g}"]
+    for start, duration in values["outage"]:
+        argv += ["--outage", f"{start:g}:{duration:g}"]
+    return argv
+
+
 def run_command(prog: str, command: Callable[[], int]) -> int:
     """Run a command-line program's work: a UserError becomes one line on stderr and exit
     status 2, Ctrl-C exit status 130; never a traceback."""

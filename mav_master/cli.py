@@ -17,7 +17,15 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from mav_common.cli import ArgumentParser, number, outage, run_command, whole, wind_ne
+from mav_common.cli import (
+    ArgumentParser,
+    add_radio_faults,
+    number,
+    radio_fault_argv,
+    run_command,
+    whole,
+    wind_ne,
+)
 from mav_common.errors import UserError
 from mav_master.actions import Action
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
@@ -134,27 +142,7 @@ def _parser() -> argparse.ArgumentParser:
     ses.add_argument("--policy", default=DEFAULT, help="'default', 'scripted' or a file")
     ses.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
     radio = ses.add_argument_group("the radio link between the companions, made faulty (seeded)")
-    radio.add_argument(
-        "--radio-loss",
-        type=number(0.0, 0.99),
-        default=0.0,
-        help="each frame lost with this probability",
-    )
-    radio.add_argument(
-        "--radio-latency-ms", type=number(0.0, 10_000.0), default=0.0, help="each frame's delay"
-    )
-    radio.add_argument(
-        "--radio-jitter-ms", type=number(0.0, 10_000.0), default=0.0, help="± this on the delay"
-    )
-    radio.add_argument(
-        "--radio-outage",
-        type=outage,
-        action="append",
-        default=[],
-        metavar="START_S:DURATION_S",
-        help="no frame passes, either way, from START_S for DURATION_S (simulated); repeatable",
-    )
-    radio.add_argument("--radio-seed", type=whole(0, 2**31 - 1), default=0)
+    add_radio_faults(radio, "radio-")
     ses.add_argument("--out", type=Path, default=None, help="run folder (default runs/session-*)")
 
     cmp_ = sub.add_parser("compare", help="train both learners on several seeds; compare them")
@@ -396,25 +384,19 @@ def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
 
 
 def _session(args: argparse.Namespace, config: MasterConfig) -> int:
+    from flightsim.world_config import load_world, with_wind
     from mav_master.session import run_session
 
-    # A bad goal or policy stops here, before any process starts.
+    # A bad goal, policy, radio fault or wind stops here, before any process starts.
     n, e, d = config.mission.goal_ned_m(args.goal)
     goal = (n, e, -d)
     load_policy(args.policy, config.state.frame)
+    faults = radio_fault_argv(args, "radio-")
+    with_wind(load_world(), args.wind)
     out = args.out or Path("runs") / time.strftime("session-%Y%m%d-%H%M%S")
     print(f"session in {out}: SITL at {args.speedup:g}x, goal {goal[0]:g} N, {goal[1]:g} E")
     print("watch live: mavproxy.py --master udpin:0.0.0.0:14550 (drone 1), 14560 (drone 2)")
     signal.signal(signal.SIGTERM, _interrupt)  # stop the children as on Ctrl-C
-    if args.radio_jitter_ms > args.radio_latency_ms:
-        raise UserError("--radio-jitter-ms must not exceed --radio-latency-ms")
-    faults = []
-    if args.radio_loss or args.radio_latency_ms or args.radio_outage:
-        faults = ["--loss", f"{args.radio_loss:g}", "--seed", str(args.radio_seed)]
-        faults += ["--latency-ms", f"{args.radio_latency_ms:g}"]
-        faults += ["--jitter-ms", f"{args.radio_jitter_ms:g}"]
-        for start, duration in args.radio_outage:
-            faults += ["--outage", f"{start:g}:{duration:g}"]
     summary = run_session(
         out, args.speedup, goal, args.policy, lambda line: print(line, flush=True), args.wind,
         faults,

@@ -75,4 +75,3 @@ class SocketTransport:
         tlog = self.tlogs.get(link)
         if tlog is not None and msg.get_type() != "BAD_DATA":
             tlog.write(bytes(msg.get_msgbuf()))
-

@@ -235,17 +235,25 @@ class Mission:
         self._say("landed", "both landed and disarmed")
 
     def _abort(self) -> None:
-        """Hold both in BRAKE, then land; best effort, each step on its own."""
+        """Hold both in BRAKE, then land, and wait until both are heard disarmed (a drone 2
+        cut off lands by its relay's failsafe and is heard once its link is back); best
+        effort, each step on its own."""
         link = self.link
         try:
             for mode in (Mode.BRAKE, Mode.LAND):
                 for sysid in self.both:
                     link.send(sysid, set_mode(sysid, mode))
                 link.sleep(ABORT_HOLD_S)
+            self._say("abort", "abort: both drones told to land")
+            link.wait_until(
+                lambda: not any(link.armed.get(s, True) for s in self.both),
+                LAND_TIMEOUT_S,
+                "both disarmed",
+            )
         except MissionError as exc:
             self._say("abort", f"abort: could not finish the hold and landing ({exc})")
             return
-        self._say("abort", "abort: both drones told to land")
+        self._say("abort", "abort: both landed and disarmed")
 
     # --- helpers ----------------------------------------------------------------------------
 

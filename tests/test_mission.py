@@ -176,13 +176,15 @@ def test_killing_the_master_makes_the_slave_hold_then_land(stack) -> None:
 
 @pytest.mark.slow
 def test_stale_telemetry_from_the_slave_aborts_to_a_hold_then_a_landing(stack) -> None:
-    """Killing the slave silences drone 2: the master holds its own drone, lands it, exits 3."""
+    """Killing the slave silences drone 2: the master holds both through what may be an
+    outage, then gives up on it, lands its own drone and exits 3."""
     workdir, key, sim, relay = stack
     master = master_fly(workdir, key, "--goal", "30,0")
     master.wait_for("t = ", 120.0)
     relay.proc.send_signal(signal.SIGKILL)
     assert master.wait(120) == 3
-    assert "abort: telemetry from drone 2 is stale" in master.text
+    assert "drone 2 unheard since" in master.text
+    assert "abort: radio link to drone 2 lost: unheard for more than 8 s" in master.text
     watcher = SimLink(5760, 1)
     watcher.wait_armed(False, 60.0)
     watcher.close()

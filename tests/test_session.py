@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import signal
@@ -97,3 +98,45 @@ def test_when_one_process_dies_the_session_stops_the_others(tmp_path) -> None:
         time.sleep(0.2)
     assert _children(str(tmp_path)) == [], "a child outlived the session"
     assert _port_free(5760) and _port_free(5770)
+
+
+def _session(out, *extra: str) -> subprocess.CompletedProcess:
+    args = [sys.executable, "-m", "mav_master.cli", "session", "--policy", "scripted"]
+    return subprocess.run(
+        [*args, "--out", str(out), *extra], capture_output=True, text=True, timeout=400
+    )
+
+
+@pytest.mark.slow
+def test_a_lossy_slow_radio_link_with_an_outage_still_delivers(tmp_path) -> None:
+    """20 % of frames lost each way, 100 ± 30 ms latency, and a 6 s outage mid-flight (past
+    the slave's FS_TIMEOUT, so it holds): the commands are re-sent until answered, the master
+    holds both through the outage, puts drone 2 back in GUIDED and delivers."""
+    out = tmp_path / "run"
+    faults = ["--radio-loss", "0.2", "--radio-latency-ms", "100", "--radio-jitter-ms", "30"]
+    done = _session(out, *faults, "--radio-outage", "30:6")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "[radio lost ]" in done.stdout and "[radio back ]" in done.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "delivered" and summary["object_closest_to_goal_m"] < 0.4
+    channel = summary["radio_channel"]
+    assert channel["lost_at_random"]["up"] > 100 and channel["lost_in_outages"]["up"] > 50
+    assert 90.0 < channel["mean_delay_ms"]["down"] < 110.0
+    slave_log = (out / "slave.log").read_text()
+    assert "master silent, holding" in slave_log
+
+
+@pytest.mark.slow
+def test_an_outage_past_the_land_timeout_lands_both_and_names_it(tmp_path) -> None:
+    """30 s without the radio link: both drones land, the object is set down, not dropped,
+    and the master exits 3 with a sentence that names the outage."""
+    out = tmp_path / "run"
+    done = _session(out, "--radio-outage", "30:30")
+    assert done.returncode == 1, done.stdout + done.stderr  # the session: not delivered
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "aborted" and summary["exit_codes"]["mav-master fly"] == 3
+    assert "radio link to drone 2 lost: unheard for more than 8 s" in done.stdout
+    with open(out / "truth.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows[-1]["v1_armed"] == "0" and rows[-1]["v2_armed"] == "0"
+    assert "dropped" not in {r["payload_state"] for r in rows}

@@ -2,7 +2,9 @@
 
 A UDP relay placed between the master (which sends to ``--listen``) and the slave (at
 ``--to``). Every datagram, in both directions, is lost with probability ``loss``, delayed by
-``latency_ms`` ± ``jitter_ms`` (uniform), and lost whole during each outage. Latency is
+``latency_ms`` ± ``jitter_ms`` (uniform), and lost whole during each outage. Like a radio
+link, it keeps each direction in order: jitter delays a frame, it never overtakes the one
+before (MAVLink 2 signing refuses a frame older than the last one heard, as a replay). Latency is
 simulated time, as the rest of the world: at a speed-up of S it waits 1/S as long on the
 wall clock. Outages start and end on simulated time, which the relay reads from the drones'
 own telemetry as it passes (the newest ``time_boot_ms``). The frames are carried as bytes:
@@ -89,6 +91,7 @@ class RadioChannel:
         self._clock.robust_parsing = True
         self._queue: list[tuple[float, int, str, bytes]] = []  # (due wall s, order, way, data)
         self._order = 0
+        self._last_due = {"down": 0.0, "up": 0.0}
         self.selector = selectors.DefaultSelector()
         self.selector.register(self.master_side, selectors.EVENT_READ, "down")
         self.selector.register(self.slave_side, selectors.EVENT_READ, "up")
@@ -125,7 +128,8 @@ class RadioChannel:
         self.stats.delayed[way] += 1
         self.stats.delay_ms_sum[way] += delay_ms
         self._order += 1
-        due = time.monotonic() + delay_ms / 1000.0 / self.speedup
+        due = max(time.monotonic() + delay_ms / 1000.0 / self.speedup, self._last_due[way])
+        self._last_due[way] = due
         heapq.heappush(self._queue, (due, self._order, way, data))
 
     def _read_clock(self, data: bytes) -> None:

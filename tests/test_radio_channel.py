@@ -113,3 +113,14 @@ def test_an_outage_cuts_both_ways_from_its_start_on_simulated_time(ends_factory)
     assert _received(ends.slave) == [b"after"] and len(_received(ends.master)) == 1
     stats = ends.channel.stats.as_dict()
     assert stats["lost_in_outages"] == {"up": 1, "down": 1}
+
+
+def test_jitter_delays_frames_but_keeps_their_order(ends_factory) -> None:
+    """A radio link is a stream: 100 ± 90 ms of jitter never lets a frame overtake another,
+    which MAVLink 2 signing would refuse as a replay."""
+    ends = ends_factory(Faults(latency_ms=100.0, jitter_ms=90.0), speedup=10.0)
+    frames = [i.to_bytes(2, "big") for i in range(100)]
+    for f in frames:
+        ends.master.send(f)
+        time.sleep(0.0005)
+    assert _received(ends.slave) == frames

@@ -301,8 +301,9 @@ class Mission:
                 self._send(HOLD)
                 next_send_s = link.time_s + resend_s
             link.poll()
-        if link.modes.get(slave) != Mode.GUIDED:
-            link.command((slave,), mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED))
+        # Its relay may have put it in BRAKE meanwhile, and its heartbeat saying so may not be
+        # in yet: GUIDED again, whatever it is in (the command is harmless in GUIDED).
+        link.command((slave,), mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED))
         self._say(
             "radio back",
             f"drone {slave} heard again after {link.time_s - since_s:.1f} s: GUIDED, carrying on",

@@ -303,18 +303,12 @@ class Airframe:
             set_y(fe / mag)
             set_z(fd / mag)
 
-    def step(self) -> None:
-        self.fdm.run()
-
     def position_ned_m(self) -> tuple[float, float, float]:
         return (
             (self._lat() - self._lat0_rad) * EARTH_RADIUS_M,
             (self._lon() - self._lon0_rad) * self._east_m_per_rad,
             self._alt0_m - self._alt(),
         )
-
-    def velocity_ned_mps(self) -> tuple[float, float, float]:
-        return self._vn() * FT_M, self._ve() * FT_M, self._vd() * FT_M
 
     def attach_point(self, offset_ned_m: tuple[float, float, float]) -> TetherEnd:
         """The attach point's position (local NED plus ``offset_ned_m``; the body's rotation

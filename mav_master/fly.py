@@ -271,12 +271,20 @@ class Mission:
 
     def _check_links(self) -> None:
         """The own autopilot unheard ends the mission; drone 2 unheard (the radio link) is
-        ridden out."""
-        stale = self.link.stale()
-        if self.link.master_sysid in stale:
-            raise MissionError(f"telemetry from drone {self.link.master_sysid} is stale")
+        ridden out; drone 2 heard holding in BRAKE (its relay's failsafe, after frames lost
+        in a row) is put back in GUIDED."""
+        link = self.link
+        stale = link.stale()
+        if link.master_sysid in stale:
+            raise MissionError(f"telemetry from drone {link.master_sysid} is stale")
         if stale:
             self._ride_out_radio_outage()
+        elif link.modes.get(link.slave_sysid) == Mode.BRAKE:
+            self._say("radio back", f"drone {link.slave_sysid} holding in BRAKE: GUIDED again")
+            link.command(
+                (link.slave_sysid,), mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED)
+            )
+            link.modes.pop(link.slave_sysid)  # until its next heartbeat says
 
     def _ride_out_radio_outage(self) -> None:
         """Hold both (the own drone surely, drone 2 if a setpoint gets through; otherwise its

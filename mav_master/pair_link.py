@@ -54,6 +54,7 @@ class PairLink:
         self.homes: dict[int, tuple[float, float, float]] = {}
         self.gps_fix: dict[int, int] = {}
         self.armed: dict[int, bool] = {}
+        self.modes: dict[int, int] = {}  # each drone's Copter mode, from its heartbeat
         self.estimators: dict[int, DroneEstimator] = {}
         self.origin: GeoOrigin | None = None
         self._acks: dict[tuple[int, int], int] = {}
@@ -96,6 +97,7 @@ class PairLink:
             self._acks[(sysid, msg.command)] = msg.result
         elif kind == "HEARTBEAT":
             self.armed[sysid] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.modes[sysid] = msg.custom_mode
         elif kind == "HOME_POSITION":
             self.homes[sysid] = home_of(msg)
         elif kind == "GPS_RAW_INT":

@@ -3,6 +3,10 @@ passing it to its autopilot, in milliseconds (median, 99th percentile, worst).
 
     python benchmarks/radio_latency.py [--speedup 1] [--goal N,E] [--run DIR]
 
+For the impaired link, fly the session through the faulty channel first and read its folder:
+``mav-master session --speedup 1 --radio-loss 0.2 --radio-latency-ms 100 --radio-jitter-ms 30
+--out DIR``, then ``--run DIR``. Lost setpoints are skipped over, not counted.
+
 Flies ``mav-master session`` (or reads the run folder ``--run`` of one already flown) and
 pairs each SET_POSITION_TARGET_LOCAL_NED for drone 2 in ``tlogs/master-radio.tlog`` with the
 same setpoint in ``tlogs/slave-autopilot.tlog``. Both companions stamp their tlogs with the

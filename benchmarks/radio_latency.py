@@ -5,14 +5,13 @@ passing it to its autopilot, in milliseconds (median, 99th percentile, worst).
 
 For the impaired link, fly the session through the faulty channel first and read its folder:
 ``mav-master session --speedup 1 --radio-loss 0.2 --radio-latency-ms 100 --radio-jitter-ms 30
---out DIR``, then ``--run DIR``. Lost setpoints are skipped over, not counted.
+--out DIR``, then ``--run DIR``.
 
 Flies ``mav-master session`` (or reads the run folder ``--run`` of one already flown) and
-pairs each SET_POSITION_TARGET_LOCAL_NED for drone 2 in ``tlogs/master-radio.tlog`` with the
-same setpoint in ``tlogs/slave-autopilot.tlog``. Both companions stamp their tlogs with the
-wall clock of this one machine, so the difference is the time on the link and in the slave.
-The master stamps a frame just after sending it, so on loopback a few come out a little
-below zero.
+pairs each SET_POSITION_TARGET_LOCAL_NED for drone 2 in
+``tlogs/master-radio.tlog`` with the first same setpoint in ``tlogs/slave-autopilot.tlog``.
+Both companions stamp their tlogs with the wall clock of this one machine, so the difference
+is the time on the link and in the slave.
 """
 
 from __future__ import annotations
@@ -29,6 +28,7 @@ from pymavlink import mavutil
 from mav_master.cli import main as master_main
 
 SETPOINT = "SET_POSITION_TARGET_LOCAL_NED"
+EARLY_S = 0.001  # the master stamps a frame just after sending it: the slave's may come first
 
 
 def setpoints(tlog: Path, sysid: int) -> list[tuple[float, tuple[float, ...]]]:
@@ -42,18 +42,23 @@ def setpoints(tlog: Path, sysid: int) -> list[tuple[float, tuple[float, ...]]]:
 
 
 def latencies_ms(run: Path, sysid: int = 2) -> list[float]:
-    """The slave keeps the order: each sent setpoint is paired with the next one passed on
-    with the same values (a lost one is skipped over)."""
+    """For each setpoint sent (a run of identical ones counts once, from its first), the
+    time to the first copy of it the slave passed on. The master re-sends a decision at
+    ``resend_hz``, each with the heading of the moment, so a lost one is not waited for: it
+    is left out (the channel's own summary counts the losses). The slave keeps the order."""
     sent = setpoints(run / "tlogs" / "master-radio.tlog", sysid)
     passed = setpoints(run / "tlogs" / "slave-autopilot.tlog", sysid)
-    out, i = [], 0
-    for t_sent, values in sent:
-        j = i
-        while j < len(passed) and passed[j][1] != values:
+    distinct = [sent[i] for i in range(len(sent)) if i == 0 or sent[i][1] != sent[i - 1][1]]
+    out, j = [], 0
+    for t_sent, values in distinct:
+        while j < len(passed) and passed[j][0] < t_sent - EARLY_S:
             j += 1
-        if j < len(passed):
-            out.append(1000.0 * (passed[j][0] - t_sent))
-            i = j + 1
+        k = j
+        while k < len(passed) and passed[k][1] != values:
+            k += 1
+        if k < len(passed):
+            out.append(1000.0 * (passed[k][0] - t_sent))
+            j = k + 1
     return out
 
 

@@ -45,6 +45,7 @@ class MissionConfig:
     settle_s: float
     stale_s: float
     radio_lost_land_s: float
+    takeoff_radio_lost_s: float
     ready_timeout_s: float
     ready_pos_sigma_m: float
     max_flight_s: float

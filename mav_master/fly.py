@@ -155,14 +155,21 @@ class Mission:
             done_already=lambda s: -link.estimators[s].vel_ned_mps[2] > CLIMBING_MPS,
         )
         self.log.takeoff_s = link.time_s
-        link.wait_until(
-            lambda: all(
+
+        def up() -> bool:
+            # Climbing on alone would stretch the tethers as drone 2's relay holds it: stop.
+            since_s = link.last_seen_s.get(link.slave_sysid, link.time_s)
+            if link.time_s - since_s > mission.takeoff_radio_lost_s:
+                raise MissionError(
+                    f"radio link to drone {link.slave_sysid} lost during the take-off "
+                    f"(unheard since t = {since_s:.1f} s)"
+                )
+            return all(
                 -link.estimators[s].pos_ned_m[2] > alt - mission.takeoff_tolerance_m
                 for s in self.both
-            ),
-            TAKEOFF_TIMEOUT_S,
-            f"both at {alt:g} m",
-        )
+            )
+
+        link.wait_until(up, TAKEOFF_TIMEOUT_S, f"both at {alt:g} m")
 
     def observation(self) -> np.ndarray:
         """The paper's 14-D input for the next decision."""

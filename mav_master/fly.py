@@ -148,12 +148,17 @@ class Mission:
         self._say("take-off", f"GUIDED, arm and take off both to {alt:g} m")
         link.command(self.both, mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED))
         link.command(self.both, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-        link.command(
-            self.both,
-            mavlink.MAV_CMD_NAV_TAKEOFF,
-            *(0, 0, 0, 0, 0, 0, alt),
-            done_already=lambda s: -link.estimators[s].vel_ned_mps[2] > CLIMBING_MPS,
-        )
+        # Drone 2 first, over the radio link, then the own drone at once over its wire: on a
+        # lossy link the other order can leave drone 1 climbing alone while drone 2's command
+        # is re-sent, and the tethers snatch the object off. This way drone 2 leads by at
+        # most a re-send and its ACK's latency.
+        for sysid in (link.slave_sysid, link.master_sysid):
+            link.command(
+                (sysid,),
+                mavlink.MAV_CMD_NAV_TAKEOFF,
+                *(0, 0, 0, 0, 0, 0, alt),
+                done_already=lambda s: -link.estimators[s].vel_ned_mps[2] > CLIMBING_MPS,
+            )
         self.log.takeoff_s = link.time_s
 
         def up() -> bool:

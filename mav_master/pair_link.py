@@ -24,7 +24,7 @@ from mav_master.estimator import FAST_STREAMS, DroneEstimator
 
 POLL_S = 0.02  # the longest wait for input: wall time live, simulated time in-process
 ACK_TIMEOUT_S = 5.0  # simulated seconds for every addressed drone to acknowledge a command
-ACK_RETRY_S = 0.5  # an unanswered command is sent again this often (simulated), until then
+ACK_RETRY_S = 0.25  # an unanswered command is sent again this often (simulated), until then
 
 
 class MissionError(UserError):

@@ -239,7 +239,12 @@ def _summary(
                 "object_state": t["payload_state"][-1],  # attached, set down or dropped
             }
         )
-    summary["success"] = outcome == "delivered" and bool(master and master.get("delivered"))
+    # The master cannot see the object; the truth log can: a drop is no delivery.
+    summary["success"] = (
+        outcome == "delivered"
+        and bool(master and master.get("delivered"))
+        and summary.get("object_state") != "dropped"
+    )
     summary["cpu_per_decision_master_us"] = master.get("cpu_per_decision_us") if master else None
     summary["cpu_per_command_slave_us"] = slave.get("cpu_per_command_us") if slave else None
     summary["radio_dropped"] = slave.get("dropped") if slave else None

@@ -313,7 +313,7 @@ class Airframe:
     def attach_point(self, offset_ned_m: tuple[float, float, float]) -> TetherEnd:
         """The attach point's position (local NED plus ``offset_ned_m``; the body's rotation
         included) and velocity (the centre of gravity's), flat."""
-        lat0, east = self._lat0_rad, self._east_m_per_rad
+        pn, pe, pd = self.position_ned_m()
         phi, theta, psi = self._phi(), self._theta(), self._psi()
         z = self._attach_z_m
         # Third column of the body-to-NED rotation, times the offset along body z.
@@ -321,13 +321,9 @@ class Airframe:
         cth, sth = math.cos(theta), math.sin(theta)
         cpsi, spsi = math.cos(psi), math.sin(psi)
         return (
-            (self._lat() - lat0) * EARTH_RADIUS_M
-            + z * (cphi * sth * cpsi + sphi * spsi)
-            + offset_ned_m[0],
-            (self._lon() - self._lon0_rad) * east
-            + z * (cphi * sth * spsi - sphi * cpsi)
-            + offset_ned_m[1],
-            self._alt0_m - self._alt() + z * (cphi * cth) + offset_ned_m[2],
+            pn + z * (cphi * sth * cpsi + sphi * spsi) + offset_ned_m[0],
+            pe + z * (cphi * sth * spsi - sphi * cpsi) + offset_ned_m[1],
+            pd + z * (cphi * cth) + offset_ned_m[2],
             self._vn() * FT_M,
             self._ve() * FT_M,
             self._vd() * FT_M,
@@ -336,11 +332,7 @@ class Airframe:
     def state(self) -> AirframeState:
         g = G_MPS2
         return AirframeState(
-            (
-                (self._lat() - self._lat0_rad) * EARTH_RADIUS_M,
-                (self._lon() - self._lon0_rad) * self._east_m_per_rad,
-                self._alt0_m - self._alt(),
-            ),
+            self.position_ned_m(),
             (self._vn() * FT_M, self._ve() * FT_M, self._vd() * FT_M),
             self._phi(),
             self._theta(),

@@ -286,10 +286,8 @@ class Mission:
         ridden out; drone 2 heard holding in BRAKE (its relay's failsafe, after frames lost
         in a row) is put back in GUIDED."""
         link = self.link
-        stale = link.stale()
-        if link.master_sysid in stale:
-            raise MissionError(f"telemetry from drone {link.master_sysid} is stale")
-        if stale:
+        self._require_own_link()
+        if link.stale():
             self._ride_out_radio_outage()
         elif link.modes.get(link.slave_sysid) == Mode.BRAKE:
             self._say("radio back", f"drone {link.slave_sysid} holding in BRAKE: GUIDED again")
@@ -297,6 +295,10 @@ class Mission:
                 (link.slave_sysid,), mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED)
             )
             link.modes.pop(link.slave_sysid)  # until its next heartbeat says
+
+    def _require_own_link(self) -> None:
+        if self.link.master_sysid in self.link.stale():
+            raise MissionError(f"telemetry from drone {self.link.master_sysid} is stale")
 
     def _ride_out_radio_outage(self) -> None:
         """Hold both (the own drone surely, drone 2 if a setpoint gets through; otherwise its
@@ -315,8 +317,7 @@ class Mission:
                     f"radio link to drone {slave} lost: unheard for more than {give_up_s:g} s "
                     f"(an outage from t = {since_s:.1f} s)"
                 )
-            if link.master_sysid in link.stale():
-                raise MissionError(f"telemetry from drone {link.master_sysid} is stale")
+            self._require_own_link()
             if link.time_s >= next_send_s:
                 self._send(HOLD)
                 next_send_s = link.time_s + resend_s

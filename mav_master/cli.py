@@ -28,6 +28,7 @@ from mav_common.cli import (
 )
 from mav_common.errors import UserError
 from mav_master.actions import Action
+from mav_master.compare import VARIANTS, compare
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
 from mav_master.learner_config import DEFAULT_LEARNER, LEARNER_NAMES, SCENARIO_NAMES
 from mav_master.policies import DEFAULT, load_policy
@@ -43,6 +44,16 @@ def _goal(text: str) -> tuple[float, ...]:
     if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"expected N,E[,ALT] in metres, got {text!r}")
     return values
+
+
+def _variants(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown or not names or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(
+            f"expected distinct names from {', '.join(VARIANTS)}, got {text!r}"
+        )
+    return names
 
 
 def _scenario_argument(parser: argparse.ArgumentParser) -> None:
@@ -102,7 +113,8 @@ def _parser() -> argparse.ArgumentParser:
         "--learner",
         choices=LEARNER_NAMES,
         default="master",
-        help="master (the paper's) or independent (two separate agents)",
+        help="master (the paper's), or two separate agents seeing their own 7-D state "
+        "(independent) or the whole 14-D state (independent-shared)",
     )
     tr.add_argument(
         "--workers",
@@ -145,12 +157,37 @@ def _parser() -> argparse.ArgumentParser:
     add_radio_faults(radio, "radio-")
     ses.add_argument("--out", type=Path, default=None, help="run folder (default runs/session-*)")
 
-    cmp_ = sub.add_parser("compare", help="train both learners on several seeds; compare them")
-    cmp_.add_argument("--seeds", type=whole(1, 1000), default=5)
+    cmp_ = sub.add_parser(
+        "compare",
+        help="train named learners and ablations on several seeds; compare them",
+        description="Train each variant on the same scenario, budget and seeds, evaluate each "
+        "run greedily on held-out seeds, and summarise with 95 % confidence intervals. "
+        "Re-run with the same --work folder to skip finished runs and resume the others. "
+        "Variants: " + "; ".join(f"{v.name}: {v.what}" for v in VARIANTS.values()) + ".",
+    )
+    cmp_.add_argument(
+        "--variants",
+        type=_variants,
+        default=list(VARIANTS),
+        metavar="A,B,...",
+        help="default: all of them",
+    )
+    cmp_.add_argument("--seeds", type=whole(1, 1000), default=5, help="training seeds per variant")
+    cmp_.add_argument("--first-seed", type=whole(0, 10**6), default=0, help="seeds from this one")
+    cmp_.add_argument(
+        "--eval-episodes", type=whole(1), default=100, help="greedy episodes per run (held out)"
+    )
     cmp_.add_argument("--out", type=Path, default=Path("docs/results"), help="figures and summary")
     cmp_.add_argument("--work", type=Path, default=Path("runs/compare"), help="training runs")
     cmp_.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
-    cmp_.add_argument("--workers", type=whole(1, 64), default=2, help="training runs at once")
+    cmp_.add_argument("--workers", type=whole(1, 64), default=2, help="runs at once (local)")
+    cmp_.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS",
+        help="run each training as a Ray task of one CPU: 'local' starts Ray on this machine, "
+        "an address (host:port) joins a cluster started with 'ray start --head'",
+    )
     cmp_.add_argument(
         "--episodes", type=whole(1), default=None, help="per run (default: the config's)"
     )
@@ -358,7 +395,6 @@ def _replay(args: argparse.Namespace, config: MasterConfig) -> int:
 
 
 def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
-    from mav_master.compare import compare
     from mav_master.learner_config import load_learner
 
     learner_config = load_learner(args.config)
@@ -366,19 +402,31 @@ def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
         learner_config = dataclasses.replace(
             learner_config, train=dataclasses.replace(learner_config.train, episodes=args.episodes)
         )
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    where = f"Ray ({args.ray})" if args.ray else f"{args.workers} local workers"
     print(
-        f"training {args.seeds} seeds x 2 learners x {learner_config.train.episodes} episodes "
-        f"on {args.workers} workers; runs in {args.work}",
+        f"training {len(seeds)} seeds x {len(args.variants)} variants x "
+        f"{learner_config.train.episodes} episodes on {where}; runs in {args.work}",
         flush=True,
     )
-    summary = compare(learner_config, args.seeds, args.out, args.work, args.workers)
-    for name, s in summary["learners"].items():
+    summary = compare(
+        learner_config,
+        args.variants,
+        seeds,
+        args.out,
+        args.work,
+        args.eval_episodes,
+        args.workers,
+        args.ray,
+    )
+    for name, s in summary["variants"].items():
         mean, half = s["eval_success_mean_ci95"]
         print(
-            f"  {name:12s} reached 80 % in {s['reached']}/{args.seeds} seeds "
-            f"(episodes {s['episodes_to_80']}); final eval success {mean:.0%} +- {half:.0%}"
+            f"  {name:18s} reached 80 % in {s['reached']}/{len(seeds)} seeds "
+            f"(episodes {s['episodes_to_80']}); held-out success {mean:.0%} +- {half:.0%}"
         )
-    print(f"  processing per step (us): {summary['processing_us']}")
+    cpu = {k: round(v["median"], 1) for k, v in summary["processing_us"].items()}
+    print(f"  CPU per step, median (us): {cpu}; wall time {summary['wall_s'] / 60:.1f} min")
     print(f"wrote {args.out / 'summary.json'} and {args.out / 'learning_curves.png'}")
     return 0
 

@@ -1,17 +1,23 @@
-"""``mav-master compare``: the paper's claims, measured.
+"""``mav-master compare``: the paper's claims, measured on named variants.
 
-Both learners (the master alone, and two independent agents) are trained with the same
-configuration and budget on each of several seeds; then each final policy is evaluated. The
-output is learning curves (mean and 95 % confidence interval over the seeds), the episodes
-each learner took to reach 80 % moving success, and the processing per step on the master,
-on the slave, and on each drone of the independent pair.
+Each variant (``VARIANTS``) is trained with the same scenario, budget and seeds, then its
+final policy is evaluated greedily on held-out seeds. The output is the learning curves of all
+variants (mean and 95 % confidence interval over the seeds), the episodes each took to reach
+80 % moving success, and the in-process processing per step of the master and of the slave.
+
+Runs go through a local process pool, or through Ray (``ray_address``: ``"local"`` starts a
+Ray instance on this machine, anything else joins a running cluster), one CPU each. Each run
+keeps its own folder under the work folder: a finished run leaves ``result.json`` and is
+skipped when the compare is run again; an unfinished one resumes from its checkpoint.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import multiprocessing
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -19,61 +25,174 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.plot import plt
-from mav_master.actions import setpoints, wheel_speeds
-from mav_master.config import load_master
-from mav_master.ddqn import greedy_action
-from mav_master.evaluate import evaluate
+from mav_common.errors import UserError
 from mav_master.learner_config import LearnerConfig
-from mav_master.policy_file import LearnedPolicy
-from mav_master.train import train
-from mav_slave.config import load_slave
-from mav_slave.relay import check
 
-LEARNER_NAMES = ("master", "independent")
 SUCCESS_TARGET = 0.8
+EVAL_SEED_BASE = 100  # run seed s is evaluated on evaluation seed 100 + s: never trained on
+RESULT = "result.json"
 
 # Two-sided 95 % Student-t quantiles by degrees of freedom.
 _T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
 
+def _same(config: LearnerConfig) -> LearnerConfig:
+    return config
+
+
+def _no_oracle(config: LearnerConfig) -> LearnerConfig:
+    ddqn = dataclasses.replace(config.ddqn, demo_episodes=0, guided_exploration=0.0)
+    return dataclasses.replace(config, ddqn=ddqn)
+
+
+def _home_frame(config: LearnerConfig) -> LearnerConfig:
+    return dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, frame="home"))
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    learner: str  # a key of mav_master.learners.LEARNERS, or the SB3 baseline's
+    what: str
+    configure: Callable[[LearnerConfig], LearnerConfig] = _same
+
+
+VARIANTS = {
+    v.name: v
+    for v in (
+        Variant("master", "master", "the paper's master-slave DDQN, the defaults"),
+        Variant(
+            "master-plain",
+            "master",
+            "the same with no oracle: no demonstrations, plain epsilon-greedy",
+            _no_oracle,
+        ),
+        Variant("independent-own", "independent", "two DDQN agents, each its own 7-D state"),
+        Variant(
+            "independent-shared",
+            "independent-shared",
+            "two DDQN agents, each the whole 14-D state, each its own wheel",
+        ),
+        Variant(
+            "master-home-frame",
+            "master",
+            "the master, state in the paper's home frame",
+            _home_frame,
+        ),
+        Variant("sb3-dqn", "sb3-dqn", "Stable-Baselines3's DQN on the master's observation"),
+    )
+}
+
+
 @dataclass(frozen=True)
 class Job:
-    learner: str
+    variant: str
     seed: int
     out_dir: Path
     episodes: int
     eval_episodes: int
 
+    @property
+    def eval_seed(self) -> int:
+        return EVAL_SEED_BASE + self.seed
+
 
 def _run(job_and_config: tuple[Job, LearnerConfig]) -> dict[str, object]:
-    job, config = job_and_config
+    """Train and evaluate one run, or read its result if it finished before."""
+    job, base = job_and_config
+    done = job.out_dir / RESULT
+    if done.exists():
+        return _finished(job, done)
+    from mav_master.evaluate import evaluate  # the heavy imports, in the worker
+
+    variant = VARIANTS[job.variant]
+    config = variant.configure(base)
     started = time.perf_counter()
-    result = train(config, job.out_dir, job.episodes, job.seed, job.learner, progress=False)
-    wall_s = time.perf_counter() - started
-    report = evaluate(
-        LearnedPolicy(job.out_dir / "policy.pt", config.scenario.frame),
-        job.eval_episodes,
-        100 + job.seed,
-        config,
-    )
-    return {
-        "learner": job.learner,
+    if variant.learner == "sb3-dqn":
+        from mav_master.sb3_baseline import HISTORY, Sb3Policy, train_sb3
+
+        resume = (job.out_dir / HISTORY).exists()
+        result = train_sb3(config, job.out_dir, job.episodes, job.seed, resume)
+        policy = Sb3Policy(job.out_dir, config)
+    else:
+        from mav_master.policy_file import LearnedPolicy
+        from mav_master.train import CHECKPOINT, POLICY, train
+
+        resume = (job.out_dir / CHECKPOINT).exists()
+        result = train(
+            config, job.out_dir, job.episodes, job.seed, variant.learner, resume, progress=False
+        )
+        policy = LearnedPolicy(job.out_dir / POLICY, config.scenario.frame)
+    trained_s = time.perf_counter() - started
+    report = evaluate(policy, job.eval_episodes, job.eval_seed, config, oracle=False)
+    run = {
+        "variant": job.variant,
         "seed": job.seed,
-        "train_wall_s": wall_s,
+        "episodes": job.episodes,
+        "eval_seed": job.eval_seed,
+        "eval_episodes": job.eval_episodes,
+        "resumed": resume,
+        "train_wall_s": trained_s,
         "moving_success": [float(h["moving_success"]) for h in result.history],
         "returns": [float(h["return"]) for h in result.history],
-        "eval": report,
+        "eval": {k: v for k, v in report.items() if k != "episode_results"},
     }
+    tmp = job.out_dir / f".{RESULT}.tmp"
+    tmp.write_text(json.dumps(run))
+    os.replace(tmp, done)
+    return run
+
+
+def _finished(job: Job, path: Path) -> dict[str, object]:
+    run = json.loads(path.read_text())
+    mine = (job.variant, job.seed, job.episodes, job.eval_seed, job.eval_episodes)
+    theirs = tuple(
+        run.get(k) for k in ("variant", "seed", "episodes", "eval_seed", "eval_episodes")
+    )
+    if theirs != mine:
+        raise UserError(
+            f"{path} is a finished run of other settings (variant, seed, episodes, evaluation "
+            f"seed and episodes {theirs}, not {mine}): use another --work folder"
+        )
+    return run
+
+
+def run_jobs(
+    jobs: list[Job], config: LearnerConfig, workers: int, ray_address: str | None
+) -> list[dict[str, object]]:
+    """Each job on a local process pool of ``workers``, or as a Ray task of one CPU."""
+    tasks = [(job, config) for job in jobs]
+    if ray_address is None:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            return pool.map(_run, tasks, chunksize=1)
+    import ray
+
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    local = ray_address == "local"
+    try:
+        ray.init(
+            address=ray_address,  # "local": always a new instance, never one found running
+            num_cpus=workers if local else None,
+            include_dashboard=False,
+            log_to_driver=False,
+        )
+    except (ConnectionError, ValueError, RuntimeError) as exc:
+        raise UserError(f"cannot reach a Ray cluster at {ray_address}: {exc}") from None
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(_run)
+        return ray.get([remote.remote(task) for task in tasks])
+    finally:
+        ray.shutdown()
 
 
 def ci95(values: list[float]) -> tuple[float, float]:
-    """Mean and half-width of the 95 % confidence interval (Student's t)."""
+    """Mean and half-width of the 95 % confidence interval (Student's t over the values)."""
+    if not values:
+        return math.nan, math.nan
     mean = statistics.fmean(values)
     if len(values) < 2:
-        return mean, 0.0
+        return mean, math.nan
     t = _T95.get(len(values) - 1, 1.96)
     return mean, t * statistics.stdev(values) / math.sqrt(len(values))
 
@@ -91,62 +210,75 @@ def episodes_to(
 
 
 def compare(
-    config: LearnerConfig, seeds: int, out_dir: Path, work_dir: Path, workers: int = 2
+    config: LearnerConfig,
+    variants: list[str],
+    seeds: list[int],
+    out_dir: Path,
+    work_dir: Path,
+    eval_episodes: int,
+    workers: int = 2,
+    ray_address: str | None = None,
 ) -> dict[str, object]:
-    episodes, evals = config.train.episodes, config.train.eval_episodes
+    episodes = config.train.episodes
     jobs = [
-        Job(name, seed, work_dir / f"{name}-seed{seed}", episodes, evals)
-        for seed in range(seeds)
-        for name in LEARNER_NAMES
+        Job(name, seed, work_dir / f"{name}-seed{seed}", episodes, eval_episodes)
+        for seed in seeds
+        for name in variants
     ]
-    context = multiprocessing.get_context("spawn")
-    with context.Pool(workers) as pool:
-        runs = pool.map(_run, [(job, config) for job in jobs], chunksize=1)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    runs = run_jobs(jobs, config, workers, ray_address)
+    window, unguided = config.train.success_window, config.ddqn.epsilon_decay_episodes
     summary = {
-        "success_window": config.train.success_window,
+        "scenario": dataclasses.asdict(config.scenario),
+        "success_window": window,
+        "success_target": SUCCESS_TARGET,
         "seeds": seeds,
         "episodes": episodes,
+        "eval_episodes": eval_episodes,
+        "wall_s": time.perf_counter() - started,
         "runs": runs,
-        "learners": {
-            name: _learner_summary(
-                [r for r in runs if r["learner"] == name],
-                config.train.success_window,
-                config.ddqn.epsilon_decay_episodes,
-            )
-            for name in LEARNER_NAMES
+        "variants": {
+            name: {
+                "what": VARIANTS[name].what,
+                **_variant_summary([r for r in runs if r["variant"] == name], window, unguided),
+            }
+            for name in variants
         },
-        "processing_us": processing_per_step(
-            work_dir / "master-seed0" / "policy.pt", work_dir / "independent-seed0" / "policy.pt"
-        ),
+        "processing_us": processing_per_step(config),
     }
+    out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    plot_curves(runs, out_dir / "learning_curves.png")
+    plot_curves(runs, variants, out_dir / "learning_curves.png")
     return summary
 
 
-def _learner_summary(
+def _variant_summary(
     runs: list[dict[str, object]], window: int, unguided_from: int
 ) -> dict[str, object]:
     reached = [
         episodes_to(SUCCESS_TARGET, r["moving_success"], window, unguided_from) for r in runs
     ]
     hit = [e for e in reached if e is not None]
-    success = [r["eval"]["success_rate"] for r in runs]
+    evals = [r["eval"] for r in runs]
+    won = [e["path_efficiency"] for e in evals if e["successes"]]
     return {
         "episodes_to_80": reached,
         "reached": len(hit),
-        "median_episodes_to_80": statistics.median(hit) if hit else None,
-        "eval_success_mean_ci95": ci95(success),
+        "episodes_to_80_mean_ci95": ci95(hit),
+        "eval_success_mean_ci95": ci95([e["success_rate"] for e in evals]),
+        "eval_success_per_seed": [e["success_rate"] for e in evals],
+        "path_efficiency_mean_ci95": ci95(won),
         "final_moving_success_mean_ci95": ci95([r["moving_success"][-1] for r in runs]),
         "train_wall_s_mean": statistics.fmean(r["train_wall_s"] for r in runs),
     }
 
 
-def plot_curves(runs: list[dict[str, object]], out_png: Path) -> None:
-    fig, (ax_s, ax_r) = plt.subplots(1, 2, figsize=(13, 5))
-    for name in LEARNER_NAMES:
-        mine = [r for r in runs if r["learner"] == name]
+def plot_curves(runs: list[dict[str, object]], variants: list[str], out_png: Path) -> None:
+    from flightsim.plot import plt
+
+    fig, (ax_s, ax_r) = plt.subplots(1, 2, figsize=(14, 5.5))
+    for name in variants:
+        mine = [r for r in runs if r["variant"] == name]
         for key, ax in (("moving_success", ax_s), ("returns", ax_r)):
             curves = np.array([r[key] for r in mine])
             if key == "returns":  # smooth the returns like the success rate
@@ -154,62 +286,98 @@ def plot_curves(runs: list[dict[str, object]], out_png: Path) -> None:
                 curves = np.array([np.convolve(c, kernel, mode="valid") for c in curves])
             x = np.arange(1, curves.shape[1] + 1)
             mean = curves.mean(axis=0)
-            half = np.array([ci95(list(col))[1] for col in curves.T])
+            half = np.nan_to_num([ci95(list(col))[1] for col in curves.T])
             (line,) = ax.plot(x, mean, label=f"{name} (n = {len(mine)})")
-            ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
+            ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.15)
     ax_s.axhline(SUCCESS_TARGET, color="grey", ls="--", lw=1)
     ax_s.set_ylabel("moving success rate")
     ax_r.set_ylabel("episode return (moving mean of 20)")
     for ax in (ax_s, ax_r):
         ax.set_xlabel("training episode")
         ax.grid(True, alpha=0.3)
-        ax.legend()
-    fig.suptitle("Master-slave versus independent learners: mean and 95 % CI over seeds")
+        ax.legend(fontsize="small")
+    fig.suptitle("Learners and ablations: mean and 95 % CI over seeds")
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
 
 
 def processing_per_step(
-    master_policy: Path, independent_policy: Path, n: int = 2000
-) -> dict[str, float]:
-    """CPU time (µs) of one decision on the master, one relayed command on the slave, and one
-    decision of each independent drone's own agent."""
-    master_cfg = load_master()
-    obs = np.zeros(14, dtype=np.float32)
-    master = LearnedPolicy(master_policy, master_cfg.state.frame)
-    independent = LearnedPolicy(independent_policy, master_cfg.state.frame)
+    config: LearnerConfig, n: int = 2000, repeats: int = 5
+) -> dict[str, dict[str, float]]:
+    """CPU time (µs) of one step in this process, on one torch thread, after a warm-up: the
+    median, least and most of ``repeats`` repetitions of ``n`` steps each.
 
-    def cpu_us(fn: Callable[[], None]) -> float:
-        start = time.process_time()
-        for _ in range(n):
-            fn()
-        return 1e6 * (time.process_time() - start) / n
+    - master: one decision (whiten the 14-D state, one forward pass, both setpoints) and
+      both setpoints packed and signed;
+    - slave: one relayed setpoint (parsed with its signature checked, the allow-list and
+      limits, packed for the autopilot) and one telemetry message signed up the radio link;
+    - each drone of an independent pair: whiten its 7-D state, one forward pass.
+    """
+    import torch
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-    def master_decision() -> None:
-        action = master.act(obs, None)
-        setpoints(wheel_speeds(action, master_cfg.actions), 0.0, 1, 2)
+    from mav_common.radio import signed_forward
+    from mav_master.actions import setpoints, wheel_speeds
+    from mav_master.config import load_master
+    from mav_master.ddqn import QNetwork, RunningNorm, greedy_action
+    from mav_slave.config import load_slave
+    from mav_slave.relay import check
 
-    net, norm = independent.agents[1]
-
-    def independent_drone() -> None:
-        greedy_action(net, norm, obs[7:])
-
+    torch.set_num_threads(1)
+    master_cfg, slave_cfg = load_master(), load_slave()
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=14).astype(np.float32)
+    hidden = config.ddqn.hidden
+    master_net, master_norm = QNetwork(14, 3, hidden).eval(), RunningNorm(14)
+    drone_net, drone_norm = QNetwork(7, 2, hidden).eval(), RunningNorm(7)
     link = master_cfg.link
-    sender = mavlink.MAVLink(None, srcSystem=link.sysid, srcComponent=link.compid)
-    sender.signing.secret_key = bytes(32)
-    sender.signing.sign_outgoing = True
-    frame = setpoints(wheel_speeds(0, master_cfg.actions), 0.0, 1, 2)[1].pack(sender)
-    decoder = mavlink.MAVLink(None)
-    msg = decoder.parse_buffer(frame)[0]
-    slave_cfg = load_slave()
 
-    def slave_command() -> None:
-        check(msg, slave_cfg)
-        msg.pack(decoder)
+    def signing(sysid: int, compid: int) -> mavlink.MAVLink:
+        m = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        m.signing.secret_key = bytes(32)
+        m.signing.sign_outgoing = True
+        return m
+
+    master_link = signing(link.sysid, link.compid)
+
+    def master_step() -> None:
+        action = greedy_action(master_net, master_norm, obs)
+        for msg in setpoints(wheel_speeds(action, master_cfg.actions), 0.0, 1, 2):
+            msg.pack(master_link)
+
+    frame = bytes(setpoints(wheel_speeds(0, master_cfg.actions), 0.0, 1, 2)[1].pack(master_link))
+    slave_in = mavlink.MAVLink(None)
+    slave_in.signing.secret_key = bytes(32)
+    to_autopilot = mavlink.MAVLink(None, srcSystem=link.sysid, srcComponent=link.compid)
+    slave_up = signing(2, 191)
+    telemetry = mavlink.MAVLink_attitude_message(0, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0)
+    telemetry.pack(mavlink.MAVLink(None, srcSystem=2, srcComponent=1))
+
+    def slave_step() -> None:
+        slave_in.signing.timestamp = 0  # the same frame again and again: not a replay here
+        slave_in.signing.stream_timestamps.clear()
+        msg = slave_in.parse_buffer(frame)[0]
+        if check(msg, slave_cfg) is None:
+            msg.pack(to_autopilot)
+        signed_forward(slave_up, telemetry)
+
+    def drone_step() -> None:
+        greedy_action(drone_net, drone_norm, obs[7:])
+
+    def cpu_us(fn: Callable[[], None]) -> dict[str, float]:
+        for _ in range(n // 10):  # warm-up
+            fn()
+        samples = []
+        for _ in range(repeats):
+            start = time.process_time()
+            for _ in range(n):
+                fn()
+            samples.append(1e6 * (time.process_time() - start) / n)
+        return {"median": statistics.median(samples), "min": min(samples), "max": max(samples)}
 
     return {
-        "master_decision": cpu_us(master_decision),
-        "slave_command": cpu_us(slave_command),
-        "independent_drone_decision": cpu_us(independent_drone),
+        "master": cpu_us(master_step),
+        "slave": cpu_us(slave_step),
+        "independent_drone": cpu_us(drone_step),
     }

@@ -10,7 +10,7 @@ from mav_common.config import PARAMS_DIR, load_toml, require
 from mav_master.config import FRAMES
 
 DEFAULT_LEARNER = PARAMS_DIR / "learner.toml"
-LEARNER_NAMES = ("master", "independent")  # the paper's master, and two independent agents
+LEARNER_NAMES = ("master", "independent", "independent-shared")  # see mav_master/learners.py
 SCENARIO_NAMES = ("wide", "paper")  # learner.toml's [scenario] and [paper_scenario]
 
 
@@ -89,6 +89,25 @@ class DdqnConfig:
 
 
 @dataclass(frozen=True)
+class Sb3Config:
+    """Stable-Baselines3's DQN, the baseline of ``compare`` (mav_master/sb3_baseline.py)."""
+
+    hidden: int
+    learning_rate: float
+    gamma: float
+    batch_size: int
+    buffer_size: int
+    learning_starts: int
+    train_freq: int
+    gradient_steps: int
+    target_update_interval: int
+    exploration_decay_steps: int
+    exploration_final_eps: float
+    max_grad_norm: float
+    reward_scale: float
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     episodes: int
     curriculum_episodes: int
@@ -106,6 +125,7 @@ class LearnerConfig:
     paper_scenario: ScenarioConfig
     reward: RewardConfig
     ddqn: DdqnConfig
+    sb3: Sb3Config
     train: TrainConfig
 
     def with_scenario(self, name: str) -> LearnerConfig:

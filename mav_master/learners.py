@@ -1,8 +1,9 @@
 """Who learns: the master alone (the paper's method), or two independent agents (its foil).
 
 The master sees the 14-D state and picks one of three actions for the pair. Each independent
-agent sees its own drone's 7-D state and picks forward or backward for its own drone only;
-both get the same team reward and the same budget.
+agent picks forward or backward for its own drone only, seeing either its own drone's 7-D
+state (``independent``) or the whole 14-D state (``independent-shared``, which separates the
+architecture from the information); all get the same team reward and the same budget.
 """
 
 from __future__ import annotations
@@ -14,57 +15,89 @@ from mav_master.ddqn import DdqnAgent
 from mav_master.estimator import PairObservation, mirror_state
 from mav_master.learner_config import DdqnConfig
 
+# Each drone's forward (0) or backward (1) in a pair action (for demonstrations).
+_WHEELS = {Action.FORWARD: (0, 0), Action.RIGHT: (0, 1), Action.LEFT: (1, 0)}
+
 
 class MasterLearner:
     name = "master"
     env_action_mode = "master"
+    obs_dims = (14,)
+    n_actions = 3
 
     def __init__(self, config: DdqnConfig) -> None:
-        self.agents = [DdqnAgent(14, 3, config)]
+        self.agents = [DdqnAgent(d, self.n_actions, config) for d in self.obs_dims]
 
-    def split(self, obs: np.ndarray) -> list[np.ndarray]:
+    @staticmethod
+    def split(obs: np.ndarray) -> list[np.ndarray]:
         return [obs]
 
-    def join(self, actions: list[int]) -> int:
-        return actions[0]
+    @staticmethod
+    def join(actions: list[int]) -> Action:
+        return Action(actions[0])
 
-    def own_actions(self, action: Action) -> list[int]:
+    @staticmethod
+    def own_actions(action: Action) -> list[int]:
         """Each agent's share of a pair action (for demonstrations)."""
         return [int(action)]
 
-    def mirror(self, parts: list[np.ndarray]) -> list[np.ndarray]:
+    @staticmethod
+    def mirror(parts: list[np.ndarray]) -> list[np.ndarray]:
         """The agents' observations of the pair's mirror image across its heading."""
         return [PairObservation.mirror(parts[0])]
 
-    def mirror_actions(self, actions: list[int]) -> list[int]:
+    @staticmethod
+    def mirror_actions(actions: list[int]) -> list[int]:
         return [int(MIRRORED[Action(actions[0])])]
 
 
-class IndependentLearner:
+class IndependentLearner(MasterLearner):
+    """Two agents, each seeing its own drone's 7-D state."""
+
     name = "independent"
     env_action_mode = "wheels"
+    obs_dims = (7, 7)
+    n_actions = 2
 
-    def __init__(self, config: DdqnConfig) -> None:
-        self.agents = [DdqnAgent(7, 2, config), DdqnAgent(7, 2, config)]
-
-    def split(self, obs: np.ndarray) -> list[np.ndarray]:
+    @staticmethod
+    def split(obs: np.ndarray) -> list[np.ndarray]:
         return [obs[:7], obs[7:]]
 
-    def join(self, actions: list[int]) -> np.ndarray:
+    @staticmethod
+    def join(actions: list[int]) -> np.ndarray:
         return np.array(actions)
 
-    def own_actions(self, action: Action) -> list[int]:
-        """Each drone's forward (0) or backward (1) in a pair action (for demonstrations)."""
-        left, right = {Action.FORWARD: (0, 0), Action.RIGHT: (0, 1), Action.LEFT: (1, 0)}[action]
-        return [left, right]
+    @staticmethod
+    def own_actions(action: Action) -> list[int]:
+        return list(_WHEELS[action])
 
-    def mirror(self, parts: list[np.ndarray]) -> list[np.ndarray]:
+    @staticmethod
+    def mirror(parts: list[np.ndarray]) -> list[np.ndarray]:
         """In the mirror image the drones swap sides: each agent sees the other's mirrored."""
         return [mirror_state(parts[1]), mirror_state(parts[0])]
 
-    def mirror_actions(self, actions: list[int]) -> list[int]:
+    @staticmethod
+    def mirror_actions(actions: list[int]) -> list[int]:
         return [actions[1], actions[0]]
 
 
-Learner = MasterLearner | IndependentLearner
-LEARNERS: dict[str, type[Learner]] = {cls.name: cls for cls in (MasterLearner, IndependentLearner)}
+class IndependentSharedLearner(IndependentLearner):
+    """Two agents, each seeing the whole 14-D state and choosing its own drone's wheel."""
+
+    name = "independent-shared"
+    obs_dims = (14, 14)
+
+    @staticmethod
+    def split(obs: np.ndarray) -> list[np.ndarray]:
+        return [obs, obs]
+
+    @staticmethod
+    def mirror(parts: list[np.ndarray]) -> list[np.ndarray]:
+        """The drones swap sides in the mirror image; both see the mirrored pair."""
+        return [PairObservation.mirror(parts[1]), PairObservation.mirror(parts[0])]
+
+
+Learner = MasterLearner | IndependentLearner | IndependentSharedLearner
+LEARNERS: dict[str, type[Learner]] = {
+    cls.name: cls for cls in (MasterLearner, IndependentLearner, IndependentSharedLearner)
+}

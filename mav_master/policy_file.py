@@ -10,6 +10,7 @@ import torch
 from mav_common.errors import UserError
 from mav_master.actions import Action
 from mav_master.ddqn import QNetwork, RunningNorm, greedy_action
+from mav_master.learners import LEARNERS
 from mav_master.policies import Situation
 
 
@@ -17,8 +18,9 @@ class LearnedPolicy:
     """A trained policy file: each agent's online network and its normalisation statistics.
 
     A master policy picks the pair's action from the 14-D state; an independent one lets each
-    drone's agent pick its own forward/backward from its own 7-D state. The file records the
-    state frame it was trained in, and is refused in any other.
+    drone's agent pick its own forward/backward from its share of the state
+    (mav_master/learners.py). The file records the state frame it was trained in, and is
+    refused in any other.
     """
 
     def __init__(self, path: Path, frame: str) -> None:
@@ -31,12 +33,10 @@ class LearnedPolicy:
                 f"{path} is not a policy file: not a readable torch file, or damaged"
             ) from None
         try:
-            self.learner = state["learner"]
+            self.learner = LEARNERS[state["learner"]]
             self.agents = [
                 self._agent(a, obs_dim)
-                for a, obs_dim in zip(
-                    state["agents"], (14,) if self.learner == "master" else (7, 7), strict=True
-                )
+                for a, obs_dim in zip(state["agents"], self.learner.obs_dims, strict=True)
             ]
             trained_frame = state.get("frame")
         except (TypeError, KeyError, IndexError, ValueError, RuntimeError, AttributeError):
@@ -54,7 +54,7 @@ class LearnedPolicy:
                 "(master.toml [state] frame, or the scenario's frame for eval)"
             )
         self.name = str(path)
-        self.action_mode = "master" if self.learner == "master" else "wheels"
+        self.action_mode = self.learner.env_action_mode
 
     @staticmethod
     def _agent(state: dict, obs_dim: int) -> tuple[QNetwork, RunningNorm]:
@@ -66,9 +66,10 @@ class LearnedPolicy:
         return net, norm
 
     def act(self, observation: np.ndarray, situation: Situation) -> Action | np.ndarray:
-        parts = [observation] if self.learner == "master" else [observation[:7], observation[7:]]
-        choices = [
-            greedy_action(net, norm, part)
-            for (net, norm), part in zip(self.agents, parts, strict=True)
-        ]
-        return Action(choices[0]) if self.learner == "master" else np.array(choices)
+        parts = self.learner.split(observation)
+        return self.learner.join(
+            [
+                greedy_action(net, norm, part)
+                for (net, norm), part in zip(self.agents, parts, strict=True)
+            ]
+        )

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from flightsim import pattern
 from flightsim.copter_params import CopterParams, load_parm
 from flightsim.world import World
 from flightsim.world_config import WorldConfig, load_world
+from mav_master.learner_config import DEFAULT_LEARNER
 
 HOVER_ALT_M = 5.0
 
@@ -36,3 +39,28 @@ def airborne_pair(pair: World) -> World:
     pattern.take_off(pair, HOVER_ALT_M)
     pair.run(5.0)
     return pair
+
+
+# The learner's parameters cut down to a few short episodes, for runs that only must work.
+TINY = {
+    'start = "ground"': 'start = "airborne"',
+    "max_steps = 80 ": "max_steps = 12 ",
+    "learning_starts = 200 ": "learning_starts = 20 ",
+    "demo_episodes = 20 ": "demo_episodes = 1 ",
+    "checkpoint_every = 25": "checkpoint_every = 2",
+    "episodes = 500": "episodes = 3",
+    "eval_episodes = 20 ": "eval_episodes = 2 ",
+    "epsilon_decay_episodes = 120 ": "epsilon_decay_episodes = 4 ",
+    "round_episodes = 1 ": "round_episodes = 2 ",  # rounds for two workers to share
+}
+
+
+@pytest.fixture
+def tiny_config(tmp_path) -> Path:
+    text = DEFAULT_LEARNER.read_text()
+    for old, new in TINY.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / "tiny.toml"
+    path.write_text(text)
+    return path

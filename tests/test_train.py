@@ -17,37 +17,13 @@ import torch
 
 from mav_master.actions import MIRRORED, Action
 from mav_master.cli import main
-from mav_master.compare import episodes_to
 from mav_master.estimator import PairObservation
 from mav_master.evaluate import evaluation_seeds, run_episodes, summarise
-from mav_master.learner_config import DEFAULT_LEARNER, load_learner
+from mav_master.learner_config import load_learner
 from mav_master.policy_file import LearnedPolicy
 from mav_master.train import CHECKPOINT, train
 
-TINY = {
-    'start = "ground"': 'start = "airborne"',
-    "max_steps = 80 ": "max_steps = 12 ",
-    "learning_starts = 200 ": "learning_starts = 20 ",
-    "demo_episodes = 20 ": "demo_episodes = 1 ",
-    "checkpoint_every = 25": "checkpoint_every = 2",
-    "episodes = 500": "episodes = 3",
-    "eval_episodes = 20 ": "eval_episodes = 2 ",
-    "epsilon_decay_episodes = 120 ": "epsilon_decay_episodes = 4 ",
-    "round_episodes = 1 ": "round_episodes = 2 ",  # rounds for two workers to share
-}
-
 SHORT_EPISODES, SHORT_DECAY = 120, 60  # the short run on the wide scenario
-
-
-@pytest.fixture
-def tiny_config(tmp_path) -> Path:
-    text = DEFAULT_LEARNER.read_text()
-    for old, new in TINY.items():
-        assert old in text, old
-        text = text.replace(old, new)
-    path = tmp_path / "tiny.toml"
-    path.write_text(text)
-    return path
 
 
 def _train(config: Path, out: Path, episodes: int, *extra: str) -> None:
@@ -65,6 +41,10 @@ def _log(out: Path) -> list[dict[str, str]]:
 def _weights(out: Path) -> list[torch.Tensor]:
     state = torch.load(out / "policy.pt", weights_only=False)
     return [t for agent in state["agents"] for t in agent["online"].values()]
+
+
+def _buffers(out: Path) -> list[dict[str, np.ndarray]]:
+    return [a["buffer"] for a in torch.load(out / CHECKPOINT, weights_only=False)["agents"]]
 
 
 def test_a_tiny_training_run_writes_everything(tiny_config, tmp_path, capsys) -> None:
@@ -109,7 +89,7 @@ def test_each_transition_is_stored_with_its_mirror_image(tiny_config, tmp_path) 
     """With ``mirror_transitions`` the replay buffer holds every flown transition followed by
     its mirror image: the same reward, the mirrored states, the turn the other way."""
     _train(tiny_config, tmp_path / "run", 2)
-    buffer = torch.load(tmp_path / "run" / CHECKPOINT, weights_only=False)["agents"][0]["buffer"]
+    buffer = _buffers(tmp_path / "run")[0]
     obs, nxt, actions = buffer["obs"], buffer["next_obs"], buffer["actions"]
     assert len(obs) % 2 == 0 and len(obs) > 0
     for i in range(0, len(obs), 2):
@@ -124,8 +104,24 @@ def test_each_transition_is_stored_with_its_mirror_image(tiny_config, tmp_path) 
     )
     tiny_config.write_text(unmirrored)
     _train(tiny_config, tmp_path / "plain", 2)
-    plain = torch.load(tmp_path / "plain" / CHECKPOINT, weights_only=False)["agents"][0]["buffer"]
+    plain = _buffers(tmp_path / "plain")[0]
     assert 2 * len(plain["obs"]) == len(obs)
+
+
+def test_independent_agents_seeing_the_whole_state_store_each_others_mirror(
+    tiny_config, tmp_path
+) -> None:
+    """In the mirror image the drones swap sides: each shared-state agent's mirrored
+    transition is the other's, seen in the mirror, with the other's wheel."""
+    _train(tiny_config, tmp_path / "run", 2, "--learner", "independent-shared")
+    left, right = _buffers(tmp_path / "run")
+    assert left["obs"].shape[1] == right["obs"].shape[1] == 14
+    assert np.array_equal(left["obs"], right["obs"])
+    for i in range(0, len(left["obs"]), 2):
+        assert np.array_equal(PairObservation.mirror(left["obs"][i]), left["obs"][i + 1])
+        assert left["actions"][i + 1] == right["actions"][i]
+        assert right["actions"][i + 1] == left["actions"][i]
+    assert not np.array_equal(left["actions"][::2], right["actions"][::2])  # wheels of their own
 
 
 def test_two_env_workers_give_the_run_one_gives(tiny_config, tmp_path) -> None:
@@ -178,28 +174,6 @@ def test_a_second_run_into_the_same_folder_is_refused(tiny_config, tmp_path, cap
     args = ["train", "--config", str(tiny_config), "--episodes", "2", "--out", str(tmp_path / "a")]
     assert main(args) == 2
     assert "use --resume" in capsys.readouterr().err
-
-
-def test_compare_trains_both_learners_and_summarises_them(tiny_config, tmp_path, capsys) -> None:
-    out, work = tmp_path / "results", tmp_path / "work"
-    args = ["compare", "--seeds", "2", "--config", str(tiny_config), "--out", str(out)]
-    assert main([*args, "--work", str(work)]) == 0
-    summary = json.loads((out / "summary.json").read_text())
-    assert {r["learner"] for r in summary["runs"]} == {"master", "independent"}
-    assert len(summary["runs"]) == 4
-    for name in ("master", "independent"):
-        assert len(summary["learners"][name]["episodes_to_80"]) == 2
-    cpu = summary["processing_us"]
-    assert cpu["master_decision"] > 0 and cpu["slave_command"] > 0
-    assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
-    assert "reached 80 %" in capsys.readouterr().out
-
-
-def test_episodes_to_80_ignores_windows_the_oracle_guided() -> None:
-    guided_then_learned = [1.0] * 50 + [0.5] * 50 + [0.8] * 20
-    assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=50) == 101
-    assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=0) == 10
-    assert episodes_to(0.9, guided_then_learned, window=10, unguided_from=50) is None
 
 
 class RandomPolicy:

@@ -1,0 +1,157 @@
+"""mav-master compare: named variants, resumable runs, the process pool and Ray."""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mav_master.cli import main
+from mav_master.compare import RESULT, VARIANTS, ci95, episodes_to
+
+RAY = str(Path(sys.executable).with_name("ray"))
+
+
+def _compare(config: Path, out: Path, work: Path, variants: str, *extra: str) -> dict:
+    args = ["compare", "--config", str(config), "--variants", variants, "--seeds", "2"]
+    args += ["--eval-episodes", "2", "--out", str(out), "--work", str(work), *extra]
+    assert main(args) == 0
+    return json.loads((out / "summary.json").read_text())
+
+
+def _shape(value: object) -> object:
+    """The structure of a summary: its keys and list lengths, not its figures."""
+    if isinstance(value, dict):
+        return {k: _shape(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_shape(v) for v in value]
+    return type(value).__name__ if value is not None else "none"
+
+
+def _figures(summary: dict) -> list[tuple]:
+    """What a run learnt and how it flew, without the wall times."""
+    return [
+        (r["variant"], r["seed"], r["moving_success"], r["returns"], r["eval"]["outcomes"])
+        for r in summary["runs"]
+    ]
+
+
+def test_compare_summarises_each_variant_and_a_rerun_skips_finished_runs(
+    tiny_config, tmp_path, capsys
+) -> None:
+    out, work = tmp_path / "results", tmp_path / "work"
+    summary = _compare(tiny_config, out, work, "master,independent-shared")
+    assert [(r["variant"], r["seed"]) for r in summary["runs"]] == [
+        ("master", 0),
+        ("independent-shared", 0),
+        ("master", 1),
+        ("independent-shared", 1),
+    ]
+    assert all(
+        r["eval_seed"] == 100 + r["seed"] and r["eval"]["episodes"] == 2 for r in summary["runs"]
+    )
+    for name in ("master", "independent-shared"):
+        s = summary["variants"][name]
+        assert len(s["episodes_to_80"]) == len(s["eval_success_per_seed"]) == 2
+        mean, _ = s["eval_success_mean_ci95"]
+        assert mean == sum(s["eval_success_per_seed"]) / 2
+    cpu = summary["processing_us"]
+    assert all(0 < v["min"] <= v["median"] <= v["max"] for v in cpu.values())
+    assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert "reached 80 %" in capsys.readouterr().out
+
+    # A killed compare: one run finished training but not its evaluation, one not at all.
+    (work / "master-seed1" / RESULT).unlink()
+    shutil.rmtree(work / "independent-shared-seed1")
+    kept = (work / "master-seed0" / RESULT).read_text()
+    again = _compare(tiny_config, out, work, "master,independent-shared")
+    assert (work / "master-seed0" / RESULT).read_text() == kept  # skipped, not re-run
+    resumed = {(r["variant"], r["seed"]): r["resumed"] for r in again["runs"]}
+    assert resumed[("master", 1)] and not resumed[("independent-shared", 1)]
+    assert _figures(again) == _figures(summary)
+
+
+def test_a_work_folder_of_other_settings_is_refused(tiny_config, tmp_path, capsys) -> None:
+    out, work = tmp_path / "results", tmp_path / "work"
+    _compare(tiny_config, out, work, "master")
+    args = ["compare", "--config", str(tiny_config), "--variants", "master", "--seeds", "1"]
+    args += ["--eval-episodes", "3", "--out", str(out), "--work", str(work)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "finished run of other settings" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("bad", ["master,nope", "master,master", ","])
+def test_unknown_or_repeated_variants_are_refused(bad, capsys) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main(["compare", "--variants", bad])
+    assert exit_.value.code == 2
+    assert "expected distinct names from master" in capsys.readouterr().err
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def ray_head() -> tuple[str, dict[str, str]]:
+    """A one-machine Ray cluster of two CPUs, as `ray start --head` makes one, with its own
+    authentication token; the address, and the environment a driver presents it from."""
+    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
+    env["RAY_USAGE_STATS_ENABLED"] = "0"
+    port = _free_port()
+    start = [RAY, "start", "--head", "--num-cpus", "2", "--port", str(port)]
+    start += ["--include-dashboard", "false", "--disable-usage-stats"]
+    subprocess.run(start, check=True, capture_output=True, env=env, timeout=180)
+    try:
+        yield f"127.0.0.1:{port}", env
+    finally:
+        subprocess.run([RAY, "stop", "--force"], capture_output=True, env=env, timeout=180)
+
+
+@pytest.mark.slow
+def test_compare_runs_on_a_ray_cluster(tiny_config, tmp_path, ray_head) -> None:
+    """`mav-master compare --ray ADDRESS` as a user runs it against a cluster: each run a Ray
+    task there, the SB3 baseline and the oracle-free master among them."""
+    address, env = ray_head
+    out, work = tmp_path / "results", tmp_path / "work"
+    args = [str(Path(sys.executable).with_name("mav-master")), "compare", "--ray", address]
+    args += ["--config", str(tiny_config), "--variants", "master-plain,sb3-dqn", "--seeds", "2"]
+    args += ["--eval-episodes", "2", "--out", str(out), "--work", str(work)]
+    done = subprocess.run(args, capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert f"on Ray ({address})" in done.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    runs = {(r["variant"], r["seed"]): r for r in summary["runs"]}
+    assert set(runs) == {(v, s) for v in ("master-plain", "sb3-dqn") for s in (0, 1)}
+    assert all(len(r["moving_success"]) == 3 for r in runs.values())
+    assert all((work / f"{v}-seed{s}" / RESULT).exists() for v, s in runs)
+
+
+@pytest.mark.slow
+def test_ray_local_gives_the_summary_the_process_pool_gives(tiny_config, tmp_path) -> None:
+    variants = "master,independent-own"
+    pool = _compare(tiny_config, tmp_path / "a", tmp_path / "wa", variants)
+    ray = _compare(tiny_config, tmp_path / "b", tmp_path / "wb", variants, "--ray", "local")
+    assert _shape(ray) == _shape(pool)
+    assert _figures(ray) == _figures(pool)  # the same seeds learn the same on either
+
+
+def test_the_compare_statistics() -> None:
+    mean, half = ci95([0.8, 0.9, 1.0])
+    assert mean == pytest.approx(0.9) and half == pytest.approx(4.303 * 0.1 / 3**0.5)
+    assert ci95([0.5])[1] != ci95([0.5])[1]  # no interval from one seed: NaN, not 0
+    guided_then_learned = [1.0] * 50 + [0.5] * 50 + [0.8] * 20
+    assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=50) == 101
+    assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=0) == 10
+    assert episodes_to(0.9, guided_then_learned, window=10, unguided_from=50) is None
+    assert set(VARIANTS) >= {"master", "master-plain", "independent-own", "sb3-dqn"}

@@ -328,6 +328,7 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
 def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
     import numpy as np
 
+    from mav_common.cpu import CpuAccount
     from mav_common.radio import load_key, open_link
     from mav_common.tlog import companion_tlogs
     from mav_master.fly import Mission, Progress
@@ -343,10 +344,11 @@ def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
     own = open_link(args.autopilot, sysid, compid, "autopilot")
     radio = open_link(args.slave, sysid, compid, "radio")
     tlogs = companion_tlogs(args.tlog, "master")
-    link = PairLink(
-        config,
-        SocketTransport(own, radio, config.link.sysid, config.link.slave_sysid, key, tlogs),
+    cpu = CpuAccount()
+    transport = SocketTransport(
+        own, radio, config.link.sysid, config.link.slave_sysid, key, tlogs, cpu
     )
+    link = PairLink(config, transport, cpu)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
 
     def report(progress: Progress) -> None:

@@ -13,7 +13,6 @@ unheard, or if anything is refused, hold both in BRAKE, then land them.
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
@@ -59,7 +58,6 @@ class FlightLog:
     """What the mission did, for the summary and ``--stats``."""
 
     actions: list[tuple[float, str, float]] = field(default_factory=list)  # (t, action, d)
-    decision_cpu_s: float = 0.0
     delivered: bool = False
     aborted: str | None = None
     takeoff_s: float | None = None
@@ -67,14 +65,19 @@ class FlightLog:
 
     def as_dict(self, link: PairLink) -> dict[str, object]:
         decisions = len(self.actions)
+        cpu = link.cpu
+        span_s = None if link.first_time_s is None else link.time_s - link.first_time_s
         return {
             "delivered": self.delivered,
             "aborted": self.aborted,
             "decisions": decisions,
-            "cpu_per_decision_us": 1e6 * self.decision_cpu_s / decisions if decisions else None,
-            "ekf_cpu_per_message_us": (
-                1e6 * link.ekf_cpu_s / link.ekf_messages if link.ekf_messages else None
+            "cpu_per_decision_us": (
+                1e6 * cpu.seconds["decision"] / decisions if decisions else None
             ),
+            "ekf_cpu_per_message_us": (
+                1e6 * cpu.seconds["ekf"] / cpu.calls["ekf"] if cpu.calls["ekf"] else None
+            ),
+            "cpu": cpu.as_dict(span_s),
             "radio_dropped": dict(link.transport.dropped),
             "goal_s": self.goal_s,
             "flight_time_s": (
@@ -213,11 +216,10 @@ class Mission:
         while True:
             if link.time_s > deadline_s:
                 raise MissionError(f"no goal after {cfg.mission.max_flight_s:g} s")
-            started = time.process_time()
-            situation = self.situation()
-            action = policy.act(self.observation(), situation)
-            speeds = wheel_speeds(action, cfg.actions)
-            self.log.decision_cpu_s += time.process_time() - started
+            with link.cpu.part("decision"):
+                situation = self.situation()
+                action = policy.act(self.observation(), situation)
+                speeds = wheel_speeds(action, cfg.actions)
             name, d_m = action.name.lower(), situation.distance_m
             self.log.actions.append((link.time_s, name, d_m))
             text = f"t = {link.time_s:6.1f} s  {name:7s} d = {d_m:5.1f} m"

@@ -9,13 +9,13 @@ is the in-process ``SimBus``. The mission above it is the same for both.
 from __future__ import annotations
 
 import math
-import time
 from collections import Counter
 from collections.abc import Callable
 from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mav_common.cpu import CpuAccount
 from mav_common.errors import UserError
 from mav_common.geo import GeoOrigin
 from mav_common.protocol import AUTOPILOT_COMPID, command_long, home_of
@@ -43,12 +43,16 @@ class Transport(Protocol):
 
 
 class PairLink:
-    def __init__(self, config: MasterConfig, transport: Transport) -> None:
+    def __init__(
+        self, config: MasterConfig, transport: Transport, cpu: CpuAccount | None = None
+    ) -> None:
         self.config = config
         self.transport = transport
+        self.cpu = cpu or CpuAccount()  # where the master's CPU goes (its --stats)
         self.master_sysid = config.link.sysid
         self.slave_sysid = config.link.slave_sysid
         self.time_s = 0.0
+        self.first_time_s: float | None = None  # the clock's first reading
         self.clock_known = False
         self.last_seen_s: dict[int, float] = {}
         self.homes: dict[int, tuple[float, float, float]] = {}
@@ -59,17 +63,17 @@ class PairLink:
         self.origin: GeoOrigin | None = None
         self._acks: dict[tuple[int, int], int] = {}
         self._next_heartbeat_s = 0.0
-        self.ekf_cpu_s = 0.0
-        self.ekf_messages = 0
 
     # --- reading ----------------------------------------------------------------------------
 
     def poll(self, wait_s: float = POLL_S) -> None:
-        for link_sysid, msg in self.transport.receive(wait_s):
+        with self.cpu.part("receive"):
+            received = self.transport.receive(wait_s)
+        for link_sysid, msg in received:
             self._handle(msg, link_sysid)
         if self.time_s >= self._next_heartbeat_s:
             self._next_heartbeat_s = self.time_s + 1.0 / self.config.link.heartbeat_hz
-            self.transport.send(
+            self.send(
                 self.slave_sysid,
                 mavlink.MAVLink_heartbeat_message(
                     mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
@@ -91,7 +95,8 @@ class PairLink:
         kind = msg.get_type()
         if sysid == self.master_sysid and hasattr(msg, "time_boot_ms"):
             self.time_s = msg.time_boot_ms / 1000.0
-            self.clock_known = True
+            if not self.clock_known:
+                self.first_time_s, self.clock_known = self.time_s, True
         self.last_seen_s[sysid] = self.time_s
         if kind == "COMMAND_ACK":
             self._acks[(sysid, msg.command)] = msg.result
@@ -104,10 +109,8 @@ class PairLink:
             self.gps_fix[sysid] = msg.fix_type
         estimator = self.estimators.get(sysid)
         if estimator is not None:
-            started = time.process_time()
-            estimator.feed(msg)
-            self.ekf_cpu_s += time.process_time() - started
-            self.ekf_messages += 1
+            with self.cpu.part("ekf"):
+                estimator.feed(msg)
 
     def start_estimators(self) -> None:
         """Home is the midpoint of the two drones' homes; both estimators work from it, on the
@@ -148,7 +151,8 @@ class PairLink:
     # --- sending ----------------------------------------------------------------------------
 
     def send(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
-        self.transport.send(sysid, msg)
+        with self.cpu.part("sign and send"):
+            self.transport.send(sysid, msg)
 
     def command(
         self,

@@ -247,6 +247,9 @@ def _summary(
     )
     summary["cpu_per_decision_master_us"] = master.get("cpu_per_decision_us") if master else None
     summary["cpu_per_command_slave_us"] = slave.get("cpu_per_command_us") if slave else None
+    # Each companion's CPU by part, per second of its autopilot's clock.
+    summary["cpu_master"] = master.get("cpu") if master else None
+    summary["cpu_slave"] = slave.get("cpu") if slave else None
     summary["radio_dropped"] = slave.get("dropped") if slave else None
     summary["radio_dropped_master"] = master.get("radio_dropped") if master else None
     summary["radio_channel"] = _json(out_dir / "radio.json")  # what a faulty channel did

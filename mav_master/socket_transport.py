@@ -13,6 +13,7 @@ from collections import Counter
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mav_common.cpu import CpuAccount
 from mav_common.radio import refusal
 from mav_common.tlog import TlogWriter
 from mav_master.pair_link import MissionError
@@ -31,6 +32,7 @@ class SocketTransport:
         slave_sysid: int,
         key: bytes,
         tlogs: dict[str, TlogWriter] | None = None,
+        cpu: CpuAccount | None = None,
     ) -> None:
         self.own = own
         self.radio = radio
@@ -38,6 +40,9 @@ class SocketTransport:
         self.slave_sysid = slave_sysid
         radio.setup_signing(key, sign_outgoing=True)
         self.key = key
+        self.cpu = cpu or CpuAccount()
+        # pymavlink checks each signature while it parses: counted on its own.
+        radio.mav.check_signature = self.cpu.timed("signature checks", radio.mav.check_signature)
         self.dropped: Counter[str] = Counter()
         self.tlogs = tlogs or {}
         self._own_heard_wall = time.monotonic()
@@ -74,4 +79,5 @@ class SocketTransport:
     def _log(self, link: str, msg: mavlink.MAVLink_message) -> None:
         tlog = self.tlogs.get(link)
         if tlog is not None and msg.get_type() != "BAD_DATA":
-            tlog.write(bytes(msg.get_msgbuf()))
+            with self.cpu.part("tlog"):
+                tlog.write(bytes(msg.get_msgbuf()))

@@ -10,7 +10,6 @@ relay holds its drone in BRAKE, and lands it after ``land_after_s`` more.
 from __future__ import annotations
 
 import math
-import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -18,6 +17,7 @@ from dataclasses import dataclass, field
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mav_common.cpu import CpuAccount
 from mav_common.protocol import AUTOPILOT_COMPID, IGNORE_ACC, IGNORE_POS, Mode, set_mode
 from mav_common.radio import refusal, signed_forward
 from mav_common.tlog import TlogWriter
@@ -41,18 +41,24 @@ class RelayStats:
     relayed: Counter[str] = field(default_factory=Counter)
     dropped: Counter[str] = field(default_factory=Counter)
     telemetry_up: int = 0
-    cpu_s: float = 0.0  # process time spent checking and relaying the master's commands
     commands: int = 0
     failsafe: list[str] = field(default_factory=list)
+    cpu: CpuAccount = field(default_factory=CpuAccount)  # where the slave's CPU goes
+    first_time_s: float | None = None  # the autopilot's clock, first and last heard
+    time_s: float | None = None
 
     def as_dict(self) -> dict[str, object]:
+        per_command = ("command checks", "relay to autopilot")
+        command_s = sum(self.cpu.seconds[k] for k in per_command)
+        span_s = None if self.first_time_s is None else self.time_s - self.first_time_s
         return {
             "relayed": dict(self.relayed),
             "dropped": dict(self.dropped),
             "telemetry_up": self.telemetry_up,
             "commands": self.commands,
-            "cpu_per_command_us": 1e6 * self.cpu_s / self.commands if self.commands else None,
+            "cpu_per_command_us": 1e6 * command_s / self.commands if self.commands else None,
             "failsafe": self.failsafe,
+            "cpu": self.cpu.as_dict(span_s),
         }
 
 
@@ -74,6 +80,9 @@ class Relay:
         radio.setup_signing(key, sign_outgoing=True)
         self.tlogs = tlogs or {}
         self.stats = RelayStats()
+        cpu = self.stats.cpu
+        # pymavlink checks each signature while it parses: counted on its own.
+        radio.mav.check_signature = cpu.timed("signature checks", radio.mav.check_signature)
         self.time_s: float | None = None  # the autopilot's clock
         self.armed = False
         self.last_master_s: float | None = None
@@ -84,16 +93,26 @@ class Relay:
 
     def poll(self) -> None:
         """Handle everything waiting on both links, then check the failsafe."""
-        while (msg := self.autopilot.recv_msg()) is not None:
+        part = self.stats.cpu.part
+        while True:
+            with part("parse autopilot"):
+                msg = self.autopilot.recv_msg()
+            if msg is None:
+                break
             self._from_autopilot(msg)
-        while (msg := self.radio.recv_msg()) is not None:
+        while True:
+            with part("parse radio"):
+                msg = self.radio.recv_msg()
+            if msg is None:
+                break
             self._from_radio(msg)
         self._failsafe()
 
     def _log(self, link: str, frame: bytes) -> None:
         tlog = self.tlogs.get(link)
         if tlog is not None:
-            tlog.write(frame)
+            with self.stats.cpu.part("tlog"):
+                tlog.write(frame)
 
     def _from_autopilot(self, msg: mavlink.MAVLink_message) -> None:
         if msg.get_type() == "BAD_DATA":
@@ -103,12 +122,15 @@ class Relay:
         if msg.get_srcSystem() == self.config.link.sysid:
             boot_ms = getattr(msg, "time_boot_ms", None)
             if boot_ms is not None:
-                self.time_s = boot_ms / 1000.0
+                self.time_s = self.stats.time_s = boot_ms / 1000.0
+                if self.stats.first_time_s is None:
+                    self.stats.first_time_s = self.time_s
             if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID:
                 self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         # Up the radio link, as the autopilot sent it, signed for the radio link.
-        up = signed_forward(self.radio.mav, msg)
-        self.radio.write(up)
+        with self.stats.cpu.part("telemetry forwarding"):
+            up = signed_forward(self.radio.mav, msg)
+            self.radio.write(up)
         self._log("radio", up)
         self.stats.telemetry_up += 1
 
@@ -117,8 +139,8 @@ class Relay:
             self.stats.dropped[refusal(msg, self.key)] += 1
             return
         self._log("radio", bytes(msg.get_msgbuf()))
-        started = time.process_time()
-        reason = check(msg, self.config)
+        with self.stats.cpu.part("command checks"):
+            reason = check(msg, self.config)
         if reason is not None:
             self.stats.dropped[reason] += 1
             return
@@ -126,11 +148,11 @@ class Relay:
         self.holding_since_s = None
         self.landing = False
         if msg.get_type() != "HEARTBEAT":
-            self.autopilot.mav.send(msg)
+            with self.stats.cpu.part("relay to autopilot"):
+                self.autopilot.mav.send(msg)
             self._log("autopilot", bytes(msg.get_msgbuf()))
             self.stats.relayed[msg.get_type()] += 1
             self.stats.commands += 1
-            self.stats.cpu_s += time.process_time() - started
 
     # --- failsafe ---------------------------------------------------------------------------
 

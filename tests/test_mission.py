@@ -77,6 +77,18 @@ def test_the_scripted_master_delivers_the_object_to_the_goal(stack) -> None:
     slave_stats = json.loads((workdir / "slave.json").read_text())
     assert master_stats["delivered"] and master_stats["decisions"] > 5
     assert master_stats["cpu_per_decision_us"] > 0 and slave_stats["cpu_per_command_us"] > 0
+    # Each companion's CPU by where it went: every part was busy, and they add up.
+    for stats, parts in (
+        (master_stats, {"receive", "signature checks", "ekf", "decision", "sign and send"}),
+        (
+            slave_stats,
+            {"parse radio", "signature checks", "command checks", "telemetry forwarding"},
+        ),
+    ):
+        cpu = stats["cpu"]
+        assert all(cpu["parts_s"][p] > 0 for p in parts), cpu
+        assert sum(cpu["parts_s"].values()) == pytest.approx(cpu["cpu_s"])
+        assert cpu["span_s"] > 10 and 0 < cpu["core_percent"] < 100
     assert slave_stats["relayed"]["SET_POSITION_TARGET_LOCAL_NED"] > 10
     assert slave_stats["dropped"] == {}
     # Replaying the master's own logs re-derives its decisions from the same telemetry.

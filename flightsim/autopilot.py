@@ -1,9 +1,12 @@
 """The built-in autopilot of one vehicle, behaving as ArduCopter does for a companion computer.
 
-Modes use Copter's numbers. Arming checks the GPS fix and that the vehicle is on the ground.
-GUIDED takes off to an altitude and follows position, velocity and velocity+yaw-rate targets;
-velocity targets older than GUID_TIMEOUT (simulation time) are replaced by a stop. LAND descends
-and disarms once the land detector fires. BRAKE and LOITER hold position.
+Modes use Copter's numbers. Arming checks the GPS fix, that the vehicle is on the ground and
+the battery (the same pre-arm checks SYS_STATUS reports). GUIDED takes off to an altitude and
+follows position, velocity and velocity+yaw-rate targets; velocity targets older than
+GUID_TIMEOUT (simulation time) are replaced by a stop. LAND descends and disarms once the land
+detector fires. BRAKE and LOITER hold position. RTL and AUTO fly the legs navigation.py gives
+them. A low battery (BATT_LOW_VOLT for BATT_LOW_TIMER, or BATT_LOW_MAH left) warns, then lands
+or returns as BATT_FS_LOW_ACT says.
 
 Navigation uses the vehicle's own local NED frame, whose origin is where it started on the
 ground (ArduPilot's EKF origin), and the airframe's truth as its position estimate.
@@ -11,13 +14,18 @@ ground (ArduPilot's EKF origin), and the airframe's truth as its position estima
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from typing import NamedTuple
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from flightsim.airframe import AirframeState
+from flightsim.battery import Battery
 from flightsim.control import G_MPS2, AttitudeController, Gains, PositionController, lean_angles
 from flightsim.copter_params import CopterParams
+from flightsim.navigation import LAND, AutoMission, NavItem, Rtl
 from flightsim.sensors import AttitudeSample
 from mav_common.protocol import GPS_FIX_3D, Mode
 
@@ -27,8 +35,13 @@ LAND_DETECT_CLIMB_MPS = 1.0
 TAKEOFF_COMPLETE_M = 0.1  # within this of the take-off altitude, the take-off is complete
 
 
-SUPPORTED_MODES = frozenset({Mode.STABILIZE, Mode.GUIDED, Mode.LOITER, Mode.LAND, Mode.BRAKE})
+SUPPORTED_MODES = frozenset(
+    {Mode.STABILIZE, Mode.GUIDED, Mode.LOITER, Mode.LAND, Mode.BRAKE, Mode.RTL, Mode.AUTO}
+)
 ARMABLE_MODES = frozenset({Mode.STABILIZE, Mode.GUIDED, Mode.LOITER})
+LANDING_MODES = frozenset({Mode.LAND, Mode.RTL, Mode.AUTO})  # these disarm on touching down
+AUTO_TAKEOFF_WITHOUT_THROTTLE = 2  # AUTO_OPTIONS bit 1
+BATT_FS_ACTIONS = {0: None, 1: Mode.LAND, 2: Mode.RTL}  # BATT_FS_LOW_ACT: what is supported
 
 
 class Guided(enum.Enum):
@@ -77,6 +90,14 @@ class Autopilot:
         self.gps_fix_type = 0
         self.nav: AirframeState | None = None
         self.time_s = 0.0
+        self.speed_xy_mps: float | None = None  # DO_CHANGE_SPEED's, until the next mode
+        self.rtl: Rtl | None = None
+        self.mission = AutoMission(params)
+        self.battery: Battery | None = None
+        self.battery_low: str | None = None  # why the low-battery failsafe fired
+        self._battery_low_since_s: float | None = None
+        self.landing = False  # descending to land (LAND, or the last leg of RTL or AUTO)
+        self.messages: list[tuple[int, str]] = []  # (MAV_SEVERITY, text) for STATUSTEXT
 
     def reload_params(self) -> None:
         """Re-derive the gains after a parameter changed."""
@@ -86,16 +107,31 @@ class Autopilot:
 
     # --- commands: each returns None when accepted, else the reason it was refused ----------
 
+    def prearm_failure(self) -> str | None:
+        """Why the pre-arm checks fail (None: they pass); SYS_STATUS reports the same."""
+        p = self.params
+        if not p.ARMING_CHECK:
+            return None
+        if self.gps_fix_type < GPS_FIX_3D:
+            return "PreArm: GPS 1: Bad fix"
+        if not self.landed:
+            return "PreArm: Vehicle not on the ground"
+        if self.battery is not None:
+            volts = self.battery.voltage_v
+            if p.BATT_ARM_VOLT > 0 and volts < p.BATT_ARM_VOLT:
+                return f"PreArm: Battery 1 below minimum arming voltage {volts:.2f}V"
+            if self.battery_low is not None:
+                return "PreArm: Battery 1 low battery failsafe"
+        return None
+
     def arm(self) -> str | None:
         if self.armed:
             return None
         if self.mode not in ARMABLE_MODES:
             return f"Arm: Mode not armable ({self.mode.name})"
-        if self.params.ARMING_CHECK:
-            if self.gps_fix_type < GPS_FIX_3D:
-                return "PreArm: GPS 1: Bad fix"
-            if not self.landed:
-                return "PreArm: Vehicle not on the ground"
+        reason = self.prearm_failure()
+        if reason is not None:
+            return reason
         self.armed = True
         self.landed_since_s = self.time_s
         return None
@@ -115,10 +151,63 @@ class Autopilot:
             return "Mode STABILIZE needs RC input, which this vehicle has none of"
         if mode == self.mode:
             return None
+        if mode == Mode.AUTO:
+            reason = self._auto_refusal(mission_start=False)
+            if reason is not None:
+                return reason
+        self._enter(mode)
+        return None
+
+    def start_mission(self) -> str | None:
+        """MAV_CMD_MISSION_START: AUTO from the current item, taking off from the ground
+        whatever AUTO_OPTIONS says (the command is the throttle raise)."""
+        reason = self._auto_refusal(mission_start=True)
+        if reason is None and self.mode != Mode.AUTO:
+            self._enter(Mode.AUTO)
+        return reason
+
+    def _enter(self, mode: Mode) -> None:
         self.mode = mode
+        self.speed_xy_mps = None
+        self.landing = False
         if self.nav is not None:
             self._hold_here(self.nav)
+            self.rtl = Rtl(self.params, self.nav.pos_ned_m) if mode == Mode.RTL else None
+        if mode == Mode.AUTO:
+            self.mission.set_current(self.mission.current)
+
+    def _auto_refusal(self, mission_start: bool) -> str | None:
+        mission = self.mission
+        if not mission.has_items():
+            return "Mode AUTO needs a mission"
+        if self.armed and self.landed:
+            first = mission.first_nav()
+            if first is None or first.command != mavlink.MAV_CMD_NAV_TAKEOFF:
+                return "Auto: Missing Takeoff Cmd"
+            takes_off = int(self.params.AUTO_OPTIONS) & AUTO_TAKEOFF_WITHOUT_THROTTLE
+            if not (takes_off or mission_start):
+                return "Auto: take-off needs AUTO_OPTIONS bit 1 or MISSION_START (no throttle)"
         return None
+
+    def set_speed(self, kind: int, speed_mps: float) -> str | None:
+        """MAV_CMD_DO_CHANGE_SPEED: kind 0 or 1 the horizontal speed, 2 the climb and 3 the
+        descent speed; -1 (or below 0) leaves it as it is."""
+        if speed_mps < 0:
+            return None
+        if kind in (0, 1):
+            self.speed_xy_mps = speed_mps if speed_mps > 0 else None
+            if self.mode == Mode.AUTO:
+                self.mission.speed_mps = self.speed_xy_mps
+            return None
+        if kind in (2, 3) and speed_mps > 0:
+            field = "speed_up_mps" if kind == 2 else "speed_dn_mps"
+            self.gains = dataclasses.replace(self.gains, **{field: speed_mps})
+            self.pos_ctrl.gains = self.att_ctrl.gains = self.gains
+            return None
+        return f"Change speed: speed type {kind} is not supported"
+
+    def load_mission(self, items: list[NavItem]) -> None:
+        self.mission.load(items)
 
     def takeoff(self, alt_m: float) -> str | None:
         """GUIDED take-off to ``alt_m`` above the origin."""
@@ -130,15 +219,19 @@ class Autopilot:
             return "Takeoff refused: already flying"
         if not (0.5 <= alt_m <= 1000.0):
             return f"Takeoff altitude {alt_m:g} m is outside 0.5..1000 m"
+        self._lift_off()
+        self.guided = Guided.TAKEOFF
+        nav = self._require_nav()
+        self.pos_target_ned_m = (nav.pos_ned_m[0], nav.pos_ned_m[1], -alt_m)
+        return None
+
+    def _lift_off(self) -> None:
         nav = self._require_nav()
         self.landed = False
         self.landed_since_s = None
-        self.guided = Guided.TAKEOFF
-        self.pos_target_ned_m = (nav.pos_ned_m[0], nav.pos_ned_m[1], -alt_m)
         self.yaw_target_rad = nav.yaw_rad
         self.pos_ctrl.reset(nav.vel_ned_mps)
         self.att_ctrl.reset(nav.yaw_rad)
-        return None
 
     def start_airborne(self, nav: AirframeState) -> None:
         """Begin armed and flying in GUIDED, holding ``nav``'s position (a world that starts
@@ -209,14 +302,20 @@ class Autopilot:
         nav: AirframeState,
         attitude: AttitudeSample,
         fix_type: int,
+        battery: Battery | None = None,
     ) -> Output:
         self.time_s = time_s
         self.nav = nav
         self.gps_fix_type = fix_type
+        self._check_battery(time_s, battery)
         if not self.armed:
             self.landed = True
             self.throttle = 0.0
             return Output(False, 0.0, (0.0, 0.0, 0.0), True)
+        if self.landed and self.mode == Mode.AUTO:
+            leg = self.mission.leg(time_s, nav.pos_ned_m, landed=True)
+            if leg is not None and leg.pos_ned_m is not None:
+                self._lift_off()  # the mission's take-off
         if self.landed:
             self._auto_disarm(time_s)
             self.throttle = self.params.MOT_SPIN_ARM
@@ -246,15 +345,22 @@ class Autopilot:
 
     def _targets(self, time_s: float, nav: AirframeState) -> Targets:
         zero = (0.0, 0.0, 0.0)
-        pt = self.pos_target_ned_m
+        if self.mode in (Mode.RTL, Mode.AUTO):
+            if self.mode == Mode.RTL:
+                leg = self.rtl.leg(time_s, nav.pos_ned_m) if self.rtl else None
+            else:
+                leg = self.mission.leg(time_s, nav.pos_ned_m, landed=False)
+            if leg is LAND or (leg is not None and leg.pos_ned_m is None):
+                return self._land_targets(nav)
+            self.landing = False
+            if leg is not None:  # else: the mission is done, hold where it ended
+                self.pos_target_ned_m = leg.pos_ned_m
+                self._use_speed(leg.speed_mps)
         if self.mode == Mode.LAND:
-            height_m = -nav.pos_ned_m[2]
-            p = self.params
-            high = p.LAND_SPEED_HIGH if p.LAND_SPEED_HIGH > 0 else p.WPNAV_SPEED_DN
-            speed = (high if height_m * 100.0 > p.LAND_ALT_LOW else p.LAND_SPEED) / 100.0
-            # Hold north/east where LAND began; descend at the landing speed.
-            return Targets((pt[0], pt[1]), None, (0.0, 0.0, speed), self.yaw_target_rad, 0.0)
+            return self._land_targets(nav)
+        pt = self.pos_target_ned_m
         if self.mode == Mode.GUIDED:
+            self._use_speed(self.speed_xy_mps)
             if self.guided == Guided.TAKEOFF and nav.pos_ned_m[2] <= pt[2] + TAKEOFF_COMPLETE_M:
                 self.guided = Guided.POSITION
             if self.guided == Guided.VELOCITY:
@@ -268,6 +374,58 @@ class Autopilot:
                     self.yaw_rate_target_rps,
                 )
         return Targets((pt[0], pt[1]), pt[2], zero, self.yaw_target_rad, 0.0)
+
+    def _land_targets(self, nav: AirframeState) -> Targets:
+        """Hold north/east where the landing began; descend at the landing speed."""
+        if not self.landing:
+            self.landing = True
+            if self.mode != Mode.LAND:  # LAND holds where the mode began
+                self.pos_target_ned_m = nav.pos_ned_m
+        pt = self.pos_target_ned_m
+        p = self.params
+        height_m = -nav.pos_ned_m[2]
+        high = p.LAND_SPEED_HIGH if p.LAND_SPEED_HIGH > 0 else p.WPNAV_SPEED_DN
+        speed = (high if height_m * 100.0 > p.LAND_ALT_LOW else p.LAND_SPEED) / 100.0
+        return Targets((pt[0], pt[1]), None, (0.0, 0.0, speed), self.yaw_target_rad, 0.0)
+
+    def _use_speed(self, speed_mps: float | None) -> None:
+        """Fly position targets at ``speed_mps`` (None: WPNAV_SPEED)."""
+        speed = self.gains.speed_xy_mps if speed_mps is None else speed_mps
+        if self.pos_ctrl.gains.speed_xy_mps != speed:
+            self.pos_ctrl.gains = dataclasses.replace(self.gains, speed_xy_mps=speed)
+
+    def _check_battery(self, time_s: float, battery: Battery | None) -> None:
+        """The low-battery failsafe, once: warn, then BATT_FS_LOW_ACT's mode while flying, or
+        disarm on the ground."""
+        self.battery = battery
+        if battery is None or self.battery_low is not None:
+            return
+        p = self.params
+        if p.BATT_LOW_VOLT > 0 and battery.voltage_v < p.BATT_LOW_VOLT:
+            if self._battery_low_since_s is None:
+                self._battery_low_since_s = time_s
+        else:
+            self._battery_low_since_s = None
+        low_voltage = (
+            self._battery_low_since_s is not None
+            and time_s - self._battery_low_since_s >= p.BATT_LOW_TIMER
+        )
+        low_capacity = (
+            p.BATT_LOW_MAH > 0 and p.BATT_CAPACITY - battery.consumed_mah < p.BATT_LOW_MAH
+        )
+        if not (low_voltage or low_capacity):
+            return
+        self.battery_low = (
+            f"Battery 1 is low {battery.voltage_v:.2f}V used {battery.consumed_mah:.0f} mAh"
+        )
+        self.messages.append((mavlink.MAV_SEVERITY_CRITICAL, self.battery_low))
+        action = BATT_FS_ACTIONS[int(p.BATT_FS_LOW_ACT)]
+        if action is None or not self.armed:
+            return
+        if self.landed:
+            self.armed = False
+        elif self.mode != Mode.LAND and self.mode != action:
+            self.set_mode(action)
 
     def _detect_landing(self, time_s: float, nav: AirframeState, accel_d: float) -> None:
         """ArduCopter's land detector: throttle at its floor, no climb, no acceleration, for 1 s."""
@@ -285,8 +443,11 @@ class Autopilot:
             self.landed = True
             self.landed_since_s = time_s
             self.land_check_since_s = None
-            if self.mode == Mode.LAND:
+            if self.mode in LANDING_MODES and self.landing:
                 self.armed = False
+                self.landing = False
+                if self.mode == Mode.AUTO:
+                    self.mission.landed()
 
     def _auto_disarm(self, time_s: float) -> None:
         delay = self.params.DISARM_DELAY

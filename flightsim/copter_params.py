@@ -60,6 +60,19 @@ class CopterParams:
     WPNAV_SPEED_UP: float
     WPNAV_SPEED_DN: float
     WPNAV_ACCEL: float
+    WPNAV_RADIUS: float
+    RTL_ALT: float
+    RTL_CLIMB_MIN: float
+    RTL_SPEED: float
+    RTL_LOIT_TIME: float
+    RTL_ALT_FINAL: float
+    AUTO_OPTIONS: float
+    BATT_CAPACITY: float
+    BATT_ARM_VOLT: float
+    BATT_LOW_VOLT: float
+    BATT_LOW_TIMER: float
+    BATT_LOW_MAH: float
+    BATT_FS_LOW_ACT: float
     LAND_SPEED: float
     LAND_SPEED_HIGH: float
     LAND_ALT_LOW: float
@@ -71,6 +84,17 @@ class CopterParams:
 
 
 _NAMES = frozenset(f.name for f in dataclasses.fields(CopterParams))
+# Parameters that take only some values here: the rest are ArduCopter's, not supported.
+_CHOICES = {"BATT_FS_LOW_ACT": {0: "warn only", 1: "LAND", 2: "RTL"}}
+
+
+def value_refusal(name: str, value: float) -> str | None:
+    """Why ``value`` cannot be ``name``'s here (None: it can)."""
+    choices = _CHOICES.get(name)
+    if choices is not None and value not in choices:
+        listed = ", ".join(f"{k} ({v})" for k, v in choices.items())
+        return f"{name} = {value:g} is not supported: {listed}"
+    return None
 
 
 def parse_parm(text: str, source: str) -> CopterParams:
@@ -96,6 +120,9 @@ def parse_parm(text: str, source: str) -> CopterParams:
             ) from None
         if not math.isfinite(value):
             raise ConfigError(f"{source}:{lineno}: {name} value {text_value!r} is not finite")
+        refusal = value_refusal(name, value)
+        if refusal is not None:
+            raise ConfigError(f"{source}:{lineno}: {refusal}")
         values[name] = value
     missing = [f.name for f in dataclasses.fields(CopterParams) if f.name not in values]
     if missing:

@@ -1,7 +1,9 @@
-"""The MAVLink face of one simulated vehicle, as ArduCopter shows itself to a companion computer.
+"""The MAVLink face of one simulated vehicle, as ArduCopter shows itself to a ground station
+or a companion computer.
 
 ``MavlinkVehicle`` turns incoming pymavlink messages into autopilot calls and replies, and
-produces the telemetry streams at their rates. It knows nothing of sockets (see sitl.py).
+produces the telemetry streams at their rates. It knows nothing of sockets (see sitl.py). The
+mission protocol is mission_protocol.py's; README.md's table lists what is supported.
 """
 
 from __future__ import annotations
@@ -11,6 +13,9 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from flightsim.autopilot import Guided
+from flightsim.copter_params import value_refusal
+from flightsim.mission_protocol import Item, MissionProtocol, altitude_above_home_m
 from flightsim.world import Vehicle, World
 from mav_common.geo import wrap_pi
 from mav_common.protocol import (
@@ -30,6 +35,65 @@ MAX_TARGET_SPEED_MPS = 20.0  # a velocity target above this is absurd: refused
 MAX_TARGET_RANGE_M = 10_000.0  # likewise for a position target
 MAX_YAW_RATE_RPS = math.radians(360.0)
 INT16_MAX = 32767
+UINT16_MAX = 65535
+# The ArduCopter release whose behaviour this autopilot follows, as AUTOPILOT_VERSION packs it.
+COPTER_VERSION = (4, 5, 7)
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+)  # no FTP, fence, rally, terrain, flight termination or attitude targets
+# SYS_STATUS sensors a copter reports, always present (ArduPilot's GCS_Copter).
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+    | mavlink.MAV_SYS_STATUS_AHRS
+    | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+)
+POSITION_CONTROL = (
+    mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+)
+POSITION_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.LAND, Mode.BRAKE, Mode.RTL, Mode.AUTO})
+# EKF_STATUS_REPORT flags of ArduPilot's EKF3 with a 3D fix, and without one.
+EKF_GOOD = (
+    mavlink.EKF_ATTITUDE
+    | mavlink.EKF_VELOCITY_HORIZ
+    | mavlink.EKF_VELOCITY_VERT
+    | mavlink.EKF_POS_HORIZ_REL
+    | mavlink.EKF_POS_HORIZ_ABS
+    | mavlink.EKF_POS_VERT_ABS
+    | mavlink.EKF_PRED_POS_HORIZ_REL
+    | mavlink.EKF_PRED_POS_HORIZ_ABS
+)
+EKF_NO_GPS = (
+    mavlink.EKF_ATTITUDE
+    | mavlink.EKF_VELOCITY_VERT
+    | mavlink.EKF_POS_VERT_ABS
+    | mavlink.EKF_CONST_POS_MODE
+)
+MISSION_HANDLED = (
+    "MISSION_COUNT",
+    "MISSION_REQUEST_LIST",
+    "MISSION_REQUEST_INT",
+    "MISSION_REQUEST",
+    "MISSION_CLEAR_ALL",
+    "MISSION_ACK",
+)
 
 # Default stream intervals (s), like an ArduCopter SITL serial0 after a GCS asks for streams.
 DEFAULT_INTERVALS_S: dict[int, float] = {
@@ -44,7 +108,12 @@ DEFAULT_INTERVALS_S: dict[int, float] = {
     mavlink.MAVLINK_MSG_ID_VFR_HUD: 0.25,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
     mavlink.MAVLINK_MSG_ID_SIMSTATE: 0.1,
+    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
 }
+ON_REQUEST_INTERVAL_S = 1.0  # a message with no default stream, at interval 0 ("default")
 
 # REQUEST_DATA_STREAM groups (ArduPilot's SRx_ streams) and the messages they carry.
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
@@ -55,6 +124,7 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (
         mavlink.MAVLINK_MSG_ID_SYS_STATUS,
         mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
     ),
     mavlink.MAV_DATA_STREAM_POSITION: (
         mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
@@ -65,7 +135,12 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         mavlink.MAVLINK_MSG_ID_SIMSTATE,
     ),
     mavlink.MAV_DATA_STREAM_EXTRA2: (mavlink.MAVLINK_MSG_ID_VFR_HUD,),
-    mavlink.MAV_DATA_STREAM_EXTRA3: (mavlink.MAVLINK_MSG_ID_HOME_POSITION,),
+    mavlink.MAV_DATA_STREAM_EXTRA3: (
+        mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+        mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+        mavlink.MAVLINK_MSG_ID_BATTERY_STATUS,
+        mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
+    ),
 }
 STREAM_GROUPS[mavlink.MAV_DATA_STREAM_ALL] = tuple(
     msg_id for group in STREAM_GROUPS.values() for msg_id in group
@@ -82,11 +157,15 @@ def _int16(value: float) -> int:
 class MavlinkVehicle:
     """Answers MAVLink for one vehicle of ``world``; sysid is its index + 1."""
 
-    def __init__(self, world: World, index: int) -> None:
+    def __init__(self, world: World, index: int, epoch_us: int = 0) -> None:
+        """``epoch_us``: the Unix time (µs) at simulated time 0, for SYSTEM_TIME."""
         self.world = world
         self.vehicle: Vehicle = world.vehicles[index]
         self.sysid = index + 1
+        self.epoch_us = epoch_us
         self.mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=AUTOPILOT_COMPID)
+        ap = self.vehicle.autopilot
+        self.mission = MissionProtocol(self.mav, self.vehicle.origin, ap.load_mission, self._home)
         self.intervals_s = dict(DEFAULT_INTERVALS_S)
         self._next_due_s: dict[int, float] = {}
         self.dropped: Counter[str] = Counter()  # messages ignored: malformed, misaddressed, bad
@@ -157,11 +236,33 @@ class MavlinkVehicle:
             return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
         if cmd == mavlink.MAV_CMD_NAV_LAND:
             return [self._result(cmd, ap.set_mode(Mode.LAND))]
+        if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return [self._result(cmd, ap.set_mode(Mode.RTL))]
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:
             return [self._set_mode(cmd, int(p[0]), p[1])]
+        if cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            if not (math.isfinite(p[0]) and math.isfinite(p[1]) and p[1] > 0):
+                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+            return [self._result(cmd, ap.set_speed(int(p[0]), p[1]))]
+        if cmd == mavlink.MAV_CMD_DO_REPOSITION:
+            if msg.get_type() != "COMMAND_INT":  # ArduCopter takes it as COMMAND_INT only
+                return [self._ack(cmd, mavlink.MAV_RESULT_UNSUPPORTED)]
+            return [self._reposition(msg)]
+        if cmd == mavlink.MAV_CMD_MISSION_START:
+            if p[0] != 0 or p[1] != 0:  # ArduCopter starts from the current item only
+                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+            return [self._result(cmd, ap.start_mission())]
+        if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            seq = int(p[0]) if math.isfinite(p[0]) else -1
+            if not 0 <= seq < self.mission.count:
+                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+            ap.mission.set_current(seq)
+            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), self.mission_current()]
+        if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), self.autopilot_version()]
         if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            msg_id, interval_us = int(p[0]), p[1]
-            if msg_id not in DEFAULT_INTERVALS_S or not math.isfinite(interval_us):
+            msg_id, interval_us = int(p[0]) if math.isfinite(p[0]) else -1, p[1]
+            if msg_id not in _BUILDERS or not math.isfinite(interval_us):
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
             self._set_interval(msg_id, interval_us)
             return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
@@ -175,6 +276,39 @@ class MavlinkVehicle:
                 return [self._ack(cmd, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
             return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *built]
         return [self._ack(cmd, mavlink.MAV_RESULT_UNSUPPORTED)]
+
+    def _local_of(self, frame: int, lat_e7: int, lon_e7: int, alt: float):
+        """A global position as the vehicle's local NED (m); None for a frame it cannot use
+        (terrain: this vehicle has no terrain data)."""
+        origin = self.vehicle.origin
+        above_m = altitude_above_home_m(frame, alt, origin)
+        if above_m is None:
+            return None
+        n, e, _ = origin.to_ned(lat_e7 / 1e7, lon_e7 / 1e7, origin.alt_m)
+        return n, e, -above_m
+
+    def _reposition(self, msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message:
+        """MAV_CMD_DO_REPOSITION as ArduCopter: fly to x, y, z in GUIDED, switching to GUIDED
+        only when param2 asks (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE). Speed and yaw are
+        ignored, as ArduCopter ignores them; a NaN altitude keeps the current one."""
+        cmd, ap = msg.command, self.vehicle.autopilot
+        change_mode = math.isfinite(msg.param2) and int(msg.param2) & (
+            mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        )
+        if ap.mode != Mode.GUIDED and not change_mode:
+            return self._ack(cmd, mavlink.MAV_RESULT_DENIED)
+        if math.isfinite(msg.z):
+            target = self._local_of(msg.frame, msg.x, msg.y, msg.z)
+        else:
+            height_m = -self.world.states[self.vehicle.index].pos_ned_m[2]
+            target = self._local_of(mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, msg.x, msg.y, height_m)
+        if target is None or (msg.x == 0 and msg.y == 0):
+            return self._ack(cmd, mavlink.MAV_RESULT_DENIED)
+        if ap.mode != Mode.GUIDED:
+            reason = ap.set_mode(Mode.GUIDED)
+            if reason is not None:
+                return self._result(cmd, reason)
+        return self._result(cmd, ap.set_position_target(target, None))
 
     def _result(self, cmd: int, reason: str | None) -> mavlink.MAVLink_message:
         if reason is None:
@@ -200,7 +334,7 @@ class MavlinkVehicle:
         if interval_us < 0:
             self.intervals_s.pop(msg_id, None)
         elif interval_us == 0:
-            self.intervals_s[msg_id] = DEFAULT_INTERVALS_S[msg_id]
+            self.intervals_s[msg_id] = DEFAULT_INTERVALS_S.get(msg_id, ON_REQUEST_INTERVAL_S)
         else:
             self.intervals_s[msg_id] = interval_us / 1e6
         self._next_due_s.pop(msg_id, None)
@@ -218,29 +352,15 @@ class MavlinkVehicle:
         return []
 
     def _position_target(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
-        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.yaw, msg.yaw_rate)
-        if not all(math.isfinite(v) for v in values):
-            self.dropped["non-finite setpoint"] += 1
-            return []
+        """SET_POSITION_TARGET_LOCAL_NED, in LOCAL_NED or BODY_OFFSET_NED."""
         if msg.coordinate_frame not in _LOCAL_FRAMES:
             self.dropped["unsupported frame"] += 1
             return []
-        mask = msg.type_mask
-        use_pos = not mask & IGNORE_POS
-        use_vel = not mask & IGNORE_VEL
-        if (mask & IGNORE_ACC) != IGNORE_ACC or mask & FORCE_SET or not (use_pos or use_vel):
-            self.dropped["unsupported type mask"] += 1
-            return []
-        if (
-            math.hypot(msg.vx, msg.vy, msg.vz) > MAX_TARGET_SPEED_MPS
-            or math.hypot(msg.x, msg.y, msg.z) > MAX_TARGET_RANGE_M
-            or abs(msg.yaw_rate) > MAX_YAW_RATE_RPS
-        ):
-            self.dropped["absurd setpoint"] += 1
+        if not self._valid_target(msg, (msg.x, msg.y, msg.z)):
             return []
         nav = self.world.states[self.vehicle.index]
         pos, vel = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
-        yaw = None if mask & IGNORE_YAW else msg.yaw
+        yaw = msg.yaw
         if msg.coordinate_frame == mavlink.MAV_FRAME_BODY_OFFSET_NED:
             c, s = math.cos(nav.yaw_rad), math.sin(nav.yaw_rad)
             pos = (
@@ -249,17 +369,118 @@ class MavlinkVehicle:
                 nav.pos_ned_m[2] + pos[2],
             )
             vel = (c * vel[0] - s * vel[1], s * vel[0] + c * vel[1], vel[2])
-            if yaw is not None:
-                yaw = wrap_pi(nav.yaw_rad + yaw)
+            yaw = wrap_pi(nav.yaw_rad + yaw)
+        self._apply_target(msg.type_mask, pos, vel, yaw, msg.yaw_rate)
+        return []
+
+    def _global_target(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        """SET_POSITION_TARGET_GLOBAL_INT, in an absolute or relative-altitude frame (no
+        terrain frames: this vehicle has no terrain data); ignored outside GUIDED, without
+        an answer, as ArduCopter does."""
+        use_pos = not msg.type_mask & IGNORE_POS
+        pos = self._local_of(msg.coordinate_frame, msg.lat_int, msg.lon_int, msg.alt)
+        if pos is None:
+            self.dropped["unsupported frame"] += 1
+            return []
+        if not self._valid_target(msg, pos if use_pos else (0.0, 0.0, 0.0)):
+            return []
+        self._apply_target(msg.type_mask, pos, (msg.vx, msg.vy, msg.vz), msg.yaw, msg.yaw_rate)
+        return []
+
+    def _valid_target(self, msg: mavlink.MAVLink_message, pos: tuple[float, ...]) -> bool:
+        """A target's numbers and type mask make sense (else it is dropped, and counted)."""
+        values = (*pos, msg.vx, msg.vy, msg.vz, msg.yaw, msg.yaw_rate)
+        mask = msg.type_mask
+        if not all(math.isfinite(v) for v in values):
+            self.dropped["non-finite setpoint"] += 1
+            return False
+        use_pos, use_vel = not mask & IGNORE_POS, not mask & IGNORE_VEL
+        if (mask & IGNORE_ACC) != IGNORE_ACC or mask & FORCE_SET or not (use_pos or use_vel):
+            self.dropped["unsupported type mask"] += 1
+            return False
+        if (
+            math.hypot(msg.vx, msg.vy, msg.vz) > MAX_TARGET_SPEED_MPS
+            or (use_pos and math.hypot(*pos) > MAX_TARGET_RANGE_M)
+            or abs(msg.yaw_rate) > MAX_YAW_RATE_RPS
+        ):
+            self.dropped["absurd setpoint"] += 1
+            return False
+        return True
+
+    def _apply_target(
+        self,
+        mask: int,
+        pos_ned_m: tuple[float, float, float],
+        vel_ned_mps: tuple[float, float, float],
+        yaw_rad: float,
+        yaw_rate_rps: float,
+    ) -> None:
         ap = self.vehicle.autopilot
-        if use_pos:
-            reason = ap.set_position_target(pos, yaw)
+        yaw = None if mask & IGNORE_YAW else yaw_rad
+        if not mask & IGNORE_POS:
+            reason = ap.set_position_target(pos_ned_m, yaw)
         else:
-            yaw_rate = 0.0 if mask & IGNORE_YAW_RATE else msg.yaw_rate
-            reason = ap.set_velocity_target(vel, yaw_rate, yaw)
+            yaw_rate = 0.0 if mask & IGNORE_YAW_RATE else yaw_rate_rps
+            reason = ap.set_velocity_target(vel_ned_mps, yaw_rate, yaw)
         if reason is not None:
             self.refused[reason] += 1
-        return []
+
+    # --- missions -------------------------------------------------------------------------------
+
+    def _mission_message(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        return self.mission.handle(msg, self.world.time_s)
+
+    def _mission_item(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        """An item of an upload, or (current = 2) a ground station's "fly here" in GUIDED,
+        or (current = 3) a new altitude for it, as ArduCopter takes them."""
+        if msg.current not in (2, 3):
+            return self.mission.handle(msg, self.world.time_s)
+        ap = self.vehicle.autopilot
+        item = Item(msg.frame, msg.command, (0.0,) * 4, 0, 0, msg.z)
+        x, y = (
+            (msg.x, msg.y)
+            if msg.get_type() == "MISSION_ITEM_INT"
+            else (
+                round(msg.x * 1e7),
+                round(msg.y * 1e7),
+            )
+        )
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        if msg.current == 3:
+            height = altitude_above_home_m(item.frame, msg.z, self.vehicle.origin)
+            if height is not None and math.isfinite(height):
+                n, e, _ = ap.pos_target_ned_m
+                ap.set_position_target((n, e, -height), None)
+            return [self.mav.mission_ack_encode(*peer, mavlink.MAV_MISSION_ACCEPTED, 0)]
+        target = self._local_of(msg.frame, int(x), int(y), msg.z) if math.isfinite(msg.z) else None
+        result = mavlink.MAV_MISSION_ERROR
+        in_guided = target is not None and ap.mode == Mode.GUIDED
+        if in_guided and ap.set_position_target(target, None) is None:
+            result = mavlink.MAV_MISSION_ACCEPTED
+        return [self.mav.mission_ack_encode(*peer, result, 0)]
+
+    def _mission_set_current(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        if 0 <= msg.seq < self.mission.count:
+            self.vehicle.autopilot.mission.set_current(msg.seq)
+        return [self.mission_current()]
+
+    def _home(self) -> Item:
+        """Mission item 0: home, where the vehicle started, as ArduPilot reports it."""
+        o = self.vehicle.origin
+        return Item(
+            mavlink.MAV_FRAME_GLOBAL,
+            mavlink.MAV_CMD_NAV_WAYPOINT,
+            (0.0, 0.0, 0.0, 0.0),
+            round(o.lat_deg * 1e7),
+            round(o.lon_deg * 1e7),
+            o.alt_m,
+        )
+
+    def _timesync(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        """A request (tc1 = 0) is answered with this vehicle's clock in ns, ts1 echoed."""
+        if msg.tc1 != 0:
+            return []
+        return [self.mav.timesync_encode(int(self.world.time_s * 1e9), msg.ts1)]
 
     def _param_value(self, index: int) -> mavlink.MAVLink_message:
         name = self._param_names[index]
@@ -294,14 +515,30 @@ class MavlinkVehicle:
         if not math.isfinite(msg.param_value):
             self.dropped["non-finite parameter"] += 1
             return [self._param_value(index)]
+        refusal = value_refusal(self._param_names[index], msg.param_value)
+        if refusal is not None:
+            self.refused[refusal] += 1
+            return [
+                self._statustext(mavlink.MAV_SEVERITY_WARNING, refusal),
+                self._param_value(index),
+            ]
         self.vehicle.set_param(self._param_names[index], msg.param_value)
         return [self._param_value(index)]
 
     # --- outgoing ------------------------------------------------------------------------------
 
     def due(self, now_s: float) -> list[mavlink.MAVLink_message]:
-        """The stream messages due at ``now_s`` (simulated)."""
-        out: list[mavlink.MAVLink_message] = []
+        """The stream messages due at ``now_s`` (simulated), and what the autopilot and the
+        mission protocol have to say: texts, items reached, requests sent again."""
+        ap = self.vehicle.autopilot
+        out = self.mission.due(now_s)
+        for severity, text in ap.messages + self.mission.texts:
+            out.append(self._statustext(severity, text))
+        ap.messages.clear()
+        self.mission.texts.clear()
+        for seq in ap.mission.reached:
+            out.append(self.mav.mission_item_reached_encode(seq))
+        ap.mission.reached.clear()
         for msg_id, interval in self.intervals_s.items():
             if now_s + 1e-9 >= self._next_due_s.get(msg_id, 0.0):
                 self._next_due_s[msg_id] = now_s + interval
@@ -333,13 +570,116 @@ class MavlinkVehicle:
         )
 
     def sys_status(self) -> mavlink.MAVLink_message:
-        sensors = (
-            mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
-            | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-            | mavlink.MAV_SYS_STATUS_SENSOR_GPS
-        )
+        """ArduCopter's sensor bits; the pre-arm check healthy only when arming would pass
+        (or the vehicle is armed), as ArduPilot sets it."""
+        ap, pack = self.vehicle.autopilot, self.vehicle.battery
+        enabled = SENSORS
+        if ap.mode not in POSITION_MODES:
+            enabled &= ~POSITION_CONTROL
+        if not ap.params.ARMING_CHECK:
+            enabled &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        health = enabled
+        if self.vehicle.gps_sample.fix_type < GPS_FIX_3D:
+            health &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
+        if ap.battery_low is not None:
+            health &= ~mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+        if not ap.armed and ap.prearm_failure() is not None:
+            health &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
         return self.mav.sys_status_encode(
-            sensors, sensors, sensors, 200, 12600, -1, -1, 0, 0, 0, 0, 0, 0
+            SENSORS,
+            enabled,
+            health,
+            200,
+            round(pack.voltage_v * 1000),
+            round(pack.current_a * 100),
+            self._remaining_percent(),
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
+
+    def _remaining_percent(self) -> int:
+        """Of BATT_CAPACITY, from the charge used, as ArduPilot's monitor counts it."""
+        capacity = self.vehicle.params.BATT_CAPACITY
+        if capacity <= 0:
+            return -1
+        used = self.vehicle.battery.consumed_mah / capacity
+        return max(0, min(100, round(100.0 * (1.0 - used))))
+
+    def battery_status(self) -> mavlink.MAVLink_message:
+        """The pack as ArduPilot's analog monitor reports it: the pack voltage in the first
+        cell field (no cell monitor), no temperature."""
+        ap, pack = self.vehicle.autopilot, self.vehicle.battery
+        voltages = [round(pack.voltage_v * 1000)] + [UINT16_MAX] * 9
+        state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
+        if ap.battery_low is not None:
+            state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
+        return self.mav.battery_status_encode(
+            0,
+            mavlink.MAV_BATTERY_FUNCTION_UNKNOWN,
+            mavlink.MAV_BATTERY_TYPE_UNKNOWN,
+            INT16_MAX,
+            voltages,
+            round(pack.current_a * 100),
+            round(pack.consumed_mah),
+            round(pack.energy_j / 100.0),
+            self._remaining_percent(),
+            0,
+            state,
+            [0, 0, 0, 0],
+            0,
+            0,
+        )
+
+    def ekf_status_report(self) -> mavlink.MAVLink_message:
+        fix = self.vehicle.gps_sample.fix_type >= GPS_FIX_3D
+        return self.mav.ekf_status_report_encode(
+            EKF_GOOD if fix else EKF_NO_GPS, 0.02, 0.02, 0.02, 0.02, 0.0, 0.0
+        )
+
+    def system_time(self) -> mavlink.MAVLink_message:
+        return self.mav.system_time_encode(
+            self.epoch_us + int(self.world.time_s * 1e6), self._time_boot_ms()
+        )
+
+    def mission_current(self) -> mavlink.MAVLink_message:
+        ap = self.vehicle.autopilot
+        auto = ap.mission
+        if not auto.has_items():
+            state = mavlink.MISSION_STATE_NO_MISSION
+        elif auto.finished:
+            state = mavlink.MISSION_STATE_COMPLETE
+        elif ap.mode == Mode.AUTO:
+            state = mavlink.MISSION_STATE_ACTIVE
+        elif auto.started:
+            state = mavlink.MISSION_STATE_PAUSED
+        else:
+            state = mavlink.MISSION_STATE_NOT_STARTED
+        total = max(self.mission.count - 1, 0)
+        return self.mav.mission_current_encode(
+            auto.current, total, state, int(ap.mode == Mode.AUTO)
+        )
+
+    def extended_sys_state(self) -> mavlink.MAVLink_message:
+        ap = self.vehicle.autopilot
+        if ap.landed:
+            landed = mavlink.MAV_LANDED_STATE_ON_GROUND
+        elif ap.landing:
+            landed = mavlink.MAV_LANDED_STATE_LANDING
+        elif ap.mode == Mode.GUIDED and ap.guided == Guided.TAKEOFF:
+            landed = mavlink.MAV_LANDED_STATE_TAKEOFF
+        else:
+            landed = mavlink.MAV_LANDED_STATE_IN_AIR
+        return self.mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
+
+    def autopilot_version(self) -> mavlink.MAVLink_message:
+        major, minor, patch = COPTER_VERSION
+        version = major << 24 | minor << 16 | patch << 8 | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
+        return self.mav.autopilot_version_encode(
+            CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid, [0] * 18
         )
 
     def gps_raw_int(self) -> mavlink.MAVLink_message:
@@ -448,6 +788,12 @@ _HANDLERS = {
     "COMMAND_INT": MavlinkVehicle._command,
     "SET_MODE": MavlinkVehicle._set_mode_message,
     "SET_POSITION_TARGET_LOCAL_NED": MavlinkVehicle._position_target,
+    "SET_POSITION_TARGET_GLOBAL_INT": MavlinkVehicle._global_target,
+    "MISSION_ITEM_INT": MavlinkVehicle._mission_item,
+    "MISSION_ITEM": MavlinkVehicle._mission_item,
+    "MISSION_SET_CURRENT": MavlinkVehicle._mission_set_current,
+    "TIMESYNC": MavlinkVehicle._timesync,
+    **{kind: MavlinkVehicle._mission_message for kind in MISSION_HANDLED},
     "PARAM_REQUEST_LIST": MavlinkVehicle._param_request_list,
     "PARAM_REQUEST_READ": MavlinkVehicle._param_request_read,
     "PARAM_SET": MavlinkVehicle._param_set,
@@ -466,4 +812,10 @@ _BUILDERS = {
     mavlink.MAVLINK_MSG_ID_VFR_HUD: MavlinkVehicle.vfr_hud,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: MavlinkVehicle.home_position,
     mavlink.MAVLINK_MSG_ID_SIMSTATE: MavlinkVehicle.simstate,
+    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: MavlinkVehicle.battery_status,
+    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: MavlinkVehicle.ekf_status_report,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: MavlinkVehicle.system_time,
+    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: MavlinkVehicle.mission_current,
+    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: MavlinkVehicle.extended_sys_state,
+    mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: MavlinkVehicle.autopilot_version,
 }

@@ -189,7 +189,7 @@ class Sitl:
                     if tlog_dir
                     else None
                 )
-                face = MavlinkVehicle(world, i)
+                face = MavlinkVehicle(world, i, self._epoch_us)
                 self.endpoints.append(Endpoint(face, i, tlog, self.selector))
         except BaseException:
             self.close()

@@ -12,6 +12,7 @@ import numpy as np
 
 from flightsim.airframe import Airframe, AirframeState
 from flightsim.autopilot import Autopilot
+from flightsim.battery import BATTERY_RATE_HZ, Battery
 from flightsim.clock import Clock
 from flightsim.contacts import Event, TouchSensor
 from flightsim.copter_params import CopterParams
@@ -24,6 +25,7 @@ from mav_common.protocol import GPS_FIX_NONE
 
 Vec3 = tuple[float, float, float]
 STILL_AIR: Vec3 = (0.0, 0.0, 0.0)
+BATTERY_STREAM = 0xBA77  # the packs' random streams, apart from the sensors'
 
 
 class Vehicle:
@@ -38,6 +40,7 @@ class Vehicle:
         heading_rad: float,
         rng: np.random.Generator,
         start_height_m: float,
+        battery_rng: np.random.Generator,
     ) -> None:
         home = world.home
         self.index = index
@@ -64,6 +67,7 @@ class Vehicle:
                 (world.seed * 2 + index) % 2**31,
             )
         self.autopilot = Autopilot(params)
+        self.battery = Battery(world.battery, battery_rng)
         self.gps = Gps(world.gps, self.origin, rng)
         self.imu = Imu(world.imu, rng)
         self.ahrs = Ahrs(world.ahrs, rng)
@@ -106,6 +110,8 @@ class World:
         self._ap_every = rate // int(params.SCHED_LOOP_RATE)
         self._ap_dt_s = self._ap_every * self.dt_s
         self._contact_every = rate // config.contacts.rate_hz
+        self._battery_every = rate // BATTERY_RATE_HZ
+        self._battery_dt_s = self._battery_every * self.dt_s
         self._log_every = rate // config.truth_log.rate_hz
         self.seed = config.seed if seed is None else seed
         heading = math.radians(
@@ -113,6 +119,11 @@ class World:
         )
         self.heading_rad = heading
         rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(vehicles)]
+        # The packs draw from streams of their own, so the sensors' noise is as without them.
+        battery_rngs = [
+            np.random.default_rng(s)
+            for s in np.random.SeedSequence([self.seed, BATTERY_STREAM]).spawn(vehicles)
+        ]
         sep = config.formation.separation_m
         right = (-math.sin(heading), math.cos(heading))
         self.vehicles: list[Vehicle] = []
@@ -130,6 +141,7 @@ class World:
                     heading,
                     rngs[i],
                     start_height_m,
+                    battery_rngs[i],
                 )
             )
         self.payload: Payload | None = None
@@ -209,9 +221,13 @@ class World:
                     v.gps_sample = v.gps.sample(t, state)
                 if ap:
                     v.attitude = attitude = v.ahrs.sample(t, state)
+                    pilot, pack = v.autopilot, v.battery
                     v.airframe.command(
-                        *v.autopilot.update(t, ap_dt_s, state, attitude, v.gps_sample.fix_type)
+                        *pilot.update(t, ap_dt_s, state, attitude, v.gps_sample.fix_type, pack)
                     )
+                    if k % self._battery_every == 0:
+                        hover = v.params.MOT_THST_HOVER
+                        pack.step(self._battery_dt_s, pilot.armed, pilot.throttle, hover)
         if k % self._contact_every == 0:
             drones = [self.world_position_ned_m(i) for i in range(len(self.vehicles))]
             payload_pos = tuple(self.payload.pos_ned_m) if self.payload else (math.inf,) * 3

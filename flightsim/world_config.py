@@ -133,6 +133,28 @@ class WindConfig:
 
 
 @dataclass(frozen=True)
+class BatteryConfig:
+    cells: int
+    capacity_mah: float
+    start_charge: float
+    start_charge_sigma: float
+    hover_current_a: float
+    avionics_current_a: float
+    internal_resistance_ohm: float
+    voltage_noise_v: float
+
+    def __post_init__(self) -> None:
+        require(1 <= self.cells <= 14, "battery.cells lies within 1..14")
+        require(self.capacity_mah > 0.0, "battery.capacity_mah must be positive")
+        require(0.0 < self.start_charge <= 1.0, "battery.start_charge lies within 0..1")
+        require(self.start_charge_sigma >= 0.0, "battery.start_charge_sigma must be >= 0")
+        require(self.hover_current_a > 0.0, "battery.hover_current_a must be positive")
+        require(self.avionics_current_a >= 0.0, "battery.avionics_current_a must be >= 0")
+        require(self.internal_resistance_ohm >= 0.0, "battery.internal_resistance_ohm >= 0")
+        require(self.voltage_noise_v >= 0.0, "battery.voltage_noise_v must be >= 0")
+
+
+@dataclass(frozen=True)
 class TruthLogConfig:
     rate_hz: int
 
@@ -153,6 +175,7 @@ class WorldConfig:
     imu: ImuConfig
     ahrs: AhrsConfig
     wind: WindConfig
+    battery: BatteryConfig
     truth_log: TruthLogConfig
 
 

@@ -1,0 +1,208 @@
+"""Where RTL and AUTO take the vehicle: a leg at a time, as ArduCopter's mode_rtl and
+mode_auto sequence them.
+
+A ``Leg`` is a position to fly to at a speed, or a landing; the autopilot flies it. Positions
+are in the vehicle's local NED frame (metres), whose origin is home on the ground.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from flightsim.copter_params import CopterParams
+
+Vec3 = tuple[float, float, float]
+HOME_NED_M: Vec3 = (0.0, 0.0, 0.0)
+ALT_REACHED_M = 0.3  # a climb or descent this close to its altitude is done
+
+
+class Leg(NamedTuple):
+    """Fly to ``pos_ned_m`` at ``speed_mps`` (None: WPNAV_SPEED), or land (``pos_ned_m``
+    None): straight down from where the landing began."""
+
+    pos_ned_m: Vec3 | None
+    speed_mps: float | None = None
+
+
+LAND = Leg(None)
+
+
+@dataclass(frozen=True)
+class NavItem:
+    """One mission item, its place resolved into the local frame (None: where the vehicle is
+    when the item starts; a None altitude keeps the current one)."""
+
+    seq: int
+    command: int
+    ne_m: tuple[float, float] | None
+    alt_m: float | None  # above home
+    hold_s: float = 0.0
+    radius_m: float = 0.0  # 0: WPNAV_RADIUS
+    speed_mps: float | None = None  # DO_CHANGE_SPEED's
+
+
+NAV_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_NAV_WAYPOINT,
+        mavlink.MAV_CMD_NAV_TAKEOFF,
+        mavlink.MAV_CMD_NAV_LAND,
+        mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    }
+)
+MISSION_COMMANDS = NAV_COMMANDS | {mavlink.MAV_CMD_DO_CHANGE_SPEED}
+
+
+def _horizontal_m(a: Vec3, ne: tuple[float, float]) -> float:
+    return math.hypot(a[0] - ne[0], a[1] - ne[1])
+
+
+class Rtl:
+    """Climb to RTL_ALT (at least RTL_CLIMB_MIN higher), return above home, loiter
+    RTL_LOIT_TIME, then land, or hover at RTL_ALT_FINAL."""
+
+    def __init__(self, params: CopterParams, pos_ned_m: Vec3) -> None:
+        self.params = params
+        alt_m = -pos_ned_m[2] + params.RTL_CLIMB_MIN / 100.0
+        if params.RTL_ALT > 0:
+            alt_m = max(alt_m, params.RTL_ALT / 100.0)
+        self.return_d_m = -alt_m
+        self.start_ne_m = (pos_ned_m[0], pos_ned_m[1])
+        self.stage = "climb"
+        self._loiter_since_s: float | None = None
+
+    def leg(self, time_s: float, pos_ned_m: Vec3) -> Leg:
+        p = self.params
+        speed = p.RTL_SPEED / 100.0 if p.RTL_SPEED > 0 else None
+        if self.stage == "climb":
+            if abs(pos_ned_m[2] - self.return_d_m) > ALT_REACHED_M:
+                return Leg((*self.start_ne_m, self.return_d_m))
+            self.stage = "return"
+        home = (HOME_NED_M[0], HOME_NED_M[1], self.return_d_m)
+        if self.stage == "return":
+            if _horizontal_m(pos_ned_m, home[:2]) > p.WPNAV_RADIUS / 100.0:
+                return Leg(home, speed)
+            self.stage, self._loiter_since_s = "loiter", time_s
+        if self.stage == "loiter":
+            if time_s - self._loiter_since_s < p.RTL_LOIT_TIME / 1000.0:
+                return Leg(home)
+            self.stage = "final"
+        if p.RTL_ALT_FINAL > 0:
+            return Leg((home[0], home[1], -p.RTL_ALT_FINAL / 100.0))
+        return LAND
+
+
+class AutoMission:
+    """The mission AUTO flies: items by sequence number (0 is home, never flown), the current
+    one, and the ones reached since last asked."""
+
+    def __init__(self, params: CopterParams) -> None:
+        self.params = params
+        self.items: list[NavItem] = []
+        self.current = 0
+        self.reached: list[int] = []  # for MISSION_ITEM_REACHED
+        self.finished = False
+        self.started = False  # flown in AUTO since it was loaded
+        self._item_started = False
+        self._hold_since_s: float | None = None
+        self._start_ne_m: tuple[float, float] = (0.0, 0.0)
+        self._start_d_m = 0.0
+        self._rtl: Rtl | None = None
+        self.speed_mps: float | None = None  # the last DO_CHANGE_SPEED's
+
+    def load(self, items: list[NavItem]) -> None:
+        self.items = items
+        self.started = False
+        self.set_current(min(max(self.current, 1), max(len(items) - 1, 0)))
+
+    def set_current(self, seq: int) -> None:
+        self.current = seq
+        self.finished = False
+        self._item_started = False
+
+    def has_items(self) -> bool:
+        return len(self.items) > 1
+
+    def first_nav(self) -> NavItem | None:
+        return next(
+            (i for i in self.items[max(self.current, 1) :] if i.command in NAV_COMMANDS), None
+        )
+
+    def leg(self, time_s: float, pos_ned_m: Vec3, landed: bool) -> Leg | None:
+        """The leg of the current item (advancing past finished ones); None when the mission
+        is done: hold where it ends."""
+        if self.current == 0:
+            self.set_current(1)
+        self.started = True
+        while not self.finished:
+            if self.current >= len(self.items):
+                self.finished = True
+                return None
+            item = self.items[self.current]
+            if not self._item_started:
+                self._start(item, pos_ned_m)
+            leg = self._leg_of(item, time_s, pos_ned_m, landed)
+            if leg is not None:
+                return leg
+            if item.command in NAV_COMMANDS:
+                self.reached.append(item.seq)
+            self.set_current(self.current + 1)
+        return None
+
+    def landed(self) -> None:
+        """The vehicle touched down on the current item's landing: it is reached, and the
+        mission over."""
+        if self.current < len(self.items):
+            self.reached.append(self.items[self.current].seq)
+        self.current = len(self.items) - 1
+        self.finished = True
+
+    def _start(self, item: NavItem, pos_ned_m: Vec3) -> None:
+        self._item_started = True
+        self._hold_since_s = None
+        self._start_ne_m = (pos_ned_m[0], pos_ned_m[1])
+        self._start_d_m = pos_ned_m[2]
+        self._rtl = (
+            Rtl(self.params, pos_ned_m)
+            if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
+            else None
+        )
+        if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            self.speed_mps = item.speed_mps
+
+    def _target(self, item: NavItem) -> Vec3:
+        ne = item.ne_m if item.ne_m is not None else self._start_ne_m
+        d = -item.alt_m if item.alt_m is not None else self._start_d_m
+        return ne[0], ne[1], d
+
+    def _leg_of(self, item: NavItem, time_s: float, pos: Vec3, landed: bool) -> Leg | None:
+        """The item's leg, or None once it is done."""
+        cmd = item.command
+        if cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            return None
+        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+            target = (*self._start_ne_m, min(self._start_d_m, self._target(item)[2]))
+            return None if pos[2] <= target[2] + ALT_REACHED_M else Leg(target)
+        if cmd == mavlink.MAV_CMD_NAV_WAYPOINT:
+            target = self._target(item)
+            radius = item.radius_m if item.radius_m > 0 else self.params.WPNAV_RADIUS / 100.0
+            if self._hold_since_s is None:
+                if math.dist(pos, target) > radius:
+                    return Leg(target, self.speed_mps)
+                self._hold_since_s = time_s
+            return Leg(target) if time_s - self._hold_since_s < item.hold_s else None
+        if cmd == mavlink.MAV_CMD_NAV_LAND:
+            if landed:
+                return None
+            if item.ne_m is not None and self._hold_since_s is None:
+                above = (*item.ne_m, self._start_d_m)
+                if _horizontal_m(pos, item.ne_m) > self.params.WPNAV_RADIUS / 100.0:
+                    return Leg(above, self.speed_mps)
+                self._hold_since_s = time_s
+            return LAND
+        # MAV_CMD_NAV_RETURN_TO_LAUNCH
+        leg = self._rtl.leg(time_s, pos)
+        return None if landed and leg is LAND else leg

@@ -25,7 +25,7 @@ from flightsim.airframe import AirframeState
 from flightsim.battery import Battery
 from flightsim.control import G_MPS2, AttitudeController, Gains, PositionController, lean_angles
 from flightsim.copter_params import CopterParams
-from flightsim.navigation import LAND, AutoMission, NavItem, Rtl
+from flightsim.navigation import AutoMission, NavItem, Rtl
 from flightsim.sensors import AttitudeSample
 from mav_common.protocol import GPS_FIX_3D, Mode
 
@@ -350,8 +350,8 @@ class Autopilot:
                 leg = self.rtl.leg(time_s, nav.pos_ned_m) if self.rtl else None
             else:
                 leg = self.mission.leg(time_s, nav.pos_ned_m, landed=False)
-            if leg is LAND or (leg is not None and leg.pos_ned_m is None):
-                return self._land_targets(nav)
+            if leg is not None and leg.pos_ned_m is None:
+                return self._land_targets(nav, leg.land_ne_m)
             self.landing = False
             if leg is not None:  # else: the mission is done, hold where it ended
                 self.pos_target_ned_m = leg.pos_ned_m
@@ -375,11 +375,16 @@ class Autopilot:
                 )
         return Targets((pt[0], pt[1]), pt[2], zero, self.yaw_target_rad, 0.0)
 
-    def _land_targets(self, nav: AirframeState) -> Targets:
-        """Hold north/east where the landing began; descend at the landing speed."""
+    def _land_targets(
+        self, nav: AirframeState, onto_ne_m: tuple[float, float] | None = None
+    ) -> Targets:
+        """Hold north/east over ``onto_ne_m``, or where the landing began; descend at the
+        landing speed."""
         if not self.landing:
             self.landing = True
-            if self.mode != Mode.LAND:  # LAND holds where the mode began
+            if onto_ne_m is not None:
+                self.pos_target_ned_m = (*onto_ne_m, nav.pos_ned_m[2])
+            elif self.mode != Mode.LAND:  # LAND holds where the mode began
                 self.pos_target_ned_m = nav.pos_ned_m
         pt = self.pos_target_ned_m
         p = self.params

@@ -211,14 +211,7 @@ class MavlinkVehicle:
             if p[0] not in (0.0, 1.0):
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
             force = int(p[1]) == FORCE_DISARM_MAGIC
-            reason = ap.arm() if p[0] == 1.0 else ap.disarm(force)
-            if reason is None:
-                return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
-            self.refused[reason] += 1
-            return [
-                self._statustext(mavlink.MAV_SEVERITY_CRITICAL, reason),
-                self._ack(cmd, mavlink.MAV_RESULT_FAILED),
-            ]
+            return self._result(cmd, ap.arm() if p[0] == 1.0 else ap.disarm(force))
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
             if msg.get_type() == "COMMAND_INT":
                 if msg.frame != mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT:
@@ -228,30 +221,30 @@ class MavlinkVehicle:
                 alt_m = msg.param7
             if not math.isfinite(alt_m):
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            return [self._result(cmd, ap.takeoff(alt_m))]
+            return self._result(cmd, ap.takeoff(alt_m))
         if cmd == mavlink.MAV_CMD_PREFLIGHT_CALIBRATION:
             # The simulated sensors need no calibration, but never while armed.
             if ap.armed:
                 return [self._ack(cmd, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
             return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
         if cmd == mavlink.MAV_CMD_NAV_LAND:
-            return [self._result(cmd, ap.set_mode(Mode.LAND))]
+            return self._result(cmd, ap.set_mode(Mode.LAND))
         if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            return [self._result(cmd, ap.set_mode(Mode.RTL))]
+            return self._result(cmd, ap.set_mode(Mode.RTL))
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:
-            return [self._set_mode(cmd, int(p[0]), p[1])]
+            return self._set_mode(cmd, int(p[0]), p[1])
         if cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
             if not (math.isfinite(p[0]) and math.isfinite(p[1]) and p[1] > 0):
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            return [self._result(cmd, ap.set_speed(int(p[0]), p[1]))]
+            return self._result(cmd, ap.set_speed(int(p[0]), p[1]))
         if cmd == mavlink.MAV_CMD_DO_REPOSITION:
             if msg.get_type() != "COMMAND_INT":  # ArduCopter takes it as COMMAND_INT only
                 return [self._ack(cmd, mavlink.MAV_RESULT_UNSUPPORTED)]
-            return [self._reposition(msg)]
+            return self._reposition(msg)
         if cmd == mavlink.MAV_CMD_MISSION_START:
             if p[0] != 0 or p[1] != 0:  # ArduCopter starts from the current item only
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            return [self._result(cmd, ap.start_mission())]
+            return self._result(cmd, ap.start_mission())
         if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
             seq = int(p[0]) if math.isfinite(p[0]) else -1
             if not 0 <= seq < self.mission.count:
@@ -287,7 +280,7 @@ class MavlinkVehicle:
         n, e, _ = origin.to_ned(lat_e7 / 1e7, lon_e7 / 1e7, origin.alt_m)
         return n, e, -above_m
 
-    def _reposition(self, msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message:
+    def _reposition(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         """MAV_CMD_DO_REPOSITION as ArduCopter: fly to x, y, z in GUIDED, switching to GUIDED
         only when param2 asks (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE). Speed and yaw are
         ignored, as ArduCopter ignores them; a NaN altitude keeps the current one."""
@@ -296,39 +289,45 @@ class MavlinkVehicle:
             mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
         )
         if ap.mode != Mode.GUIDED and not change_mode:
-            return self._ack(cmd, mavlink.MAV_RESULT_DENIED)
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
         if math.isfinite(msg.z):
             target = self._local_of(msg.frame, msg.x, msg.y, msg.z)
         else:
             height_m = -self.world.states[self.vehicle.index].pos_ned_m[2]
             target = self._local_of(mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, msg.x, msg.y, height_m)
         if target is None or (msg.x == 0 and msg.y == 0):
-            return self._ack(cmd, mavlink.MAV_RESULT_DENIED)
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
         if ap.mode != Mode.GUIDED:
             reason = ap.set_mode(Mode.GUIDED)
             if reason is not None:
                 return self._result(cmd, reason)
         return self._result(cmd, ap.set_position_target(target, None))
 
-    def _result(self, cmd: int, reason: str | None) -> mavlink.MAVLink_message:
+    def _result(self, cmd: int, reason: str | None) -> list[mavlink.MAVLink_message]:
+        """ACCEPTED, or the refusal's reason as a STATUSTEXT and FAILED, as ArduCopter says."""
         if reason is None:
-            return self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)
+            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
         self.refused[reason] += 1
-        return self._ack(cmd, mavlink.MAV_RESULT_FAILED)
+        return [
+            self._statustext(mavlink.MAV_SEVERITY_CRITICAL, reason),
+            self._ack(cmd, mavlink.MAV_RESULT_FAILED),
+        ]
 
-    def _set_mode(self, cmd: int, base_mode: int, custom_mode: float) -> mavlink.MAVLink_message:
+    def _set_mode(
+        self, cmd: int, base_mode: int, custom_mode: float
+    ) -> list[mavlink.MAVLink_message]:
         if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or not math.isfinite(
             custom_mode
         ):
-            return self._ack(cmd, mavlink.MAV_RESULT_DENIED)
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
         try:
             mode = Mode(int(custom_mode))
         except ValueError:
-            return self._ack(cmd, mavlink.MAV_RESULT_DENIED)
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
         return self._result(cmd, self.vehicle.autopilot.set_mode(mode))
 
     def _set_mode_message(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
-        return [self._set_mode(mavlink.MAV_CMD_DO_SET_MODE, msg.base_mode, msg.custom_mode)]
+        return self._set_mode(mavlink.MAV_CMD_DO_SET_MODE, msg.base_mode, msg.custom_mode)
 
     def _set_interval(self, msg_id: int, interval_us: float) -> None:
         if interval_us < 0:

@@ -22,13 +22,12 @@ ALT_REACHED_M = 0.3  # a climb or descent this close to its altitude is done
 
 class Leg(NamedTuple):
     """Fly to ``pos_ned_m`` at ``speed_mps`` (None: WPNAV_SPEED), or land (``pos_ned_m``
-    None): straight down from where the landing began."""
+    None): down onto ``land_ne_m``, or (None) straight down from where the landing began."""
 
     pos_ned_m: Vec3 | None
     speed_mps: float | None = None
+    land_ne_m: tuple[float, float] | None = None
 
-
-LAND = Leg(None)
 
 
 @dataclass(frozen=True)
@@ -92,7 +91,7 @@ class Rtl:
             self.stage = "final"
         if p.RTL_ALT_FINAL > 0:
             return Leg((home[0], home[1], -p.RTL_ALT_FINAL / 100.0))
-        return LAND
+        return Leg(None, land_ne_m=home[:2])
 
 
 class AutoMission:
@@ -202,7 +201,7 @@ class AutoMission:
                 if _horizontal_m(pos, item.ne_m) > self.params.WPNAV_RADIUS / 100.0:
                     return Leg(above, self.speed_mps)
                 self._hold_since_s = time_s
-            return LAND
+            return Leg(None, land_ne_m=item.ne_m)
         # MAV_CMD_NAV_RETURN_TO_LAUNCH
         leg = self._rtl.leg(time_s, pos)
-        return None if landed and leg is LAND else leg
+        return None if landed and leg.pos_ned_m is None else leg

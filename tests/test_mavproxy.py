@@ -1,8 +1,10 @@
 """A real ground station: MAVProxy fetches parameters, switches to GUIDED, arms, takes off to
-10 m and lands, exactly as with ArduCopter SITL."""
+10 m and lands; loads a QGC WPL 110 mission and flies it in AUTO; flies to a place in GUIDED,
+both ways it knows. Exactly as with ArduCopter SITL."""
 
 from __future__ import annotations
 
+import math
 import queue
 import shutil
 import subprocess
@@ -20,7 +22,7 @@ MAVPROXY = shutil.which("mavproxy.py") or str(Path(__file__).parents[1] / ".venv
 
 
 class MavProxy:
-    def __init__(self, workdir: Path) -> None:
+    def __init__(self, workdir: Path, modules: str = "cmdlong,param,mode,arm") -> None:
         self.proc = subprocess.Popen(
             [
                 MAVPROXY,
@@ -29,7 +31,7 @@ class MavProxy:
                 "--state-basedir",
                 str(workdir),
                 "--default-modules",
-                "cmdlong,param,mode,arm",
+                modules,
             ],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
@@ -93,6 +95,86 @@ def test_mavproxy_fetches_parameters_takes_off_to_10m_and_lands(tmp_path) -> Non
         watcher.drain()
         watcher.wait_armed(False, 60.0)
         assert watcher.last["GLOBAL_POSITION_INT"].relative_alt < 300  # mm: on the ground
+    finally:
+        if watcher is not None:
+            watcher.close()
+        mavproxy.close()
+        code, err = sitl.stop(), sitl.text
+    assert code == 0, err
+
+
+HOME = (-35.363261, 149.165230, 584.0)  # world.toml's home
+M_PER_DEG_LAT = 6_378_137.0 * math.pi / 180.0
+
+
+def _lat_lon(n_m: float, e_m: float) -> tuple[float, float]:
+    lon_scale = M_PER_DEG_LAT * math.cos(math.radians(HOME[0]))
+    return HOME[0] + n_m / M_PER_DEG_LAT, HOME[1] + e_m / lon_scale
+
+
+def _wpl(path: Path, waypoints_ne_m: list[tuple[float, float]], alt_m: float) -> None:
+    """A QGC WPL 110 file, as Mission Planner saves one: home, a take-off, the waypoints."""
+    rows = [(0, 1, 0, 16, *HOME)]
+    rows.append((1, 0, 3, 22, 0.0, 0.0, alt_m))
+    for k, (n, e) in enumerate(waypoints_ne_m, start=2):
+        rows.append((k, 0, 3, 16, *_lat_lon(n, e), alt_m))
+    lines = ["QGC WPL 110"]
+    for seq, current, frame, cmd, lat, lon, alt in rows:
+        fields = [seq, current, frame, cmd, 0, 0, 0, 0, f"{lat:.8f}", f"{lon:.8f}", alt, 1]
+        lines.append("\t".join(str(f) for f in fields))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _near(watcher: SimLink, n_m: float, e_m: float, within_m: float, timeout_s: float) -> None:
+    lat, lon = _lat_lon(n_m, e_m)
+
+    def there(m) -> bool:
+        dn = (m.lat / 1e7 - lat) * M_PER_DEG_LAT
+        de = (m.lon / 1e7 - lon) * M_PER_DEG_LAT * math.cos(math.radians(HOME[0]))
+        return math.hypot(dn, de) < within_m
+
+    watcher.drain()
+    watcher.wait_message("GLOBAL_POSITION_INT", timeout_s, there)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed")
+def test_mavproxy_loads_a_mission_flies_it_in_auto_then_flies_to_places_in_guided(
+    tmp_path,
+) -> None:
+    sitl = start_sitl(tmp_path, "--vehicles", "1", speedup=5.0)  # the watcher reads behind
+    mavproxy = MavProxy(tmp_path, "cmdlong,param,mode,arm,wp")
+    watcher = None
+    plan = tmp_path / "square.txt"
+    waypoints = [(15.0, 0.0), (15.0, 15.0)]
+    _wpl(plan, waypoints, 10.0)
+    try:
+        mavproxy.expect(f"Received {len(load_parm().names())} parameters")
+        watcher = SimLink(5760, 1)
+        watcher.wait_gps_fix()
+        mavproxy.send(f"wp load {plan}")
+        mavproxy.expect("Sent all 4 waypoints", 20)
+        mavproxy.send("mode GUIDED")
+        mavproxy.expect("Mode GUIDED", 10)
+        mavproxy.send("arm throttle")
+        mavproxy.expect("ARMED", 10)
+        mavproxy.send("auto")  # takes off from the ground: AUTO_OPTIONS bit 1
+        mavproxy.expect("Mode AUTO", 10)
+        # Read on from where the watcher left off: the item may be reached while MAVProxy talks.
+        watcher.wait_message("MISSION_ITEM_REACHED", 60.0, lambda m: m.seq == 3, fresh=False)
+        _near(watcher, *waypoints[-1], 1.5, 5.0)
+        mavproxy.send("guided {:.8f} {:.8f} 10".format(*_lat_lon(0.0, 15.0)))  # DO_REPOSITION
+        mavproxy.expect("Guided", 10)
+        watcher.wait_message("HEARTBEAT", 5.0, lambda m: m.custom_mode == 4)  # GUIDED now
+        _near(watcher, 0.0, 15.0, 1.0, 30.0)
+        mavproxy.send("set guided_use_reposition 0")  # MISSION_ITEM_INT with current = 2
+        mavproxy.send("guided {:.8f} {:.8f} 10".format(*_lat_lon(5.0, 5.0)))
+        mavproxy.expect("Guided", 10)
+        _near(watcher, 5.0, 5.0, 1.0, 30.0)
+        mavproxy.send("mode LAND")
+        mavproxy.expect("Mode LAND", 10)
+        watcher.drain()
+        watcher.wait_armed(False, 60.0)
     finally:
         if watcher is not None:
             watcher.close()

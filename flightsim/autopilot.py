@@ -173,8 +173,9 @@ class Autopilot:
         if self.nav is not None:
             self._hold_here(self.nav)
             self.rtl = Rtl(self.params, self.nav.pos_ned_m) if mode == Mode.RTL else None
-        if mode == Mode.AUTO:
+        if mode == Mode.AUTO:  # from the current item, at WPNAV_SPEED until told otherwise
             self.mission.set_current(self.mission.current)
+            self.mission.speed_mps = None
 
     def _auto_refusal(self, mission_start: bool) -> str | None:
         mission = self.mission

@@ -40,7 +40,6 @@ class NavItem:
     ne_m: tuple[float, float] | None
     alt_m: float | None  # above home
     hold_s: float = 0.0
-    radius_m: float = 0.0  # 0: WPNAV_RADIUS
     speed_mps: float | None = None  # DO_CHANGE_SPEED's
 
 
@@ -187,9 +186,8 @@ class AutoMission:
             return None if pos[2] <= target[2] + ALT_REACHED_M else Leg(target)
         if cmd == mavlink.MAV_CMD_NAV_WAYPOINT:
             target = self._target(item)
-            radius = item.radius_m if item.radius_m > 0 else self.params.WPNAV_RADIUS / 100.0
             if self._hold_since_s is None:
-                if math.dist(pos, target) > radius:
+                if math.dist(pos, target) > self.params.WPNAV_RADIUS / 100.0:
                     return Leg(target, self.speed_mps)
                 self._hold_since_s = time_s
             return Leg(target) if time_s - self._hold_since_s < item.hold_s else None

@@ -44,6 +44,11 @@ def test_bundled_files_load() -> None:
         ("ANGLE_MAX         2500", "ANGLE_MAX", "expected 'NAME VALUE'"),
         ("ANGLE_MAX         2500", "ANGLE_MAX 2500\nANGLE_MAX 3000", "ANGLE_MAX is set twice"),
         ("LAND_SPEED        50", "", "missing parameter(s) LAND_SPEED"),
+        (
+            "BATT_FS_LOW_ACT   0",
+            "BATT_FS_LOW_ACT   3",
+            "BATT_FS_LOW_ACT = 3 is not supported: 0 (warn only), 1 (LAND), 2 (RTL)",
+        ),
     ],
 )
 def test_bad_parameter_file_is_refused(tmp_path, old: str, new: str, message: str) -> None:
@@ -69,6 +74,7 @@ def test_parameter_errors_name_the_line() -> None:
         ("[gps]\nrate_hz = 5", "[gps]\nrate_hz = 7", "gps.rate_hz = 7 Hz does not divide"),
         ("[imu]\nrate_hz = 100", "[imu]\nrate_hz = 150", "imu.rate_hz = 150 Hz does not divide"),
         ("seed = 1 ", "seed = [1", "not valid TOML"),
+        ("cells = 3 ", "cells = 0 ", "battery.cells lies within 1..14"),
     ],
 )
 def test_bad_world_file_is_refused(tmp_path, old: str, new: str, message: str) -> None:

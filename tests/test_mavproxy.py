@@ -4,6 +4,7 @@ both ways it knows. Exactly as with ArduCopter SITL."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import queue
 import shutil
@@ -18,11 +19,12 @@ from processes import sitl as start_sitl
 
 from flightsim.copter_params import load_parm
 
+DEFAULT_MODULES = "cmdlong,param,mode,arm"
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(__file__).parents[1] / ".venv/bin/mavproxy.py")
 
 
 class MavProxy:
-    def __init__(self, workdir: Path, modules: str = "cmdlong,param,mode,arm") -> None:
+    def __init__(self, workdir: Path, modules: str) -> None:
         self.proc = subprocess.Popen(
             [
                 MAVPROXY,
@@ -68,16 +70,39 @@ class MavProxy:
         self.proc.wait(timeout=10)
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed")
-def test_mavproxy_fetches_parameters_takes_off_to_10m_and_lands(tmp_path) -> None:
-    sitl = start_sitl(tmp_path, speedup=10.0)
-    mavproxy = MavProxy(tmp_path)
+@contextlib.contextmanager
+def _flying(tmp_path: Path, *sitl_args: str, speedup: float, modules: str):
+    """SITL, and MAVProxy on vehicle 1 with its parameters fetched; a second client on the
+    same port (the watcher, with its GPS fix seen) to check on what MAVProxy does. Both
+    stop after; SITL must exit cleanly."""
+    sitl = start_sitl(tmp_path, *sitl_args, speedup=speedup)
+    mavproxy = MavProxy(tmp_path, modules)
     watcher = None
     try:
         mavproxy.expect(f"Received {len(load_parm().names())} parameters")
-        watcher = SimLink(5760, 1)  # a second client on the same port, to check on MAVProxy
+        watcher = SimLink(5760, 1)
         watcher.wait_gps_fix()
+        yield mavproxy, watcher
+    finally:
+        if watcher is not None:
+            watcher.close()
+        mavproxy.close()
+        code, err = sitl.stop(), sitl.text
+    assert code == 0, err
+
+
+def _land(mavproxy: MavProxy, watcher: SimLink) -> None:
+    mavproxy.send("mode LAND")
+    mavproxy.expect("Mode LAND", 10)
+    watcher.drain()
+    watcher.wait_armed(False, 60.0)
+    assert watcher.last["GLOBAL_POSITION_INT"].relative_alt < 300  # mm: on the ground
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed")
+def test_mavproxy_fetches_parameters_takes_off_to_10m_and_lands(tmp_path) -> None:
+    with _flying(tmp_path, speedup=10.0, modules=DEFAULT_MODULES) as (mavproxy, watcher):
         mavproxy.send("mode GUIDED")
         mavproxy.expect("Mode GUIDED", 10)
         watcher.drain()
@@ -90,17 +115,7 @@ def test_mavproxy_fetches_parameters_takes_off_to_10m_and_lands(tmp_path) -> Non
         mavproxy.expect("NAV_TAKEOFF: ACCEPTED", 10)
         watcher.drain()
         watcher.wait_altitude(9.5, 10.5, 30.0)
-        mavproxy.send("mode LAND")
-        mavproxy.expect("Mode LAND", 10)
-        watcher.drain()
-        watcher.wait_armed(False, 60.0)
-        assert watcher.last["GLOBAL_POSITION_INT"].relative_alt < 300  # mm: on the ground
-    finally:
-        if watcher is not None:
-            watcher.close()
-        mavproxy.close()
-        code, err = sitl.stop(), sitl.text
-    assert code == 0, err
+        _land(mavproxy, watcher)
 
 
 HOME = (-35.363261, 149.165230, 584.0)  # world.toml's home
@@ -142,16 +157,14 @@ def _near(watcher: SimLink, n_m: float, e_m: float, within_m: float, timeout_s: 
 def test_mavproxy_loads_a_mission_flies_it_in_auto_then_flies_to_places_in_guided(
     tmp_path,
 ) -> None:
-    sitl = start_sitl(tmp_path, "--vehicles", "1", speedup=5.0)  # the watcher reads behind
-    mavproxy = MavProxy(tmp_path, "cmdlong,param,mode,arm,wp")
-    watcher = None
     plan = tmp_path / "square.txt"
     waypoints = [(15.0, 0.0), (15.0, 15.0)]
     _wpl(plan, waypoints, 10.0)
-    try:
-        mavproxy.expect(f"Received {len(load_parm().names())} parameters")
-        watcher = SimLink(5760, 1)
-        watcher.wait_gps_fix()
+    vehicle = ("--vehicles", "1")  # the watcher reads behind: a slower speed-up
+    with _flying(tmp_path, *vehicle, speedup=5.0, modules=f"{DEFAULT_MODULES},wp") as (
+        mavproxy,
+        watcher,
+    ):
         mavproxy.send(f"wp load {plan}")
         mavproxy.expect("Sent all 4 waypoints", 20)
         mavproxy.send("mode GUIDED")
@@ -171,13 +184,4 @@ def test_mavproxy_loads_a_mission_flies_it_in_auto_then_flies_to_places_in_guide
         mavproxy.send("guided {:.8f} {:.8f} 10".format(*_lat_lon(5.0, 5.0)))
         mavproxy.expect("Guided", 10)
         _near(watcher, 5.0, 5.0, 1.0, 30.0)
-        mavproxy.send("mode LAND")
-        mavproxy.expect("Mode LAND", 10)
-        watcher.drain()
-        watcher.wait_armed(False, 60.0)
-    finally:
-        if watcher is not None:
-            watcher.close()
-        mavproxy.close()
-        code, err = sitl.stop(), sitl.text
-    assert code == 0, err
+        _land(mavproxy, watcher)

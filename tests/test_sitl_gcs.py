@@ -273,14 +273,15 @@ def _wpl(path: Path, items: list[tuple[int, int, tuple[float, ...], float, float
     path.write_text("\n".join(lines) + "\n")
 
 
-def _upload(link: SimLink, items: list, on_request=None) -> int:
-    """MISSION_COUNT, then each requested item as MISSION_ITEM_INT; the final MISSION_ACK."""
+def _upload(link: SimLink, items: list, on_request=None, wait_s: float = 5.0) -> int:
+    """MISSION_COUNT, then each requested item as MISSION_ITEM_INT (unless ``on_request``
+    says False: leave that request unanswered); returns the final MISSION_ACK."""
     link.drain()
     link.conn.mav.mission_count_send(1, 1, len(items), 0)
     while True:
         msg = link.wait(
             lambda m: m.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"),
-            5.0,
+            wait_s,
             "a request or the ACK",
             fresh=False,
         )
@@ -396,7 +397,8 @@ def test_a_mission_round_trip_with_mavwp_and_the_protocol_rules(link, tmp_path) 
         requests.append(link.sim_time_s)
         return msg.seq < 2
 
-    assert _upload_until_cancelled(link, items, go_silent) == ML.MAV_MISSION_OPERATION_CANCELLED
+    cancelled = _upload(link, items, go_silent, wait_s=12.0)  # long enough for the timeout
+    assert cancelled == ML.MAV_MISSION_OPERATION_CANCELLED
     link.wait_message("STATUSTEXT", 2.0, lambda m: m.text == "Mission upload timeout", fresh=False)
     gaps = [b - a for a, b in zip(requests[2:], requests[3:], strict=False)]
     assert len(requests) >= 8 and all(0.8 < g < 1.4 for g in gaps), requests
@@ -412,40 +414,6 @@ def test_a_mission_round_trip_with_mavwp_and_the_protocol_rules(link, tmp_path) 
     assert link.wait_message("MISSION_ACK", 2.0, fresh=False).type == ML.MAV_MISSION_ACCEPTED
     assert _download(link, True) == []
     assert link.set_mode("AUTO") == ML.MAV_RESULT_FAILED  # no mission
-
-
-def _upload_until_cancelled(link: SimLink, items: list, on_request) -> int:
-    """As _upload, with its waits long enough for the 8 s timeout."""
-    link.drain()
-    link.conn.mav.mission_count_send(1, 1, len(items), 0)
-    while True:
-        msg = link.wait(
-            lambda m: m.get_type() in ("MISSION_REQUEST", "MISSION_ACK"),
-            12.0,
-            "the timeout",
-            fresh=False,
-        )
-        if msg.get_type() == "MISSION_ACK":
-            return msg.type
-        if on_request(msg):
-            w = items[msg.seq]
-            link.conn.mav.mission_item_int_send(
-                1,
-                1,
-                w.seq,
-                w.frame,
-                w.command,
-                0,
-                1,
-                w.param1,
-                w.param2,
-                w.param3,
-                w.param4,
-                round(w.x * 1e7),
-                round(w.y * 1e7),
-                w.z,
-                0,
-            )
 
 
 def test_auto_flies_takeoff_waypoint_hold_and_land_then_rtl(sitl, link, tmp_path) -> None:

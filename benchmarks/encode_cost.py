@@ -17,7 +17,8 @@ import time
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.copter_params import load_parm
-from flightsim.mavlink_vehicle import DEFAULT_INTERVALS_S, MavlinkVehicle
+from flightsim.mavlink_vehicle import MavlinkVehicle
+from flightsim.telemetry import DEFAULT_INTERVALS_S
 from flightsim.world import World
 from flightsim.world_config import load_world
 from mav_common.protocol import pack_frame

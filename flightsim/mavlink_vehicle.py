@@ -13,15 +13,20 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.autopilot import Guided
 from flightsim.copter_params import value_refusal
 from flightsim.mission_protocol import Item, MissionProtocol, altitude_above_home_m
+from flightsim.telemetry import (
+    BUILT,
+    DEFAULT_INTERVALS_S,
+    ON_REQUEST_INTERVAL_S,
+    STREAM_GROUPS,
+    Telemetry,
+)
 from flightsim.world import Vehicle, World
 from mav_common.geo import wrap_pi
 from mav_common.protocol import (
     AUTOPILOT_COMPID,
     FORCE_SET,
-    GPS_FIX_3D,
     IGNORE_ACC,
     IGNORE_POS,
     IGNORE_VEL,
@@ -34,58 +39,6 @@ FORCE_DISARM_MAGIC = 21196  # ArduPilot's param2 for a forced arm/disarm
 MAX_TARGET_SPEED_MPS = 20.0  # a velocity target above this is absurd: refused
 MAX_TARGET_RANGE_M = 10_000.0  # likewise for a position target
 MAX_YAW_RATE_RPS = math.radians(360.0)
-INT16_MAX = 32767
-UINT16_MAX = 65535
-# The ArduCopter release whose behaviour this autopilot follows, as AUTOPILOT_VERSION packs it.
-COPTER_VERSION = (4, 5, 7)
-CAPABILITIES = (
-    mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-)  # no FTP, fence, rally, terrain, flight termination or attitude targets
-# SYS_STATUS sensors a copter reports, always present (ArduPilot's GCS_Copter).
-SENSORS = (
-    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
-    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
-    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
-    | mavlink.MAV_SYS_STATUS_AHRS
-    | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-    | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-    | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
-    | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-    | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-    | mavlink.MAV_SYS_STATUS_PREARM_CHECK
-)
-POSITION_CONTROL = (
-    mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-    | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-)
-POSITION_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.LAND, Mode.BRAKE, Mode.RTL, Mode.AUTO})
-# EKF_STATUS_REPORT flags of ArduPilot's EKF3 with a 3D fix, and without one.
-EKF_GOOD = (
-    mavlink.EKF_ATTITUDE
-    | mavlink.EKF_VELOCITY_HORIZ
-    | mavlink.EKF_VELOCITY_VERT
-    | mavlink.EKF_POS_HORIZ_REL
-    | mavlink.EKF_POS_HORIZ_ABS
-    | mavlink.EKF_POS_VERT_ABS
-    | mavlink.EKF_PRED_POS_HORIZ_REL
-    | mavlink.EKF_PRED_POS_HORIZ_ABS
-)
-EKF_NO_GPS = (
-    mavlink.EKF_ATTITUDE
-    | mavlink.EKF_VELOCITY_VERT
-    | mavlink.EKF_POS_VERT_ABS
-    | mavlink.EKF_CONST_POS_MODE
-)
 MISSION_HANDLED = (
     "MISSION_COUNT",
     "MISSION_REQUEST_LIST",
@@ -95,63 +48,8 @@ MISSION_HANDLED = (
     "MISSION_ACK",
 )
 
-# Default stream intervals (s), like an ArduCopter SITL serial0 after a GCS asks for streams.
-DEFAULT_INTERVALS_S: dict[int, float] = {
-    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 0.2,
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.1,
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.1,
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.1,
-    mavlink.MAVLINK_MSG_ID_RAW_IMU: 0.1,
-    mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.1,
-    mavlink.MAVLINK_MSG_ID_VFR_HUD: 0.25,
-    mavlink.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
-    mavlink.MAVLINK_MSG_ID_SIMSTATE: 0.1,
-    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
-    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0,
-    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
-    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
-}
-ON_REQUEST_INTERVAL_S = 1.0  # a message with no default stream, at interval 0 ("default")
-
-# REQUEST_DATA_STREAM groups (ArduPilot's SRx_ streams) and the messages they carry.
-STREAM_GROUPS: dict[int, tuple[int, ...]] = {
-    mavlink.MAV_DATA_STREAM_RAW_SENSORS: (
-        mavlink.MAVLINK_MSG_ID_RAW_IMU,
-        mavlink.MAVLINK_MSG_ID_SCALED_IMU,
-    ),
-    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: (
-        mavlink.MAVLINK_MSG_ID_SYS_STATUS,
-        mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
-        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
-    ),
-    mavlink.MAV_DATA_STREAM_POSITION: (
-        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-    ),
-    mavlink.MAV_DATA_STREAM_EXTRA1: (
-        mavlink.MAVLINK_MSG_ID_ATTITUDE,
-        mavlink.MAVLINK_MSG_ID_SIMSTATE,
-    ),
-    mavlink.MAV_DATA_STREAM_EXTRA2: (mavlink.MAVLINK_MSG_ID_VFR_HUD,),
-    mavlink.MAV_DATA_STREAM_EXTRA3: (
-        mavlink.MAVLINK_MSG_ID_HOME_POSITION,
-        mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
-        mavlink.MAVLINK_MSG_ID_BATTERY_STATUS,
-        mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
-    ),
-}
-STREAM_GROUPS[mavlink.MAV_DATA_STREAM_ALL] = tuple(
-    msg_id for group in STREAM_GROUPS.values() for msg_id in group
-)
-
 # SET_POSITION_TARGET_LOCAL_NED frames ArduCopter accepts in GUIDED.
 _LOCAL_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
-
-
-def _int16(value: float) -> int:
-    return max(-INT16_MAX, min(INT16_MAX, int(round(value))))
 
 
 class MavlinkVehicle:
@@ -162,10 +60,10 @@ class MavlinkVehicle:
         self.world = world
         self.vehicle: Vehicle = world.vehicles[index]
         self.sysid = index + 1
-        self.epoch_us = epoch_us
         self.mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=AUTOPILOT_COMPID)
         ap = self.vehicle.autopilot
         self.mission = MissionProtocol(self.mav, self.vehicle.origin, ap.load_mission, self._home)
+        self.telemetry = Telemetry(world, index, self.mav, self.mission, epoch_us)
         self.intervals_s = dict(DEFAULT_INTERVALS_S)
         self._next_due_s: dict[int, float] = {}
         self.dropped: Counter[str] = Counter()  # messages ignored: malformed, misaddressed, bad
@@ -250,18 +148,18 @@ class MavlinkVehicle:
             if not 0 <= seq < self.mission.count:
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
             ap.mission.set_current(seq)
-            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), self.mission_current()]
+            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), self.telemetry.mission_current()]
         if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), self.autopilot_version()]
+            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), self.telemetry.autopilot_version()]
         if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             msg_id, interval_us = int(p[0]) if math.isfinite(p[0]) else -1, p[1]
-            if msg_id not in _BUILDERS or not math.isfinite(interval_us):
+            if msg_id not in BUILT or not math.isfinite(interval_us):
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
             self._set_interval(msg_id, interval_us)
             return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
         if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
             msg_id = int(p[0]) if math.isfinite(p[0]) else -1
-            if msg_id not in _BUILDERS:
+            if msg_id not in BUILT:
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
             built = self.build(msg_id)
             if not built:
@@ -461,7 +359,7 @@ class MavlinkVehicle:
     def _mission_set_current(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         if 0 <= msg.seq < self.mission.count:
             self.vehicle.autopilot.mission.set_current(msg.seq)
-        return [self.mission_current()]
+        return [self.telemetry.mission_current()]
 
     def _home(self) -> Item:
         """Mission item 0: home, where the vehicle started, as ArduPilot reports it."""
@@ -546,240 +444,7 @@ class MavlinkVehicle:
 
     def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:
         """Build one message by id; empty if it cannot be sent (yet)."""
-        builder = _BUILDERS.get(msg_id)
-        msg = None if builder is None else builder(self)
-        return [] if msg is None else [msg]
-
-    def _time_boot_ms(self) -> int:
-        return int(self.world.time_s * 1000.0)
-
-    def heartbeat(self) -> mavlink.MAVLink_message:
-        ap = self.vehicle.autopilot
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-        if ap.armed:
-            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        status = mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY
-        return self.mav.heartbeat_encode(
-            mavlink.MAV_TYPE_QUADROTOR,
-            mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-            base,
-            int(ap.mode),
-            status,
-        )
-
-    def sys_status(self) -> mavlink.MAVLink_message:
-        """ArduCopter's sensor bits; the pre-arm check healthy only when arming would pass
-        (or the vehicle is armed), as ArduPilot sets it."""
-        ap, pack = self.vehicle.autopilot, self.vehicle.battery
-        enabled = SENSORS
-        if ap.mode not in POSITION_MODES:
-            enabled &= ~POSITION_CONTROL
-        if not ap.params.ARMING_CHECK:
-            enabled &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
-        health = enabled
-        if self.vehicle.gps_sample.fix_type < GPS_FIX_3D:
-            health &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
-        if ap.battery_low is not None:
-            health &= ~mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
-        if not ap.armed and ap.prearm_failure() is not None:
-            health &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
-        return self.mav.sys_status_encode(
-            SENSORS,
-            enabled,
-            health,
-            200,
-            round(pack.voltage_v * 1000),
-            round(pack.current_a * 100),
-            self._remaining_percent(),
-            0,
-            0,
-            0,
-            0,
-            0,
-            0,
-        )
-
-    def _remaining_percent(self) -> int:
-        """Of BATT_CAPACITY, from the charge used, as ArduPilot's monitor counts it."""
-        capacity = self.vehicle.params.BATT_CAPACITY
-        if capacity <= 0:
-            return -1
-        used = self.vehicle.battery.consumed_mah / capacity
-        return max(0, min(100, round(100.0 * (1.0 - used))))
-
-    def battery_status(self) -> mavlink.MAVLink_message:
-        """The pack as ArduPilot's analog monitor reports it: the pack voltage in the first
-        cell field (no cell monitor), no temperature."""
-        ap, pack = self.vehicle.autopilot, self.vehicle.battery
-        voltages = [round(pack.voltage_v * 1000)] + [UINT16_MAX] * 9
-        state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
-        if ap.battery_low is not None:
-            state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
-        return self.mav.battery_status_encode(
-            0,
-            mavlink.MAV_BATTERY_FUNCTION_UNKNOWN,
-            mavlink.MAV_BATTERY_TYPE_UNKNOWN,
-            INT16_MAX,
-            voltages,
-            round(pack.current_a * 100),
-            round(pack.consumed_mah),
-            round(pack.energy_j / 100.0),
-            self._remaining_percent(),
-            0,
-            state,
-            [0, 0, 0, 0],
-            0,
-            0,
-        )
-
-    def ekf_status_report(self) -> mavlink.MAVLink_message:
-        fix = self.vehicle.gps_sample.fix_type >= GPS_FIX_3D
-        return self.mav.ekf_status_report_encode(
-            EKF_GOOD if fix else EKF_NO_GPS, 0.02, 0.02, 0.02, 0.02, 0.0, 0.0
-        )
-
-    def system_time(self) -> mavlink.MAVLink_message:
-        return self.mav.system_time_encode(
-            self.epoch_us + int(self.world.time_s * 1e6), self._time_boot_ms()
-        )
-
-    def mission_current(self) -> mavlink.MAVLink_message:
-        ap = self.vehicle.autopilot
-        auto = ap.mission
-        if not auto.has_items():
-            state = mavlink.MISSION_STATE_NO_MISSION
-        elif auto.finished:
-            state = mavlink.MISSION_STATE_COMPLETE
-        elif ap.mode == Mode.AUTO:
-            state = mavlink.MISSION_STATE_ACTIVE
-        elif auto.started:
-            state = mavlink.MISSION_STATE_PAUSED
-        else:
-            state = mavlink.MISSION_STATE_NOT_STARTED
-        total = max(self.mission.count - 1, 0)
-        return self.mav.mission_current_encode(
-            auto.current, total, state, int(ap.mode == Mode.AUTO)
-        )
-
-    def extended_sys_state(self) -> mavlink.MAVLink_message:
-        ap = self.vehicle.autopilot
-        if ap.landed:
-            landed = mavlink.MAV_LANDED_STATE_ON_GROUND
-        elif ap.landing:
-            landed = mavlink.MAV_LANDED_STATE_LANDING
-        elif ap.mode == Mode.GUIDED and ap.guided == Guided.TAKEOFF:
-            landed = mavlink.MAV_LANDED_STATE_TAKEOFF
-        else:
-            landed = mavlink.MAV_LANDED_STATE_IN_AIR
-        return self.mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
-
-    def autopilot_version(self) -> mavlink.MAVLink_message:
-        major, minor, patch = COPTER_VERSION
-        version = major << 24 | minor << 16 | patch << 8 | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
-        return self.mav.autopilot_version_encode(
-            CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid, [0] * 18
-        )
-
-    def gps_raw_int(self) -> mavlink.MAVLink_message:
-        g = self.vehicle.gps_sample
-        vn, ve, _ = g.vel_ned_mps
-        cog = math.degrees(math.atan2(ve, vn)) % 360.0
-        return self.mav.gps_raw_int_encode(
-            int(g.time_s * 1e6),
-            g.fix_type,
-            int(round(g.lat_deg * 1e7)),
-            int(round(g.lon_deg * 1e7)),
-            int(round(g.alt_m * 1000)),
-            int(g.hdop * 100),
-            65535,
-            int(math.hypot(vn, ve) * 100),
-            int(cog * 100),
-            g.satellites,
-        )
-
-    def global_position_int(self) -> mavlink.MAVLink_message:
-        s = self.world.states[self.vehicle.index]
-        lat, lon, alt = self.vehicle.origin.to_geodetic(*s.pos_ned_m)
-        vn, ve, vd = s.vel_ned_mps
-        return self.mav.global_position_int_encode(
-            self._time_boot_ms(),
-            int(round(lat * 1e7)),
-            int(round(lon * 1e7)),
-            int(round(alt * 1000)),
-            int(round(-s.pos_ned_m[2] * 1000)),
-            int(vn * 100),
-            int(ve * 100),
-            int(vd * 100),
-            int(math.degrees(s.yaw_rad) % 360.0 * 100),
-        )
-
-    def local_position_ned(self) -> mavlink.MAVLink_message:
-        s = self.world.states[self.vehicle.index]
-        return self.mav.local_position_ned_encode(
-            self._time_boot_ms(), *s.pos_ned_m, *s.vel_ned_mps
-        )
-
-    def attitude(self) -> mavlink.MAVLink_message:
-        a = self.vehicle.attitude
-        return self.mav.attitude_encode(
-            self._time_boot_ms(), a.roll_rad, a.pitch_rad, a.yaw_rad, *a.rates_frd_rps
-        )
-
-    def _imu_scaled(self) -> tuple[list[int], list[int]]:
-        """mG and mrad/s, saturated at the int16 fields' range (a tumbling airframe on the
-        ground can exceed 32 g for a step, and a real IMU clips too)."""
-        imu = self.vehicle.imu_sample
-        accel_mg = [_int16(a / 9.80665 * 1000) for a in imu.accel_frd_mps2]
-        gyro_mrad = [_int16(w * 1000) for w in imu.gyro_frd_rps]
-        return accel_mg, gyro_mrad
-
-    def raw_imu(self) -> mavlink.MAVLink_message:
-        accel, gyro = self._imu_scaled()
-        return self.mav.raw_imu_encode(int(self.world.time_s * 1e6), *accel, *gyro, 0, 0, 0)
-
-    def scaled_imu(self) -> mavlink.MAVLink_message:
-        accel, gyro = self._imu_scaled()
-        return self.mav.scaled_imu_encode(self._time_boot_ms(), *accel, *gyro, 0, 0, 0)
-
-    def vfr_hud(self) -> mavlink.MAVLink_message:
-        s = self.world.states[self.vehicle.index]
-        speed = math.hypot(s.vel_ned_mps[0], s.vel_ned_mps[1])
-        heading = int(math.degrees(s.yaw_rad) % 360.0)
-        throttle = int(self.vehicle.autopilot.throttle * 100)
-        alt = self.vehicle.origin.alt_m - s.pos_ned_m[2]
-        return self.mav.vfr_hud_encode(speed, speed, heading, throttle, alt, -s.vel_ned_mps[2])
-
-    def home_position(self) -> mavlink.MAVLink_message | None:
-        if self.vehicle.gps_sample.fix_type < GPS_FIX_3D:
-            return None  # no home before the first 3D fix
-        o = self.vehicle.origin
-        return self.mav.home_position_encode(
-            int(round(o.lat_deg * 1e7)),
-            int(round(o.lon_deg * 1e7)),
-            int(round(o.alt_m * 1000)),
-            0.0,
-            0.0,
-            0.0,
-            [1.0, 0.0, 0.0, 0.0],
-            0.0,
-            0.0,
-            0.0,
-        )
-
-    def simstate(self) -> mavlink.MAVLink_message:
-        s = self.vehicle.airframe.state()
-        lat, lon, _ = self.vehicle.origin.to_geodetic(*s.pos_ned_m)
-        f = s.specific_force_frd_mps2
-        return self.mav.simstate_encode(
-            s.roll_rad,
-            s.pitch_rad,
-            s.yaw_rad,
-            *f,
-            *s.rates_frd_rps,
-            int(round(lat * 1e7)),
-            int(round(lon * 1e7)),
-        )
+        return self.telemetry.build(msg_id)
 
 
 _HANDLERS = {
@@ -797,24 +462,4 @@ _HANDLERS = {
     "PARAM_REQUEST_READ": MavlinkVehicle._param_request_read,
     "PARAM_SET": MavlinkVehicle._param_set,
     "REQUEST_DATA_STREAM": MavlinkVehicle._request_data_stream,
-}
-
-_BUILDERS = {
-    mavlink.MAVLINK_MSG_ID_HEARTBEAT: MavlinkVehicle.heartbeat,
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: MavlinkVehicle.sys_status,
-    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: MavlinkVehicle.gps_raw_int,
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: MavlinkVehicle.global_position_int,
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: MavlinkVehicle.local_position_ned,
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: MavlinkVehicle.attitude,
-    mavlink.MAVLINK_MSG_ID_RAW_IMU: MavlinkVehicle.raw_imu,
-    mavlink.MAVLINK_MSG_ID_SCALED_IMU: MavlinkVehicle.scaled_imu,
-    mavlink.MAVLINK_MSG_ID_VFR_HUD: MavlinkVehicle.vfr_hud,
-    mavlink.MAVLINK_MSG_ID_HOME_POSITION: MavlinkVehicle.home_position,
-    mavlink.MAVLINK_MSG_ID_SIMSTATE: MavlinkVehicle.simstate,
-    mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: MavlinkVehicle.battery_status,
-    mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: MavlinkVehicle.ekf_status_report,
-    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: MavlinkVehicle.system_time,
-    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: MavlinkVehicle.mission_current,
-    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: MavlinkVehicle.extended_sys_state,
-    mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: MavlinkVehicle.autopilot_version,
 }

@@ -433,6 +433,18 @@ def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
     return 0
 
 
+def _cpu_line(account: dict[str, object]) -> str:
+    """A companion's CPU account in one line: per cent of a core per second, by part."""
+    parts = account.get("parts_core_percent") or {}
+    by_part = ", ".join(f"{k} {v:.2f}" for k, v in sorted(parts.items(), key=lambda kv: -kv[1]))
+    total = account.get("core_percent")
+    return (
+        f"{total:.2f} % of a core per simulated second ({by_part})"
+        if total is not None
+        else "not measured"
+    )
+
+
 def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     from flightsim.world_config import load_world, with_wind
     from mav_master.session import run_session
@@ -453,6 +465,8 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     )  # fmt: skip
     print("summary:")
     for key, value in summary.items():
+        if key.startswith("cpu_") and isinstance(value, dict):
+            value = _cpu_line(value)
         print(f"  {key:28s} {value:.3f}" if isinstance(value, float) else f"  {key:28s} {value}")
     print(f"run folder: {out} (summary.json, tracks.png, truth.csv, tlogs/)")
     return 0 if summary["success"] else 1

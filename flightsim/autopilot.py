@@ -169,6 +169,7 @@ class Autopilot:
     def _enter(self, mode: Mode) -> None:
         self.mode = mode
         self.speed_xy_mps = None
+        self.reload_params()  # a new mode flies at the parameters' speeds, as ArduCopter's do
         self.landing = False
         if self.nav is not None:
             self._hold_here(self.nav)

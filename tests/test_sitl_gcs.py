@@ -203,11 +203,19 @@ def test_going_places_in_guided_changing_speed_and_rtl_at_rtl_alt(sitl, link, tm
     )
     assert ack.result == ACCEPTED
     _wait_near(link, 20.0, 15.0, 1.0, 40.0)
-    # A fly-here item (MISSION_ITEM_INT, current = 2) is taken in GUIDED, refused elsewhere.
-    lat, lon = lat_lon_e7(10.0, 15.0)
+    # A fly-here item (MISSION_ITEM_INT, current = 2) is taken in GUIDED, refused elsewhere;
+    # the old MISSION_ITEM (degrees as floats) is taken the same way.
+    lat, lon = lat_lon_e7(10.0, 20.0)
     link.drain()
     link.conn.mav.mission_item_int_send(
         1, 1, 0, ML.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 16, 2, 0, 0, 0, 0, 0, lat, lon, 5.0
+    )
+    assert link.wait_message("MISSION_ACK", 2.0, fresh=False).type == ML.MAV_MISSION_ACCEPTED
+    _wait_near(link, 10.0, 20.0, 1.0, 40.0)
+    lat, lon = lat_lon_e7(10.0, 15.0)
+    link.drain()
+    link.conn.mav.mission_item_send(
+        1, 1, 0, ML.MAV_FRAME_GLOBAL_RELATIVE_ALT, 16, 2, 0, 0, 0, 0, 0, lat / 1e7, lon / 1e7, 5.0
     )
     assert link.wait_message("MISSION_ACK", 2.0, fresh=False).type == ML.MAV_MISSION_ACCEPTED
     _wait_near(link, 10.0, 15.0, 1.0, 40.0)
@@ -410,6 +418,9 @@ def test_a_mission_round_trip_with_mavwp_and_the_protocol_rules(link, tmp_path) 
     assert link.wait_message("MISSION_ACK", 2.0, fresh=False).type == ML.MAV_MISSION_ERROR
     link.conn.mav.mission_set_current_send(1, 1, 3)
     assert link.wait_message("MISSION_CURRENT", 2.0, lambda m: m.seq == 3, fresh=False).total == 4
+    assert link.command(ML.MAV_CMD_DO_SET_MISSION_CURRENT, 2) == ACCEPTED
+    assert link.wait_message("MISSION_CURRENT", 2.0, lambda m: m.seq == 2, fresh=False)
+    assert link.command(ML.MAV_CMD_DO_SET_MISSION_CURRENT, 9) == ML.MAV_RESULT_DENIED
     link.conn.mav.mission_clear_all_send(1, 1, 0)
     assert link.wait_message("MISSION_ACK", 2.0, fresh=False).type == ML.MAV_MISSION_ACCEPTED
     assert _download(link, True) == []
@@ -471,4 +482,4 @@ def test_auto_flies_takeoff_waypoint_hold_and_land_then_rtl(sitl, link, tmp_path
         for r in rows
         if math.dist((float(r["v1_n_m"]), float(r["v1_e_m"]), float(r["v1_d_m"])), (12, 0, -6)) < 2
     )
-    assert 3.9 < reached_at[2] - there < 6.0
+    assert 3.8 < reached_at[2] - there < 6.0  # the client reads the clock 0.1 s apart

@@ -248,8 +248,36 @@ def compare(
     }
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out_dir / "table.md").write_text(results_table(summary))
     plot_curves(runs, variants, out_dir / "learning_curves.png")
     return summary
+
+
+def results_table(summary: dict[str, object]) -> str:
+    """The variants' figures as a Markdown table, every number read from ``summary``: what
+    docs/results.md shows, so that a reader can check it against summary.json."""
+
+    def pm(mean_half: list[float], scale: float = 1.0, digits: int = 0) -> str:
+        mean, half = mean_half
+        if mean != mean:  # NaN: nothing to average
+            return "–"
+        shown = f"{mean * scale:.{digits}f}"
+        return shown if half != half else f"{shown} ± {half * scale:.{digits}f}"
+
+    seeds = len(summary["seeds"])
+    lines = [
+        "| variant | seeds reaching 80 % | episodes to 80 % (mean ± 95 % CI) "
+        "| held-out greedy success, % (mean ± 95 % CI) | path efficiency | training min per run |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, v in summary["variants"].items():
+        lines.append(
+            f"| {name} | {v['reached']}/{seeds} | {pm(v['episodes_to_80_mean_ci95'])} "
+            f"| {pm(v['eval_success_mean_ci95'], 100.0, 1)} "
+            f"| {pm(v['path_efficiency_mean_ci95'], 1.0, 3)} "
+            f"| {v['train_wall_s_mean'] / 60.0:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _variant_summary(

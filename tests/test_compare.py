@@ -66,6 +66,10 @@ def test_compare_summarises_each_variant_and_a_rerun_skips_finished_runs(
     assert all(0 < v["min"] <= v["median"] <= v["max"] for v in cpu.values())
     assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
     assert "reached 80 %" in capsys.readouterr().out
+    table = (out / "table.md").read_text().splitlines()
+    assert [row.split(" | ")[0] for row in table[2:]] == ["| master", "| independent-shared"]
+    reached = summary["variants"]["master"]["reached"]
+    assert table[2].split(" | ")[1] == f"{reached}/2"
 
     # A killed compare: one run finished training but not its evaluation, one not at all.
     (work / "master-seed1" / RESULT).unlink()

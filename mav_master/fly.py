@@ -66,6 +66,7 @@ class FlightLog:
     def as_dict(self, link: PairLink) -> dict[str, object]:
         decisions = len(self.actions)
         cpu = link.cpu
+        ekf = [part for part in cpu.calls if part.startswith("ekf")]
         span_s = None if link.first_time_s is None else link.time_s - link.first_time_s
         return {
             "delivered": self.delivered,
@@ -75,7 +76,9 @@ class FlightLog:
                 1e6 * cpu.seconds["decision"] / decisions if decisions else None
             ),
             "ekf_cpu_per_message_us": (
-                1e6 * cpu.seconds["ekf"] / cpu.calls["ekf"] if cpu.calls["ekf"] else None
+                1e6 * sum(cpu.seconds[k] for k in ekf) / sum(cpu.calls[k] for k in ekf)
+                if ekf
+                else None
             ),
             "cpu": cpu.as_dict(span_s),
             "radio_dropped": dict(link.transport.dropped),

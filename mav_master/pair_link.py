@@ -109,7 +109,7 @@ class PairLink:
             self.gps_fix[sysid] = msg.fix_type
         estimator = self.estimators.get(sysid)
         if estimator is not None:
-            with self.cpu.part("ekf"):
+            with self.cpu.part(f"ekf drone {sysid}"):
                 estimator.feed(msg)
 
     def start_estimators(self) -> None:

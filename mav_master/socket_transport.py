@@ -51,16 +51,18 @@ class SocketTransport:
         out = []
         try:
             select.select([self.own.fd, self.radio.fd], [], [], wait_s)
-            while (msg := self.own.recv_msg()) is not None:
-                self._log("autopilot", msg)
-                self._own_heard_wall = time.monotonic()
-                out.append((self.master_sysid, msg))
-            while (msg := self.radio.recv_msg()) is not None:
-                if msg.get_type() == "BAD_DATA":
-                    self.dropped[refusal(msg, self.key)] += 1
-                    continue
-                self._log("radio", msg)
-                out.append((self.slave_sysid, msg))
+            with self.cpu.part("parse autopilot"):
+                while (msg := self.own.recv_msg()) is not None:
+                    self._log("autopilot", msg)
+                    self._own_heard_wall = time.monotonic()
+                    out.append((self.master_sysid, msg))
+            with self.cpu.part("parse radio"):
+                while (msg := self.radio.recv_msg()) is not None:
+                    if msg.get_type() == "BAD_DATA":
+                        self.dropped[refusal(msg, self.key)] += 1
+                        continue
+                    self._log("radio", msg)
+                    out.append((self.slave_sysid, msg))
         except OSError as exc:
             raise MissionError(f"a link failed: {exc.strerror or exc}") from None
         if time.monotonic() - self._own_heard_wall > OWN_LINK_WALL_TIMEOUT_S:

@@ -79,7 +79,11 @@ def test_the_scripted_master_delivers_the_object_to_the_goal(stack) -> None:
     assert master_stats["cpu_per_decision_us"] > 0 and slave_stats["cpu_per_command_us"] > 0
     # Each companion's CPU by where it went: every part was busy, and they add up.
     for stats, parts in (
-        (master_stats, {"receive", "signature checks", "ekf", "decision", "sign and send"}),
+        (
+            master_stats,
+            {"parse autopilot", "parse radio", "signature checks", "ekf drone 1", "ekf drone 2"}
+            | {"decision", "sign and send"},
+        ),
         (
             slave_stats,
             {"parse radio", "signature checks", "command checks", "telemetry forwarding"},

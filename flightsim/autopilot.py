@@ -92,7 +92,7 @@ class Autopilot:
         self.time_s = 0.0
         self.speed_xy_mps: float | None = None  # DO_CHANGE_SPEED's, until the next mode
         self.rtl: Rtl | None = None
-        self.mission = AutoMission(params)
+        self.mission = AutoMission(params, self.set_speed)
         self.battery: Battery | None = None
         self.battery_low: str | None = None  # why the low-battery failsafe fired
         self._battery_low_since_s: float | None = None
@@ -120,6 +120,8 @@ class Autopilot:
             volts = self.battery.voltage_v
             if p.BATT_ARM_VOLT > 0 and volts < p.BATT_ARM_VOLT:
                 return f"PreArm: Battery 1 below minimum arming voltage {volts:.2f}V"
+            if p.BATT_LOW_VOLT > 0 and volts < p.BATT_LOW_VOLT:
+                return f"PreArm: Battery 1 low voltage failsafe {volts:.2f}V"
             if self.battery_low is not None:
                 return "PreArm: Battery 1 low battery failsafe"
         return None
@@ -174,9 +176,8 @@ class Autopilot:
         if self.nav is not None:
             self._hold_here(self.nav)
             self.rtl = Rtl(self.params, self.nav.pos_ned_m) if mode == Mode.RTL else None
-        if mode == Mode.AUTO:  # from the current item, at WPNAV_SPEED until told otherwise
-            self.mission.set_current(self.mission.current)
-            self.mission.speed_mps = None
+        if mode == Mode.AUTO:  # at WPNAV_SPEED until told otherwise
+            self.mission.resume()
 
     def _auto_refusal(self, mission_start: bool) -> str | None:
         mission = self.mission
@@ -192,21 +193,23 @@ class Autopilot:
         return None
 
     def set_speed(self, kind: int, speed_mps: float) -> str | None:
-        """MAV_CMD_DO_CHANGE_SPEED: kind 0 or 1 the horizontal speed, 2 the climb and 3 the
-        descent speed; -1 (or below 0) leaves it as it is."""
-        if speed_mps < 0:
+        """MAV_CMD_DO_CHANGE_SPEED in GUIDED or AUTO: kind 0 or 1 the horizontal speed, 2 the
+        climb and 3 the descent speed; a speed of 0 or less changes nothing (a mission item
+        with -1 means "no change")."""
+        if self.mode not in (Mode.GUIDED, Mode.AUTO):
+            return f"Change speed: not in {self.mode.name}"
+        if kind not in (0, 1, 2, 3):
+            return f"Change speed: speed type {kind} is not supported"
+        if speed_mps <= 0:
             return None
         if kind in (0, 1):
-            self.speed_xy_mps = speed_mps if speed_mps > 0 else None
-            if self.mode == Mode.AUTO:
-                self.mission.speed_mps = self.speed_xy_mps
-            return None
-        if kind in (2, 3) and speed_mps > 0:
+            self.speed_xy_mps = speed_mps
+            self.mission.speed_mps = speed_mps
+        else:
             field = "speed_up_mps" if kind == 2 else "speed_dn_mps"
             self.gains = dataclasses.replace(self.gains, **{field: speed_mps})
             self.pos_ctrl.gains = self.att_ctrl.gains = self.gains
-            return None
-        return f"Change speed: speed type {kind} is not supported"
+        return None
 
     def load_mission(self, items: list[NavItem]) -> None:
         self.mission.load(items)
@@ -230,6 +233,7 @@ class Autopilot:
     def _lift_off(self) -> None:
         nav = self._require_nav()
         self.landed = False
+        self.land_check_since_s = None
         self.landed_since_s = None
         self.yaw_target_rad = nav.yaw_rad
         self.pos_ctrl.reset(nav.vel_ned_mps)
@@ -405,7 +409,8 @@ class Autopilot:
         """The low-battery failsafe, once: warn, then BATT_FS_LOW_ACT's mode while flying, or
         disarm on the ground."""
         self.battery = battery
-        if battery is None or self.battery_low is not None:
+        if battery is None or self.battery_low is not None or not self.armed:
+            self._battery_low_since_s = None  # ArduPilot watches the battery in flight only
             return
         p = self.params
         if p.BATT_LOW_VOLT > 0 and battery.voltage_v < p.BATT_LOW_VOLT:
@@ -425,9 +430,9 @@ class Autopilot:
         self.battery_low = (
             f"Battery 1 is low {battery.voltage_v:.2f}V used {battery.consumed_mah:.0f} mAh"
         )
-        self.messages.append((mavlink.MAV_SEVERITY_CRITICAL, self.battery_low))
+        self.messages.append((mavlink.MAV_SEVERITY_WARNING, self.battery_low))
         action = BATT_FS_ACTIONS[int(p.BATT_FS_LOW_ACT)]
-        if action is None or not self.armed:
+        if action is None:
             return
         if self.landed:
             self.armed = False

@@ -88,8 +88,15 @@ _NAMES = frozenset(f.name for f in dataclasses.fields(CopterParams))
 _CHOICES = {"BATT_FS_LOW_ACT": {0: "warn only", 1: "LAND", 2: "RTL"}}
 
 
+# Parameters with a range, as ArduPilot documents it.
+_RANGES = {"MOT_THST_HOVER": (0.2, 0.8), "BATT_CAPACITY": (0.0, 1e6)}
+
+
 def value_refusal(name: str, value: float) -> str | None:
     """Why ``value`` cannot be ``name``'s here (None: it can)."""
+    low, high = _RANGES.get(name, (-math.inf, math.inf))
+    if not low <= value <= high:
+        return f"{name} = {value:g} is outside {low:g}..{high:g}"
     choices = _CHOICES.get(name)
     if choices is not None and value not in choices:
         listed = ", ".join(f"{k} ({v})" for k, v in choices.items())

@@ -14,7 +14,14 @@ from collections import Counter
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.copter_params import value_refusal
-from flightsim.mission_protocol import Item, MissionProtocol, altitude_above_home_m
+from flightsim.mission_protocol import (
+    Item,
+    MissionProtocol,
+    altitude_above_home_m,
+    item_of,
+    local_ne_m,
+    on_globe,
+)
 from flightsim.telemetry import (
     BUILT,
     DEFAULT_INTERVALS_S,
@@ -62,7 +69,9 @@ class MavlinkVehicle:
         self.sysid = index + 1
         self.mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=AUTOPILOT_COMPID)
         ap = self.vehicle.autopilot
-        self.mission = MissionProtocol(self.mav, self.vehicle.origin, ap.load_mission, self._home)
+        self.mission = MissionProtocol(
+            self.mav, self.vehicle.origin, ap.load_mission, self._home, self._flying_mission
+        )
         self.telemetry = Telemetry(world, index, self.mav, self.mission, epoch_us)
         self.intervals_s = dict(DEFAULT_INTERVALS_S)
         self._next_due_s: dict[int, float] = {}
@@ -108,7 +117,7 @@ class MavlinkVehicle:
         if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] not in (0.0, 1.0):
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            force = int(p[1]) == FORCE_DISARM_MAGIC
+            force = p[1] == FORCE_DISARM_MAGIC
             return self._result(cmd, ap.arm() if p[0] == 1.0 else ap.disarm(force))
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
             if msg.get_type() == "COMMAND_INT":
@@ -130,10 +139,14 @@ class MavlinkVehicle:
         if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return self._result(cmd, ap.set_mode(Mode.RTL))
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            if not math.isfinite(p[0]):
+                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
             return self._set_mode(cmd, int(p[0]), p[1])
         if cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
-            if not (math.isfinite(p[0]) and math.isfinite(p[1]) and p[1] > 0):
+            if not (p[0] in (0, 1, 2, 3) and math.isfinite(p[1])):
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+            if p[1] <= 0:  # ArduCopter changes no speed to 0 or below
+                return [self._ack(cmd, mavlink.MAV_RESULT_FAILED)]
             return self._result(cmd, ap.set_speed(int(p[0]), p[1]))
         if cmd == mavlink.MAV_CMD_DO_REPOSITION:
             if msg.get_type() != "COMMAND_INT":  # ArduCopter takes it as COMMAND_INT only
@@ -169,32 +182,37 @@ class MavlinkVehicle:
         return [self._ack(cmd, mavlink.MAV_RESULT_UNSUPPORTED)]
 
     def _local_of(self, frame: int, lat_e7: int, lon_e7: int, alt: float):
-        """A global position as the vehicle's local NED (m); None for a frame it cannot use
-        (terrain: this vehicle has no terrain data)."""
+        """A global position as the vehicle's local NED (m); None where there is none to fly
+        to: a frame it cannot use (terrain: this vehicle has no terrain data), a place off
+        the globe or beyond MAX_TARGET_RANGE_M, a height that is no number."""
         origin = self.vehicle.origin
         above_m = altitude_above_home_m(frame, alt, origin)
-        if above_m is None:
+        if above_m is None or not math.isfinite(above_m) or not on_globe(lat_e7, lon_e7):
             return None
-        n, e, _ = origin.to_ned(lat_e7 / 1e7, lon_e7 / 1e7, origin.alt_m)
+        n, e = local_ne_m(origin, lat_e7, lon_e7)
+        if math.hypot(n, e, above_m) > MAX_TARGET_RANGE_M:
+            return None
         return n, e, -above_m
 
     def _reposition(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         """MAV_CMD_DO_REPOSITION as ArduCopter: fly to x, y, z in GUIDED, switching to GUIDED
-        only when param2 asks (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE). Speed and yaw are
-        ignored, as ArduCopter ignores them; a NaN altitude keeps the current one."""
+        only when param2 asks (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE), and only for a vehicle
+        that is flying. Speed and yaw are ignored, as ArduCopter ignores them; a NaN
+        altitude keeps the current one."""
         cmd, ap = msg.command, self.vehicle.autopilot
-        change_mode = math.isfinite(msg.param2) and int(msg.param2) & (
-            mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
-        )
+        flags = int(msg.param2) if math.isfinite(msg.param2) and 0 <= msg.param2 < 2**24 else 0
+        change_mode = flags & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
         if ap.mode != Mode.GUIDED and not change_mode:
             return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-        if math.isfinite(msg.z):
-            target = self._local_of(msg.frame, msg.x, msg.y, msg.z)
-        else:
-            height_m = -self.world.states[self.vehicle.index].pos_ned_m[2]
-            target = self._local_of(mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, msg.x, msg.y, height_m)
+        alt, frame = msg.z, msg.frame
+        if math.isnan(alt):  # MAVLink's "as it is"
+            alt = -self.world.states[self.vehicle.index].pos_ned_m[2]
+            frame = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+        target = self._local_of(frame, msg.x, msg.y, alt)
         if target is None or (msg.x == 0 and msg.y == 0):
             return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+        if not ap.armed or ap.landed:
+            return self._result(cmd, "Reposition needs the vehicle flying (take off first)")
         if ap.mode != Mode.GUIDED:
             reason = ap.set_mode(Mode.GUIDED)
             if reason is not None:
@@ -333,23 +351,15 @@ class MavlinkVehicle:
         if msg.current not in (2, 3):
             return self.mission.handle(msg, self.world.time_s)
         ap = self.vehicle.autopilot
-        item = Item(msg.frame, msg.command, (0.0,) * 4, 0, 0, msg.z)
-        x, y = (
-            (msg.x, msg.y)
-            if msg.get_type() == "MISSION_ITEM_INT"
-            else (
-                round(msg.x * 1e7),
-                round(msg.y * 1e7),
-            )
-        )
+        item = item_of(msg)
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        if msg.current == 3:
-            height = altitude_above_home_m(item.frame, msg.z, self.vehicle.origin)
-            if height is not None and math.isfinite(height):
+        if msg.current == 3:  # a new altitude for the GUIDED target; always ACCEPTED
+            height = altitude_above_home_m(item.frame, item.z, self.vehicle.origin)
+            if ap.mode == Mode.GUIDED and height is not None and math.isfinite(height):
                 n, e, _ = ap.pos_target_ned_m
                 ap.set_position_target((n, e, -height), None)
             return [self.mav.mission_ack_encode(*peer, mavlink.MAV_MISSION_ACCEPTED, 0)]
-        target = self._local_of(msg.frame, int(x), int(y), msg.z) if math.isfinite(msg.z) else None
+        target = self._local_of(item.frame, item.x, item.y, item.z)
         result = mavlink.MAV_MISSION_ERROR
         in_guided = target is not None and ap.mode == Mode.GUIDED
         if in_guided and ap.set_position_target(target, None) is None:
@@ -360,6 +370,10 @@ class MavlinkVehicle:
         if 0 <= msg.seq < self.mission.count:
             self.vehicle.autopilot.mission.set_current(msg.seq)
         return [self.telemetry.mission_current()]
+
+    def _flying_mission(self) -> bool:
+        ap = self.vehicle.autopilot
+        return ap.mode == Mode.AUTO and ap.armed and not ap.landed
 
     def _home(self) -> Item:
         """Mission item 0: home, where the vehicle started, as ArduPilot reports it."""

@@ -52,12 +52,27 @@ class Item:
 
 
 def item_of(msg: mavlink.MAVLink_message) -> Item:
-    """A MISSION_ITEM_INT, or a MISSION_ITEM (degrees) in MISSION_ITEM_INT's units."""
+    """A MISSION_ITEM_INT, or a MISSION_ITEM (degrees) in MISSION_ITEM_INT's units; a
+    latitude or longitude that is no number, or far off the globe, becomes one that
+    ``check_item`` refuses."""
     x, y = msg.x, msg.y
     if msg.get_type() == "MISSION_ITEM":
-        x, y = (round(v * 1e7) if math.isfinite(v) else 0 for v in (x, y))
+        x, y = (round(v * 1e7) if math.isfinite(v) and abs(v) <= 360 else OFF_GLOBE for v in (x, y))
     params = (msg.param1, msg.param2, msg.param3, msg.param4)
     return Item(msg.frame, msg.command, params, int(x), int(y), msg.z, msg.autocontinue)
+
+
+OFF_GLOBE = 2**31 - 1  # INT32_MAX: "no position" in MAVLink's int fields, and never valid
+
+
+def on_globe(lat_e7: int, lon_e7: int) -> bool:
+    return abs(lat_e7) <= 900_000_000 and abs(lon_e7) <= 1_800_000_000
+
+
+def local_ne_m(origin: GeoOrigin, lat_e7: int, lon_e7: int) -> tuple[float, float]:
+    """A latitude and longitude (1e-7 degrees) as metres north and east of ``origin``."""
+    n, e, _ = origin.to_ned(lat_e7 / 1e7, lon_e7 / 1e7, origin.alt_m)
+    return n, e
 
 
 def altitude_above_home_m(frame: int, z: float, origin: GeoOrigin) -> float | None:
@@ -69,20 +84,20 @@ def altitude_above_home_m(frame: int, z: float, origin: GeoOrigin) -> float | No
     return None
 
 
-def nav_item(seq: int, item: Item, origin: GeoOrigin) -> NavItem:
-    """What AUTO flies for a stored item: its place in the local frame. lat = lon = 0 means
-    "where the vehicle is"; NAV_WAYPOINT's param1 holds whole seconds (ArduCopter keeps an
-    integer), and its acceptance radius is WPNAV_RADIUS, as on ArduCopter."""
-    ne = None
-    if item.x or item.y:
-        n, e, _ = origin.to_ned(item.x / 1e7, item.y / 1e7, origin.alt_m)
-        ne = (n, e)
-    alt = altitude_above_home_m(item.frame, item.z, origin)
+def nav_item(item: Item, origin: GeoOrigin) -> NavItem:
+    """What AUTO flies for a stored item: its place in the local frame. As ArduCopter reads
+    an item, lat = lon = 0 means "where the vehicle is" and an altitude of 0 "the current
+    altitude"; NAV_WAYPOINT's param1 holds whole seconds (ArduCopter keeps an integer), and
+    its acceptance radius is WPNAV_RADIUS."""
+    ne = local_ne_m(origin, item.x, item.y) if item.x or item.y else None
+    alt = altitude_above_home_m(item.frame, item.z, origin) if item.z != 0 else None
     if item.command == mavlink.MAV_CMD_NAV_LAND:
         alt = None
     hold = float(int(item.params[0])) if item.command == mavlink.MAV_CMD_NAV_WAYPOINT else 0.0
-    speed = item.params[1] if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED else None
-    return NavItem(seq, item.command, ne, alt, hold_s=hold, speed_mps=speed)
+    speed = None
+    if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+        speed = (int(item.params[0]), item.params[1])
+    return NavItem(item.command, ne, alt, hold_s=hold, speed=speed)
 
 
 def check_item(item: Item) -> int | None:
@@ -94,8 +109,12 @@ def check_item(item: Item) -> int | None:
     for k, value in enumerate(item.params):
         if not math.isfinite(value) and not (k == 3 and item.command in _NAN_YAW):
             return _INVALID_PARAM[k]
-    if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and not item.params[1] > 0:
-        return mavlink.MAV_MISSION_INVALID_PARAM2
+    if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and item.params[0] not in (0, 1, 2, 3):
+        return mavlink.MAV_MISSION_INVALID_PARAM1
+    if abs(item.x) > 900_000_000:
+        return mavlink.MAV_MISSION_INVALID_PARAM5_X
+    if abs(item.y) > 1_800_000_000:
+        return mavlink.MAV_MISSION_INVALID_PARAM6_Y
     if item.command in NAV_COMMANDS and not math.isfinite(item.z):  # a DO_ item has no z
         return mavlink.MAV_MISSION_INVALID_PARAM7
     return None
@@ -103,7 +122,8 @@ def check_item(item: Item) -> int | None:
 
 class MissionProtocol:
     """One vehicle's side of the mission protocol. ``on_mission`` hears of each mission that
-    arrives whole (or is cleared), as NavItems; ``home`` gives item 0."""
+    arrives whole (or is cleared), as NavItems; ``home`` gives item 0. A mission AUTO is
+    flying is not cleared (MAV_MISSION_ERROR), as ArduPilot's AP_Mission refuses."""
 
     def __init__(
         self,
@@ -111,11 +131,13 @@ class MissionProtocol:
         origin: GeoOrigin,
         on_mission: Callable[[list[NavItem]], None],
         home: Callable[[], Item],
+        flying_mission: Callable[[], bool],
     ) -> None:
         self.mav = mav
         self.origin = origin
         self.on_mission = on_mission
         self.home = home
+        self.flying_mission = flying_mission  # true while AUTO flies it: it cannot be cleared
         self.items: list[Item] = []  # 1 .. n; item 0 is home
         self.texts: list[tuple[int, str]] = []  # STATUSTEXT to send
         self._upload: list[Item] | None = None
@@ -132,9 +154,10 @@ class MissionProtocol:
     def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> list[mavlink.MAVLink_message]:
         mission_type = getattr(msg, "mission_type", MISSION)
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        if mission_type != MISSION:
-            return [self._ack(peer, mavlink.MAV_MISSION_UNSUPPORTED, mission_type)]
         kind = msg.get_type()
+        clear_all = kind == "MISSION_CLEAR_ALL" and mission_type == mavlink.MAV_MISSION_TYPE_ALL
+        if mission_type != MISSION and not clear_all:
+            return [self._ack(peer, mavlink.MAV_MISSION_UNSUPPORTED, mission_type)]
         if kind == "MISSION_COUNT":
             return self._start_upload(peer, msg.count, now_s)
         if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
@@ -144,10 +167,10 @@ class MissionProtocol:
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             return self._send_item(peer, msg.seq, kind == "MISSION_REQUEST_INT")
         if kind == "MISSION_CLEAR_ALL":
-            if self._upload is not None:
-                return [self._ack(peer, mavlink.MAV_MISSION_ERROR)]
+            if self._upload is not None or self.flying_mission():
+                return [self._ack(peer, mavlink.MAV_MISSION_ERROR, mission_type)]
             self._replace([])
-            return [self._ack(peer, mavlink.MAV_MISSION_ACCEPTED)]
+            return [self._ack(peer, mavlink.MAV_MISSION_ACCEPTED, mission_type)]
         return []  # MISSION_ACK closing a download
 
     def due(self, now_s: float) -> list[mavlink.MAVLink_message]:
@@ -169,6 +192,8 @@ class MissionProtocol:
     ) -> list[mavlink.MAVLink_message]:
         if count == 0:
             self._upload = None
+            if self.flying_mission():
+                return [self._ack(peer, mavlink.MAV_MISSION_ERROR)]
             self._replace([])
             return [self._ack(peer, mavlink.MAV_MISSION_ACCEPTED)]
         self._upload, self._count, self._peer = [], count, peer
@@ -202,8 +227,8 @@ class MissionProtocol:
 
     def _replace(self, items: list[Item]) -> None:
         self.items = items
-        home = NavItem(0, mavlink.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0), 0.0)
-        nav = [nav_item(seq, item, self.origin) for seq, item in enumerate(items, start=1)]
+        home = NavItem(mavlink.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0), None)
+        nav = [nav_item(item, self.origin) for item in items]
         self.on_mission([home, *nav] if items else [])
 
     # --- download -----------------------------------------------------------------------------

@@ -8,6 +8,7 @@ are in the vehicle's local NED frame (metres), whose origin is home on the groun
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -29,18 +30,16 @@ class Leg(NamedTuple):
     land_ne_m: tuple[float, float] | None = None
 
 
-
 @dataclass(frozen=True)
 class NavItem:
     """One mission item, its place resolved into the local frame (None: where the vehicle is
     when the item starts; a None altitude keeps the current one)."""
 
-    seq: int
     command: int
     ne_m: tuple[float, float] | None
     alt_m: float | None  # above home
     hold_s: float = 0.0
-    speed_mps: float | None = None  # DO_CHANGE_SPEED's
+    speed: tuple[int, float] | None = None  # DO_CHANGE_SPEED's speed type and speed (m/s)
 
 
 NAV_COMMANDS = frozenset(
@@ -95,10 +94,13 @@ class Rtl:
 
 class AutoMission:
     """The mission AUTO flies: items by sequence number (0 is home, never flown), the current
-    one, and the ones reached since last asked."""
+    one, and the ones reached since last asked. As in ArduPilot's AP_Mission, the DO items
+    after a NAV item run as that NAV item starts, and a finished mission starts again from
+    item 1. ``set_speed`` carries out DO_CHANGE_SPEED (speed type, m/s)."""
 
-    def __init__(self, params: CopterParams) -> None:
+    def __init__(self, params: CopterParams, set_speed: Callable[[int, float], object]) -> None:
         self.params = params
+        self.set_speed = set_speed
         self.items: list[NavItem] = []
         self.current = 0
         self.reached: list[int] = []  # for MISSION_ITEM_REACHED
@@ -109,25 +111,40 @@ class AutoMission:
         self._start_ne_m: tuple[float, float] = (0.0, 0.0)
         self._start_d_m = 0.0
         self._rtl: Rtl | None = None
-        self.speed_mps: float | None = None  # the last DO_CHANGE_SPEED's
+        self.speed_mps: float | None = None  # horizontal, from DO_CHANGE_SPEED
 
     def load(self, items: list[NavItem]) -> None:
+        """A new mission, from item 1."""
         self.items = items
         self.started = False
-        self.set_current(min(max(self.current, 1), max(len(items) - 1, 0)))
+        self.speed_mps = None
+        self.set_current(1 if len(items) > 1 else 0)
 
     def set_current(self, seq: int) -> None:
         self.current = seq
         self.finished = False
         self._item_started = False
 
+    def resume(self) -> None:
+        """AUTO entered: from the current item, or from item 1 if the mission was done."""
+        self.set_current(1 if self.finished else self.current)
+        self.speed_mps = None
+
     def has_items(self) -> bool:
         return len(self.items) > 1
 
-    def first_nav(self) -> NavItem | None:
-        return next(
-            (i for i in self.items[max(self.current, 1) :] if i.command in NAV_COMMANDS), None
+    @property
+    def taking_off(self) -> bool:
+        return (
+            not self.finished
+            and self._item_started
+            and self.items[self.current].command == mavlink.MAV_CMD_NAV_TAKEOFF
         )
+
+    def first_nav(self) -> NavItem | None:
+        """The NAV item AUTO would fly first (a finished mission starts again at 1)."""
+        start = 1 if self.finished else max(self.current, 1)
+        return next((i for i in self.items[start:] if i.command in NAV_COMMANDS), None)
 
     def leg(self, time_s: float, pos_ned_m: Vec3, landed: bool) -> Leg | None:
         """The leg of the current item (advancing past finished ones); None when the mission
@@ -137,7 +154,7 @@ class AutoMission:
         self.started = True
         while not self.finished:
             if self.current >= len(self.items):
-                self.finished = True
+                self._finish()
                 return None
             item = self.items[self.current]
             if not self._item_started:
@@ -146,16 +163,19 @@ class AutoMission:
             if leg is not None:
                 return leg
             if item.command in NAV_COMMANDS:
-                self.reached.append(item.seq)
+                self.reached.append(self.current)
             self.set_current(self.current + 1)
         return None
 
     def landed(self) -> None:
         """The vehicle touched down on the current item's landing: it is reached, and the
         mission over."""
-        if self.current < len(self.items):
-            self.reached.append(self.items[self.current].seq)
-        self.current = len(self.items) - 1
+        if not self.finished:
+            self.reached.append(self.current)
+            self._finish()
+
+    def _finish(self) -> None:
+        self.current = max(len(self.items) - 1, 0)  # MISSION_CURRENT stays in range
         self.finished = True
 
     def _start(self, item: NavItem, pos_ned_m: Vec3) -> None:
@@ -163,13 +183,16 @@ class AutoMission:
         self._hold_since_s = None
         self._start_ne_m = (pos_ned_m[0], pos_ned_m[1])
         self._start_d_m = pos_ned_m[2]
-        self._rtl = (
-            Rtl(self.params, pos_ned_m)
-            if item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
-            else None
-        )
-        if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
-            self.speed_mps = item.speed_mps
+        is_rtl = item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
+        self._rtl = Rtl(self.params, pos_ned_m) if is_rtl else None
+        if item.speed is not None:
+            self.set_speed(*item.speed)
+        if item.command in NAV_COMMANDS:  # its DO items run as it starts
+            for following in self.items[self.current + 1 :]:
+                if following.command in NAV_COMMANDS:
+                    break
+                if following.speed is not None:
+                    self.set_speed(*following.speed)
 
     def _target(self, item: NavItem) -> Vec3:
         ne = item.ne_m if item.ne_m is not None else self._start_ne_m

@@ -155,7 +155,12 @@ class Telemetry:
         base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         if ap.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        status = mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY
+        # As ArduCopter: CRITICAL in a failsafe, STANDBY on the ground, ACTIVE in flight.
+        status = (
+            mavlink.MAV_STATE_ACTIVE if ap.armed and not ap.landed else mavlink.MAV_STATE_STANDBY
+        )
+        if ap.battery_low is not None:
+            status = mavlink.MAV_STATE_CRITICAL
         return self.mav.heartbeat_encode(
             mavlink.MAV_TYPE_QUADROTOR,
             mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
@@ -185,8 +190,8 @@ class Telemetry:
             enabled,
             health,
             200,
-            round(pack.voltage_v * 1000),
-            round(pack.current_a * 100),
+            min(round(pack.voltage_v * 1000), UINT16_MAX - 1),
+            _int16(pack.current_a * 100),
             self._remaining_percent(),
             0,
             0,
@@ -208,7 +213,7 @@ class Telemetry:
         """The pack as ArduPilot's analog monitor reports it: the pack voltage in the first
         cell field (no cell monitor), no temperature."""
         ap, pack = self.vehicle.autopilot, self.vehicle.battery
-        voltages = [round(pack.voltage_v * 1000)] + [UINT16_MAX] * 9
+        voltages = [min(round(pack.voltage_v * 1000), UINT16_MAX - 1)] + [UINT16_MAX] * 9
         state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
         if ap.battery_low is not None:
             state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
@@ -218,7 +223,7 @@ class Telemetry:
             mavlink.MAV_BATTERY_TYPE_UNKNOWN,
             INT16_MAX,
             voltages,
-            round(pack.current_a * 100),
+            _int16(pack.current_a * 100),
             round(pack.consumed_mah),
             round(pack.energy_j / 100.0),
             self._remaining_percent(),
@@ -264,7 +269,9 @@ class Telemetry:
             landed = mavlink.MAV_LANDED_STATE_ON_GROUND
         elif ap.landing:
             landed = mavlink.MAV_LANDED_STATE_LANDING
-        elif ap.mode == Mode.GUIDED and ap.guided == Guided.TAKEOFF:
+        elif (ap.mode == Mode.GUIDED and ap.guided == Guided.TAKEOFF) or (
+            ap.mode == Mode.AUTO and ap.mission.taking_off
+        ):
             landed = mavlink.MAV_LANDED_STATE_TAKEOFF
         else:
             landed = mavlink.MAV_LANDED_STATE_IN_AIR

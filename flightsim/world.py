@@ -104,6 +104,7 @@ class World:
         self.config = config
         rate = config.physics.rate_hz
         check_divides(rate, {"SCHED_LOOP_RATE": params.SCHED_LOOP_RATE})
+        check_divides(rate, {"the battery monitor's rate": BATTERY_RATE_HZ})
         self.dt_s = 1.0 / rate
         self._imu_every = rate // config.imu.rate_hz
         self._gps_every = rate // config.gps.rate_hz
@@ -221,13 +222,17 @@ class World:
                     v.gps_sample = v.gps.sample(t, state)
                 if ap:
                     v.attitude = attitude = v.ahrs.sample(t, state)
-                    pilot, pack = v.autopilot, v.battery
                     v.airframe.command(
-                        *pilot.update(t, ap_dt_s, state, attitude, v.gps_sample.fix_type, pack)
+                        *v.autopilot.update(
+                            t, ap_dt_s, state, attitude, v.gps_sample.fix_type, v.battery
+                        )
                     )
-                    if k % self._battery_every == 0:
-                        hover = v.params.MOT_THST_HOVER
-                        pack.step(self._battery_dt_s, pilot.armed, pilot.throttle, hover)
+        if k % self._battery_every == 0:
+            for v in self.vehicles:
+                pilot = v.autopilot
+                v.battery.step(
+                    self._battery_dt_s, pilot.armed, pilot.throttle, v.params.MOT_THST_HOVER
+                )
         if k % self._contact_every == 0:
             drones = [self.world_position_ned_m(i) for i in range(len(self.vehicles))]
             payload_pos = tuple(self.payload.pos_ned_m) if self.payload else (math.inf,) * 3

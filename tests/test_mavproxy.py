@@ -160,21 +160,23 @@ def test_mavproxy_loads_a_mission_flies_it_in_auto_then_flies_to_places_in_guide
     plan = tmp_path / "square.txt"
     waypoints = [(15.0, 0.0), (15.0, 15.0)]
     _wpl(plan, waypoints, 10.0)
-    vehicle = ("--vehicles", "1")  # the watcher reads behind: a slower speed-up
+    vehicle = ("--vehicles", "1")
     with _flying(tmp_path, *vehicle, speedup=5.0, modules=f"{DEFAULT_MODULES},wp") as (
         mavproxy,
         watcher,
     ):
-        mavproxy.send(f"wp load {plan}")
-        mavproxy.expect("Sent all 4 waypoints", 20)
-        mavproxy.send("mode GUIDED")
-        mavproxy.expect("Mode GUIDED", 10)
-        mavproxy.send("arm throttle")
-        mavproxy.expect("ARMED", 10)
-        mavproxy.send("auto")  # takes off from the ground: AUTO_OPTIONS bit 1
-        mavproxy.expect("Mode AUTO", 10)
-        # Read on from where the watcher left off: the item may be reached while MAVProxy talks.
-        watcher.wait_message("MISSION_ITEM_REACHED", 60.0, lambda m: m.seq == 3, fresh=False)
+        for command, said in (
+            (f"wp load {plan}", "Sent all 4 waypoints"),
+            ("mode GUIDED", "Mode GUIDED"),
+            ("arm throttle", "ARMED"),
+            ("auto", "Mode AUTO"),  # takes off from the ground: AUTO_OPTIONS bit 1
+        ):
+            mavproxy.send(command)
+            mavproxy.expect(said, 20)
+            watcher.drain()  # keeps up, and keeps the last of each message
+        reached = watcher.last.get("MISSION_ITEM_REACHED")
+        if reached is None or reached.seq != 3:
+            watcher.wait_message("MISSION_ITEM_REACHED", 60.0, lambda m: m.seq == 3, fresh=False)
         _near(watcher, *waypoints[-1], 1.5, 5.0)
         mavproxy.send("guided {:.8f} {:.8f} 10".format(*_lat_lon(0.0, 15.0)))  # DO_REPOSITION
         mavproxy.expect("Guided", 10)

@@ -146,9 +146,12 @@ def test_a_low_battery_returns_the_vehicle_home_and_lands_it(link) -> None:
     assert used_before > 0
     for name, value in (("BATT_LOW_TIMER", 2.0), ("BATT_FS_LOW_ACT", 2.0), ("BATT_LOW_VOLT", 13.0)):
         assert _set_param(link, name, value) == value
-    text = link.wait_message("STATUSTEXT", 5.0, lambda m: "Battery 1 is low" in m.text)
-    assert text.severity == ML.MAV_SEVERITY_CRITICAL
-    link.wait_message("HEARTBEAT", 2.0, lambda m: m.custom_mode == RTL)
+    low = link.wait_message(
+        "STATUSTEXT", 5.0, lambda m: "Battery 1 is low" in m.text, fresh=False
+    )  # 2 s of sim time is a tenth of a second here: read on, not afresh
+    assert low.severity == ML.MAV_SEVERITY_WARNING
+    beat = link.wait_message("HEARTBEAT", 2.0, lambda m: m.custom_mode == RTL)
+    assert beat.system_status == ML.MAV_STATE_CRITICAL
     battery = link.wait_message("BATTERY_STATUS", 2.0)
     assert battery.charge_state == ML.MAV_BATTERY_CHARGE_STATE_LOW
     assert battery.current_consumed > used_before and battery.current_battery > 500  # cA
@@ -160,8 +163,8 @@ def test_a_low_battery_returns_the_vehicle_home_and_lands_it(link) -> None:
 
 def test_going_places_in_guided_changing_speed_and_rtl_at_rtl_alt(sitl, link, tmp_path) -> None:
     _take_off(link, 5.0)
-    # DO_CHANGE_SPEED slows the next leg; a speed of 0 is refused, as ArduCopter does.
-    assert link.command(ML.MAV_CMD_DO_CHANGE_SPEED, 1, 0) == ML.MAV_RESULT_DENIED
+    # DO_CHANGE_SPEED slows the next leg; a speed of 0 changes nothing (FAILED).
+    assert link.command(ML.MAV_CMD_DO_CHANGE_SPEED, 1, 0) == ML.MAV_RESULT_FAILED
     assert link.command(ML.MAV_CMD_DO_CHANGE_SPEED, 1, 2.0) == ACCEPTED
     _fly_to(link, 20.0, 0.0, 5.0)
     t_slow = link.sim_time_s
@@ -180,6 +183,9 @@ def test_going_places_in_guided_changing_speed_and_rtl_at_rtl_alt(sitl, link, tm
         5.0,
         *[0.0] * 8,
     )
+    link.drain()
+    held = link.wait_message("GLOBAL_POSITION_INT", 3.0, lambda m: link.sim_time_s > t_there + 3)
+    assert math.dist(ne_of(held), (20.0, 0.0)) < 1.0  # it went nowhere
     # DO_REPOSITION (COMMAND_INT, AMSL): accepted in GUIDED.
     lat, lon = lat_lon_e7(20.0, 15.0)
     link.drain()
@@ -430,7 +436,6 @@ def test_a_mission_round_trip_with_mavwp_and_the_protocol_rules(link, tmp_path) 
 def test_auto_flies_takeoff_waypoint_hold_and_land_then_rtl(sitl, link, tmp_path) -> None:
     """From the ground (MAV_CMD_MISSION_START): take off, fly a waypoint and hold there its
     param1 seconds, then land where NAV_LAND says. A second mission ends in RTL."""
-    mav = link.conn.mav
     lat, lon = lat_lon_e7(12.0, 0.0)
     land_lat, land_lon = lat_lon_e7(12.0, 6.0)
     item = mavutil.mavlink.MAVLink_mission_item_message
@@ -467,13 +472,19 @@ def test_auto_flies_takeoff_waypoint_hold_and_land_then_rtl(sitl, link, tmp_path
     # by itself here (AUTO_OPTIONS bit 1).
     rtl = item(1, 1, 3, 0, 20, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0)
     assert _upload(link, [*mission[:3], rtl]) == ML.MAV_MISSION_ACCEPTED
-    mav.mission_set_current_send(1, 1, 1)
-    link.wait_message("MISSION_CURRENT", 2.0, lambda m: m.seq == 1, fresh=False)
     assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED  # armed still, or again
     assert link.set_mode("AUTO") == ACCEPTED
     link.wait_message("MISSION_ITEM_REACHED", 60.0, lambda m: m.seq == 2, fresh=False)
     link.wait_armed(False, 120.0)
     assert math.hypot(*ne_of(link.wait_message("GLOBAL_POSITION_INT", 2.0))) < 1.5
+    assert link.wait_message("MISSION_CURRENT", 2.0).mission_state == ML.MISSION_STATE_COMPLETE
+    # AUTO again after a finished mission starts it again from item 1, as ArduPilot resumes.
+    assert link.set_mode("GUIDED") == ACCEPTED
+    assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
+    assert link.set_mode("AUTO") == ACCEPTED
+    link.wait_message("MISSION_ITEM_REACHED", 30.0, lambda m: m.seq == 1, fresh=False)
+    assert link.set_mode("LAND") == ACCEPTED
+    link.wait_armed(False, 60.0)
     # The hold: the waypoint was done only 4 s (its param1) after the vehicle got there.
     assert sitl.stop() == 0, sitl.text
     rows = _truth(tmp_path / "truth.csv")
@@ -483,3 +494,53 @@ def test_auto_flies_takeoff_waypoint_hold_and_land_then_rtl(sitl, link, tmp_path
         if math.dist((float(r["v1_n_m"]), float(r["v1_e_m"]), float(r["v1_d_m"])), (12, 0, -6)) < 2
     )
     assert 3.8 < reached_at[2] - there < 6.0  # the client reads the clock 0.1 s apart
+
+
+def test_malformed_commands_and_items_are_refused_and_the_vehicle_flies_on(sitl, link) -> None:
+    """NaN, infinities, places off the globe and out-of-range values, in every new handler:
+    each is refused with its answer, and the vehicle goes on as if nothing came."""
+    mav, nan, inf = link.conn.mav, math.nan, math.inf
+    assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 1, nan) == ML.MAV_RESULT_ACCEPTED
+    assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 0, inf) == ML.MAV_RESULT_ACCEPTED
+    assert link.command(ML.MAV_CMD_DO_SET_MODE, nan, 4) == ML.MAV_RESULT_DENIED
+    assert link.command(ML.MAV_CMD_DO_CHANGE_SPEED, nan, 2) == ML.MAV_RESULT_DENIED
+    assert link.command(ML.MAV_CMD_DO_CHANGE_SPEED, 7, 2) == ML.MAV_RESULT_DENIED
+    assert link.command(ML.MAV_CMD_DO_SET_MISSION_CURRENT, inf) == ML.MAV_RESULT_DENIED
+    _take_off(link, 5.0)
+    lat, lon = lat_lon_e7(5.0, 5.0)
+    for frame, x, y, z, flags in (
+        (ML.MAV_FRAME_GLOBAL_INT, 2**31 - 1, lon, HOME[2] + 5, 1),  # off the globe
+        (ML.MAV_FRAME_GLOBAL_INT, 0, 0, HOME[2] + 5, 1),  # the null island
+        (ML.MAV_FRAME_GLOBAL_RELATIVE_ALT, lat, lon, inf, 1),
+        (ML.MAV_FRAME_GLOBAL_TERRAIN_ALT, lat, lon, 5.0, 1),
+        (ML.MAV_FRAME_GLOBAL_RELATIVE_ALT, lat, lon, 5.0, nan),  # NaN flags, in GUIDED
+    ):
+        link.drain()
+        mav.command_int_send(1, 1, frame, ML.MAV_CMD_DO_REPOSITION, 0, 0, -1, flags, 0, 0, x, y, z)
+        ack = link.wait_message(
+            "COMMAND_ACK", 2.0, lambda m: m.command == ML.MAV_CMD_DO_REPOSITION, fresh=False
+        )
+        expected = ACCEPTED if math.isnan(flags) else ML.MAV_RESULT_DENIED
+        assert ack.result == expected, (frame, x, y, z, flags)
+    for x, y in ((nan, 149.0), (1e20, 149.0)):  # fly-here items with no place in them
+        link.drain()
+        mav.mission_item_send(
+            1, 1, 0, ML.MAV_FRAME_GLOBAL_RELATIVE_ALT, 16, 2, 0, 0, 0, 0, 0, x, y, 5
+        )
+        assert link.wait_message("MISSION_ACK", 2.0, fresh=False).type == ML.MAV_MISSION_ERROR
+    off = mavutil.mavlink.MAVLink_mission_item_message(
+        1, 1, 1, 3, 16, 0, 1, 0, 0, 0, 0, 95.0, 0, 5, 0
+    )
+    home = mavutil.mavlink.MAVLink_mission_item_message(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, *HOME, 0)
+    assert _upload(link, [home, off]) == ML.MAV_MISSION_INVALID_PARAM5_X
+    mav.set_position_target_global_int_send(
+        0, 1, 1, ML.MAV_FRAME_GLOBAL_INT, POSITION_ONLY, 2**31 - 1, lon, HOME[2] + 5, *[0.0] * 8
+    )
+    mav.timesync_send(-1, 2**63 - 1)
+    assert _set_param(link, "MOT_THST_HOVER", 0.0) == pytest.approx(0.45)  # refused, kept
+    # Still flying where it was told last (the NaN-flagged reposition, in GUIDED), and
+    # answering.
+    _wait_near(link, 5.0, 5.0, 1.0, 30.0)
+    assert link.command(ML.MAV_CMD_NAV_LAND) == ACCEPTED
+    link.wait_armed(False, 60.0)
+    assert sitl.stop() == 0, sitl.text

@@ -172,7 +172,7 @@ class Telemetry:
     def sys_status(self) -> mavlink.MAVLink_message:
         """ArduCopter's sensor bits; the pre-arm check healthy only when arming would pass
         (or the vehicle is armed), as ArduPilot sets it."""
-        ap, pack = self.vehicle.autopilot, self.vehicle.battery
+        ap = self.vehicle.autopilot
         enabled = SENSORS
         if ap.mode not in POSITION_MODES:
             enabled &= ~POSITION_CONTROL
@@ -190,8 +190,7 @@ class Telemetry:
             enabled,
             health,
             200,
-            min(round(pack.voltage_v * 1000), UINT16_MAX - 1),
-            _int16(pack.current_a * 100),
+            *self._pack_mv_ca(),
             self._remaining_percent(),
             0,
             0,
@@ -200,6 +199,11 @@ class Telemetry:
             0,
             0,
         )
+
+    def _pack_mv_ca(self) -> tuple[int, int]:
+        """The pack's voltage (mV) and current (cA), within their fields' ranges."""
+        pack = self.vehicle.battery
+        return min(round(pack.voltage_v * 1000), UINT16_MAX - 1), _int16(pack.current_a * 100)
 
     def _remaining_percent(self) -> int:
         """Of BATT_CAPACITY, from the charge used, as ArduPilot's monitor counts it."""
@@ -213,7 +217,8 @@ class Telemetry:
         """The pack as ArduPilot's analog monitor reports it: the pack voltage in the first
         cell field (no cell monitor), no temperature."""
         ap, pack = self.vehicle.autopilot, self.vehicle.battery
-        voltages = [min(round(pack.voltage_v * 1000), UINT16_MAX - 1)] + [UINT16_MAX] * 9
+        millivolts, centiamps = self._pack_mv_ca()
+        voltages = [millivolts] + [UINT16_MAX] * 9
         state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
         if ap.battery_low is not None:
             state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
@@ -223,7 +228,7 @@ class Telemetry:
             mavlink.MAV_BATTERY_TYPE_UNKNOWN,
             INT16_MAX,
             voltages,
-            _int16(pack.current_a * 100),
+            centiamps,
             round(pack.consumed_mah),
             round(pack.energy_j / 100.0),
             self._remaining_percent(),

@@ -75,6 +75,18 @@ VARIANTS = {
             "two DDQN agents, each the whole 14-D state, each its own wheel",
         ),
         Variant(
+            "independent-own-plain",
+            "independent",
+            "independent-own with no oracle: the paper's foil as the paper would train it",
+            _no_oracle,
+        ),
+        Variant(
+            "independent-shared-plain",
+            "independent-shared",
+            "independent-shared with no oracle: the architecture alone, without the oracle",
+            _no_oracle,
+        ),
+        Variant(
             "master-home-frame",
             "master",
             "the master, state in the paper's home frame",
@@ -83,6 +95,28 @@ VARIANTS = {
         Variant("sb3-dqn", "sb3-dqn", "Stable-Baselines3's DQN on the master's observation"),
     )
 }
+
+
+@dataclass(frozen=True)
+class Contrast:
+    """Two variants set against each other seed by seed: both trained on the same training
+    seed and evaluated on the same held-out episodes, so each seed gives one difference."""
+
+    first: str
+    second: str
+    what: str
+
+
+CONTRASTS = (
+    Contrast("master", "independent-own", "the paper's comparison: each agent its own drone"),
+    Contrast("master", "independent-shared", "the architecture alone: the same 14-D state"),
+    Contrast("independent-shared", "independent-own", "the information alone: 14-D against 7-D"),
+    Contrast("master", "master-plain", "what the oracle's help adds"),
+    Contrast("master-plain", "independent-shared-plain", "the architecture alone, with no oracle"),
+    Contrast("master-plain", "independent-own-plain", "the paper's comparison, with no oracle"),
+    Contrast("master", "master-home-frame", "the goal-heading frame against the home frame"),
+    Contrast("master", "sb3-dqn", "this DDQN against Stable-Baselines3's DQN"),
+)
 
 
 @dataclass(frozen=True)
@@ -209,6 +243,14 @@ def episodes_to(
     return None
 
 
+def guided_episodes(variant: Variant, config: LearnerConfig) -> int:
+    """The training episodes whose moving success is partly the oracle's: those of the
+    exploration's decay, for a variant whose exploration the oracle guides; none otherwise."""
+    if variant.learner == "sb3-dqn" or variant.configure(config).ddqn.guided_exploration <= 0:
+        return 0
+    return config.ddqn.epsilon_decay_episodes
+
+
 def compare(
     config: LearnerConfig,
     variants: list[str],
@@ -227,7 +269,10 @@ def compare(
     ]
     started = time.perf_counter()
     runs = run_jobs(jobs, config, workers, ray_address)
-    window, unguided = config.train.success_window, config.ddqn.epsilon_decay_episodes
+    window = config.train.success_window
+    for run in runs:
+        guided = guided_episodes(VARIANTS[run["variant"]], config)
+        run["episodes_to_80"] = episodes_to(SUCCESS_TARGET, run["moving_success"], window, guided)
     summary = {
         "scenario": dataclasses.asdict(config.scenario),
         "success_window": window,
@@ -240,10 +285,14 @@ def compare(
         "variants": {
             name: {
                 "what": VARIANTS[name].what,
-                **_variant_summary([r for r in runs if r["variant"] == name], window, unguided),
+                "guided_episodes": guided_episodes(VARIANTS[name], config),
+                **_variant_summary([r for r in runs if r["variant"] == name]),
             }
             for name in variants
         },
+        "contrasts": [
+            _contrast(c, runs) for c in CONTRASTS if c.first in variants and c.second in variants
+        ],
         "processing_us": processing_per_step(config),
     }
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -277,15 +326,25 @@ def results_table(summary: dict[str, object]) -> str:
             f"| {pm(v['path_efficiency_mean_ci95'], 1.0, 3)} "
             f"| {v['train_wall_s_mean'] / 60.0:.1f} |"
         )
+    if summary.get("contrasts"):
+        lines += [
+            "",
+            "| contrast (first less second, seed by seed) | seeds | held-out success, "
+            "points (mean ± 95 % CI) | episodes to 80 % (seeds where both reached it) |",
+            "|---|---|---|---|",
+        ]
+    for c in summary.get("contrasts", []):
+        both = sum(d is not None for d in c["episodes_to_80_difference_per_seed"])
+        lines.append(
+            f"| {c['first']} − {c['second']}: {c['what']} | {len(c['seeds'])} "
+            f"| {pm(c['success_difference_mean_ci95'], 100.0, 1)} "
+            f"| {pm(c['episodes_to_80_difference_mean_ci95'])} ({both}) |"
+        )
     return "\n".join(lines) + "\n"
 
 
-def _variant_summary(
-    runs: list[dict[str, object]], window: int, unguided_from: int
-) -> dict[str, object]:
-    reached = [
-        episodes_to(SUCCESS_TARGET, r["moving_success"], window, unguided_from) for r in runs
-    ]
+def _variant_summary(runs: list[dict[str, object]]) -> dict[str, object]:
+    reached = [r["episodes_to_80"] for r in runs]
     hit = [e for e in reached if e is not None]
     evals = [r["eval"] for r in runs]
     won = [e["path_efficiency"] for e in evals if e["successes"]]
@@ -298,6 +357,32 @@ def _variant_summary(
         "path_efficiency_mean_ci95": ci95(won),
         "final_moving_success_mean_ci95": ci95([r["moving_success"][-1] for r in runs]),
         "train_wall_s_mean": statistics.fmean(r["train_wall_s"] for r in runs),
+    }
+
+
+def _contrast(contrast: Contrast, runs: list[dict[str, object]]) -> dict[str, object]:
+    """Per seed, the first variant's held-out success less the second's, and its episodes to
+    80 % less the second's (on the seeds where both reached it): mean and 95 % CI of each."""
+    by_seed = {
+        name: {r["seed"]: r for r in runs if r["variant"] == name}
+        for name in (contrast.first, contrast.second)
+    }
+    first, second = by_seed[contrast.first], by_seed[contrast.second]
+    seeds = sorted(set(first) & set(second))
+    success = [first[s]["eval"]["success_rate"] - second[s]["eval"]["success_rate"] for s in seeds]
+    reached = [(first[s]["episodes_to_80"], second[s]["episodes_to_80"]) for s in seeds]
+    faster = [a - b for a, b in reached if a is not None and b is not None]
+    return {
+        "first": contrast.first,
+        "second": contrast.second,
+        "what": contrast.what,
+        "seeds": seeds,
+        "success_difference_per_seed": success,
+        "success_difference_mean_ci95": ci95(success),
+        "episodes_to_80_difference_per_seed": [
+            None if a is None or b is None else a - b for a, b in reached
+        ],
+        "episodes_to_80_difference_mean_ci95": ci95(faster),
     }
 
 

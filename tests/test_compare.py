@@ -9,12 +9,22 @@ import shutil
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
 from mav_master.cli import main
-from mav_master.compare import RESULT, VARIANTS, ci95, episodes_to
+from mav_master.compare import (
+    CONTRASTS,
+    RESULT,
+    VARIANTS,
+    _contrast,
+    ci95,
+    episodes_to,
+    guided_episodes,
+)
+from mav_master.learner_config import DEFAULT_LEARNER, load_learner
 
 RAY = str(Path(sys.executable).with_name("ray"))
 
@@ -67,9 +77,16 @@ def test_compare_summarises_each_variant_and_a_rerun_skips_finished_runs(
     assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
     assert "reached 80 %" in capsys.readouterr().out
     table = (out / "table.md").read_text().splitlines()
-    assert [row.split(" | ")[0] for row in table[2:]] == ["| master", "| independent-shared"]
+    assert [row.split(" | ")[0] for row in table[2:4]] == ["| master", "| independent-shared"]
     reached = summary["variants"]["master"]["reached"]
     assert table[2].split(" | ")[1] == f"{reached}/2"
+    [contrast] = summary["contrasts"]  # the one of these two variants
+    assert (contrast["first"], contrast["second"], contrast["seeds"]) == (
+        "master",
+        "independent-shared",
+        [0, 1],
+    )
+    assert table[-1].startswith("| master − independent-shared: the architecture alone")
 
     # A killed compare: one run finished training but not its evaluation, one not at all.
     (work / "master-seed1" / RESULT).unlink()
@@ -107,36 +124,48 @@ def _free_port() -> int:
 
 
 @pytest.fixture
-def ray_head() -> tuple[str, dict[str, str]]:
+def ray_head(tmp_path) -> tuple[str, dict[str, str]]:
     """A one-machine Ray cluster of two CPUs, as `ray start --head` makes one, with its own
-    authentication token; the address, and the environment a driver presents it from."""
+    authentication token; the address, and the environment a driver presents it from.
+
+    `--block` keeps the head in one process that stops all of its own when it is ended, so
+    that the test never touches another Ray on the machine (as `ray stop` would)."""
     env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
     env["RAY_USAGE_STATS_ENABLED"] = "0"
     port = _free_port()
-    start = [RAY, "start", "--head", "--num-cpus", "2", "--port", str(port)]
+    start = [RAY, "start", "--head", "--block", "--num-cpus", "2", "--port", str(port)]
     start += ["--include-dashboard", "false", "--disable-usage-stats"]
-    subprocess.run(start, check=True, capture_output=True, env=env, timeout=180)
+    log = tmp_path / "ray-head.log"
+    with open(log, "w") as out:
+        head = subprocess.Popen(start, stdout=out, stderr=subprocess.STDOUT, env=env)
     try:
+        deadline = time.monotonic() + 180.0  # wall: Ray's start-up has no simulated clock
+        while "Ray runtime started" not in log.read_text():
+            assert head.poll() is None, f"ray start failed: {log.read_text()}"
+            assert time.monotonic() < deadline, "ray start took over 180 s"
+            time.sleep(0.2)
         yield f"127.0.0.1:{port}", env
     finally:
-        subprocess.run([RAY, "stop", "--force"], capture_output=True, env=env, timeout=180)
+        head.terminate()
+        head.wait(180)
 
 
 @pytest.mark.slow
 def test_compare_runs_on_a_ray_cluster(tiny_config, tmp_path, ray_head) -> None:
     """`mav-master compare --ray ADDRESS` as a user runs it against a cluster: each run a Ray
-    task there, the SB3 baseline and the oracle-free master among them."""
+    task there, the SB3 baseline and oracle-free independent agents among them."""
     address, env = ray_head
     out, work = tmp_path / "results", tmp_path / "work"
     args = [str(Path(sys.executable).with_name("mav-master")), "compare", "--ray", address]
-    args += ["--config", str(tiny_config), "--variants", "master-plain,sb3-dqn", "--seeds", "2"]
+    variants = "independent-shared-plain,sb3-dqn"
+    args += ["--config", str(tiny_config), "--variants", variants, "--seeds", "2"]
     args += ["--eval-episodes", "2", "--out", str(out), "--work", str(work)]
     done = subprocess.run(args, capture_output=True, text=True, env=env, timeout=600)
     assert done.returncode == 0, done.stderr
     assert f"on Ray ({address})" in done.stdout
     summary = json.loads((out / "summary.json").read_text())
     runs = {(r["variant"], r["seed"]): r for r in summary["runs"]}
-    assert set(runs) == {(v, s) for v in ("master-plain", "sb3-dqn") for s in (0, 1)}
+    assert set(runs) == {(v, s) for v in variants.split(",") for s in (0, 1)}
     assert all(len(r["moving_success"]) == 3 for r in runs.values())
     assert all((work / f"{v}-seed{s}" / RESULT).exists() for v, s in runs)
 
@@ -159,3 +188,31 @@ def test_the_compare_statistics() -> None:
     assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=0) == 10
     assert episodes_to(0.9, guided_then_learned, window=10, unguided_from=50) is None
     assert set(VARIANTS) >= {"master", "master-plain", "independent-own", "sb3-dqn"}
+
+
+def test_guided_runs_count_episodes_to_80_only_once_the_oracle_has_let_go() -> None:
+    config = load_learner(DEFAULT_LEARNER)
+    decay = config.ddqn.epsilon_decay_episodes
+    guided = {name: guided_episodes(v, config) for name, v in VARIANTS.items()}
+    assert guided["master"] == guided["independent-shared"] == decay > 0
+    assert guided["master-plain"] == guided["independent-own-plain"] == guided["sb3-dqn"] == 0
+
+
+def test_a_contrast_pairs_the_runs_of_one_seed() -> None:
+    def run(variant: str, seed: int, success: float, reached: int | None) -> dict:
+        return {
+            "variant": variant,
+            "seed": seed,
+            "eval": {"success_rate": success},
+            "episodes_to_80": reached,
+        }
+
+    runs = [run("master", 0, 1.0, 140), run("master", 1, 0.9, 150), run("master", 2, 0.8, 160)]
+    runs += [run("master-plain", 1, 0.7, 200), run("master-plain", 0, 0.6, None)]
+    oracle = next(c for c in CONTRASTS if (c.first, c.second) == ("master", "master-plain"))
+    c = _contrast(oracle, runs)
+    assert c["seeds"] == [0, 1]  # seed 2 has no partner
+    assert c["success_difference_per_seed"] == pytest.approx([0.4, 0.2])
+    assert c["success_difference_mean_ci95"][0] == pytest.approx(0.3)
+    assert c["episodes_to_80_difference_per_seed"] == [None, -50]
+    assert c["episodes_to_80_difference_mean_ci95"][0] == -50

@@ -28,9 +28,12 @@ import numpy as np
 
 from mav_common.errors import UserError
 from mav_master.learner_config import LearnerConfig
+from mav_master.policies import Policy
 
 SUCCESS_TARGET = 0.8
-EVAL_SEED_BASE = 100  # run seed s is evaluated on evaluation seed 100 + s: never trained on
+# Run seed s is evaluated on evaluation seed 1000 + s: seeds that no training, tuning or
+# other evaluation in docs/results.md has used.
+EVAL_SEED_BASE = 1000
 RESULT = "result.json"
 
 # Two-sided 95 % Student-t quantiles by degrees of freedom.
@@ -133,61 +136,80 @@ class Job:
 
 
 def _run(job_and_config: tuple[Job, LearnerConfig]) -> dict[str, object]:
-    """Train and evaluate one run, or read its result if it finished before."""
+    """Train and evaluate one run. A run that finished before is read back, and evaluated
+    again only if it was evaluated on other episodes."""
     job, base = job_and_config
-    done = job.out_dir / RESULT
-    if done.exists():
-        return _finished(job, done)
-    from mav_master.evaluate import evaluate  # the heavy imports, in the worker
-
     variant = VARIANTS[job.variant]
     config = variant.configure(base)
-    started = time.perf_counter()
-    if variant.learner == "sb3-dqn":
-        from mav_master.sb3_baseline import HISTORY, Sb3Policy, train_sb3
-
-        resume = (job.out_dir / HISTORY).exists()
-        result = train_sb3(config, job.out_dir, job.episodes, job.seed, resume)
-        policy = Sb3Policy(job.out_dir, config)
+    done = job.out_dir / RESULT
+    if done.exists():
+        run = _finished(job, done)
+        if (run["eval_seed"], run["eval_episodes"]) == (job.eval_seed, job.eval_episodes):
+            return run
     else:
-        from mav_master.policy_file import LearnedPolicy
-        from mav_master.train import CHECKPOINT, POLICY, train
+        run = _train(job, variant, config)
+    from mav_master.evaluate import evaluate  # the heavy imports, in the worker
 
-        resume = (job.out_dir / CHECKPOINT).exists()
-        result = train(
-            config, job.out_dir, job.episodes, job.seed, variant.learner, resume, progress=False
-        )
-        policy = LearnedPolicy(job.out_dir / POLICY, config.scenario.frame)
-    trained_s = time.perf_counter() - started
+    policy = _policy(job, variant, config)
     report = evaluate(policy, job.eval_episodes, job.eval_seed, config, oracle=False)
-    run = {
-        "variant": job.variant,
-        "seed": job.seed,
-        "episodes": job.episodes,
-        "eval_seed": job.eval_seed,
-        "eval_episodes": job.eval_episodes,
-        "resumed": resume,
-        "train_wall_s": trained_s,
-        "moving_success": [float(h["moving_success"]) for h in result.history],
-        "returns": [float(h["return"]) for h in result.history],
-        "eval": {k: v for k, v in report.items() if k != "episode_results"},
-    }
+    run.update(
+        eval_seed=job.eval_seed,
+        eval_episodes=job.eval_episodes,
+        eval={k: v for k, v in report.items() if k != "episode_results"},
+    )
     tmp = job.out_dir / f".{RESULT}.tmp"
     tmp.write_text(json.dumps(run))
     os.replace(tmp, done)
     return run
 
 
+def _train(job: Job, variant: Variant, config: LearnerConfig) -> dict[str, object]:
+    """Train the run, or resume it from its checkpoint; its learning curves."""
+    started = time.perf_counter()
+    if variant.learner == "sb3-dqn":
+        from mav_master.sb3_baseline import HISTORY, train_sb3
+
+        resume = (job.out_dir / HISTORY).exists()
+        result = train_sb3(config, job.out_dir, job.episodes, job.seed, resume)
+    else:
+        from mav_master.train import CHECKPOINT, train
+
+        resume = (job.out_dir / CHECKPOINT).exists()
+        result = train(
+            config, job.out_dir, job.episodes, job.seed, variant.learner, resume, progress=False
+        )
+    return {
+        "variant": job.variant,
+        "seed": job.seed,
+        "episodes": job.episodes,
+        "resumed": resume,
+        "train_wall_s": time.perf_counter() - started,
+        "moving_success": [float(h["moving_success"]) for h in result.history],
+        "returns": [float(h["return"]) for h in result.history],
+    }
+
+
+def _policy(job: Job, variant: Variant, config: LearnerConfig) -> Policy:
+    """The run's trained policy, from its folder."""
+    if variant.learner == "sb3-dqn":
+        from mav_master.sb3_baseline import Sb3Policy
+
+        return Sb3Policy(job.out_dir, config)
+    from mav_master.policy_file import LearnedPolicy
+    from mav_master.train import POLICY
+
+    return LearnedPolicy(job.out_dir / POLICY, config.scenario.frame)
+
+
 def _finished(job: Job, path: Path) -> dict[str, object]:
+    """A finished run's result; UserError if it was trained with other settings."""
     run = json.loads(path.read_text())
-    mine = (job.variant, job.seed, job.episodes, job.eval_seed, job.eval_episodes)
-    theirs = tuple(
-        run.get(k) for k in ("variant", "seed", "episodes", "eval_seed", "eval_episodes")
-    )
+    mine = (job.variant, job.seed, job.episodes)
+    theirs = tuple(run.get(k) for k in ("variant", "seed", "episodes"))
     if theirs != mine:
         raise UserError(
-            f"{path} is a finished run of other settings (variant, seed, episodes, evaluation "
-            f"seed and episodes {theirs}, not {mine}): use another --work folder"
+            f"{path} is a finished run of other settings (variant, seed and episodes "
+            f"{theirs}, not {mine}): use another --work folder"
         )
     return run
 

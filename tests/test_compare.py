@@ -65,7 +65,7 @@ def test_compare_summarises_each_variant_and_a_rerun_skips_finished_runs(
         ("independent-shared", 1),
     ]
     assert all(
-        r["eval_seed"] == 100 + r["seed"] and r["eval"]["episodes"] == 2 for r in summary["runs"]
+        r["eval_seed"] == 1000 + r["seed"] and r["eval"]["episodes"] == 2 for r in summary["runs"]
     )
     for name in ("master", "independent-shared"):
         s = summary["variants"][name]
@@ -99,11 +99,19 @@ def test_compare_summarises_each_variant_and_a_rerun_skips_finished_runs(
     assert _figures(again) == _figures(summary)
 
 
-def test_a_work_folder_of_other_settings_is_refused(tiny_config, tmp_path, capsys) -> None:
+def test_other_evaluation_settings_re_evaluate_and_other_training_is_refused(
+    tiny_config, tmp_path, capsys
+) -> None:
     out, work = tmp_path / "results", tmp_path / "work"
-    _compare(tiny_config, out, work, "master")
+    first = _compare(tiny_config, out, work, "master")
+    again = _compare(tiny_config, out, work, "master", "--eval-episodes", "3")
+    assert [r["moving_success"] for r in again["runs"]] == [
+        r["moving_success"] for r in first["runs"]
+    ]
+    assert [r["train_wall_s"] for r in again["runs"]] == [r["train_wall_s"] for r in first["runs"]]
+    assert all(r["eval_episodes"] == r["eval"]["episodes"] == 3 for r in again["runs"])
     args = ["compare", "--config", str(tiny_config), "--variants", "master", "--seeds", "1"]
-    args += ["--eval-episodes", "3", "--out", str(out), "--work", str(work)]
+    args += ["--episodes", "4", "--out", str(out), "--work", str(work)]
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "finished run of other settings" in err and "Traceback" not in err

@@ -81,6 +81,7 @@ def train_sb3(
     """``episodes`` of SB3 DQN into ``out_dir`` (``resume``: from its checkpoint)."""
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecNormalize
 
     torch.set_num_threads(1)
@@ -117,6 +118,7 @@ def train_sb3(
             seed=seed,
             device="cpu",
         )
+    model.set_logger(Logger(None, []))  # no SB3 log: its default is a folder in /tmp a run
     every = config.train.checkpoint_every
 
     def checkpoint() -> None:

@@ -9,6 +9,7 @@ import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -224,3 +225,20 @@ def test_a_contrast_pairs_the_runs_of_one_seed() -> None:
     assert c["success_difference_mean_ci95"][0] == pytest.approx(0.3)
     assert c["episodes_to_80_difference_per_seed"] == [None, -50]
     assert c["episodes_to_80_difference_mean_ci95"][0] == -50
+
+
+def test_the_sb3_baseline_resumes_and_acts_and_writes_only_its_folder(tiny_config, tmp_path):
+    from mav_master.env import MasterSlaveCarryEnv
+    from mav_master.sb3_baseline import Sb3Policy, train_sb3
+
+    config = load_learner(tiny_config)
+    before = set(Path(tempfile.gettempdir()).glob("SB3-*"))
+    run = tmp_path / "sb3"
+    assert len(train_sb3(config, run, 2, seed=0).history) == 2
+    resumed = train_sb3(config, run, 3, seed=0, resume=True)
+    assert [h["episode"] for h in resumed.history] == [1, 2, 3]
+    assert set(Path(tempfile.gettempdir()).glob("SB3-*")) == before
+    env = MasterSlaveCarryEnv(config)
+    obs, _ = env.reset(seed=1)
+    policy = Sb3Policy(run, config)
+    assert policy.act(obs, env.situation()) in (0, 1, 2)

@@ -162,7 +162,8 @@ def _parser() -> argparse.ArgumentParser:
         help="train named learners and ablations on several seeds; compare them",
         description="Train each variant on the same scenario, budget and seeds, evaluate each "
         "run greedily on held-out seeds, and summarise with 95 % confidence intervals. "
-        "Re-run with the same --work folder to skip finished runs and resume the others. "
+        "Re-run with the same --work folder to read finished runs back (evaluated again if "
+        "--eval-episodes changed) and resume the others. "
         "Variants: " + "; ".join(f"{v.name}: {v.what}" for v in VARIANTS.values()) + ".",
     )
     cmp_.add_argument(

@@ -3,12 +3,14 @@
 Each variant (``VARIANTS``) is trained with the same scenario, budget and seeds, then its
 final policy is evaluated greedily on held-out seeds. The output is the learning curves of all
 variants (mean and 95 % confidence interval over the seeds), the episodes each took to reach
-80 % moving success, and the in-process processing per step of the master and of the slave.
+80 % moving success, the variants set against each other seed by seed (``CONTRASTS``), and
+the in-process processing per step of the master and of the slave.
 
 Runs go through a local process pool, or through Ray (``ray_address``: ``"local"`` starts a
 Ray instance on this machine, anything else joins a running cluster), one CPU each. Each run
-keeps its own folder under the work folder: a finished run leaves ``result.json`` and is
-skipped when the compare is run again; an unfinished one resumes from its checkpoint.
+keeps its own folder under the work folder: a finished run leaves ``result.json`` and is read
+back when the compare is run again (and evaluated again from its policy if the evaluation
+settings changed); an unfinished one resumes from its checkpoint.
 """
 
 from __future__ import annotations
@@ -37,7 +39,11 @@ EVAL_SEED_BASE = 1000
 RESULT = "result.json"
 
 # Two-sided 95 % Student-t quantiles by degrees of freedom.
-_T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+_T95 = {
+    **{1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306},
+    **{9: 2.262, 10: 2.228, 11: 2.201, 12: 2.179, 13: 2.160, 14: 2.145, 15: 2.131},
+    **{16: 2.120, 17: 2.110, 18: 2.101, 19: 2.093, 20: 2.086, 25: 2.060, 30: 2.042},
+}
 
 
 def _same(config: LearnerConfig) -> LearnerConfig:
@@ -144,7 +150,7 @@ def _run(job_and_config: tuple[Job, LearnerConfig]) -> dict[str, object]:
     done = job.out_dir / RESULT
     if done.exists():
         run = _finished(job, done)
-        if (run["eval_seed"], run["eval_episodes"]) == (job.eval_seed, job.eval_episodes):
+        if (run.get("eval_seed"), run.get("eval_episodes")) == (job.eval_seed, job.eval_episodes):
             return run
     else:
         run = _train(job, variant, config)
@@ -177,6 +183,11 @@ def _train(job: Job, variant: Variant, config: LearnerConfig) -> dict[str, objec
         resume = (job.out_dir / CHECKPOINT).exists()
         result = train(
             config, job.out_dir, job.episodes, job.seed, variant.learner, resume, progress=False
+        )
+    if len(result.history) != job.episodes:
+        raise UserError(
+            f"{job.out_dir} holds a run of {len(result.history)} episodes, not {job.episodes}: "
+            "use another --work folder"
         )
     return {
         "variant": job.variant,
@@ -249,7 +260,8 @@ def ci95(values: list[float]) -> tuple[float, float]:
     mean = statistics.fmean(values)
     if len(values) < 2:
         return mean, math.nan
-    t = _T95.get(len(values) - 1, 1.96)
+    df = len(values) - 1
+    t = _T95[max(k for k in _T95 if k <= df)]  # between the listed ones: the wider
     return mean, t * statistics.stdev(values) / math.sqrt(len(values))
 
 
@@ -266,11 +278,15 @@ def episodes_to(
 
 
 def guided_episodes(variant: Variant, config: LearnerConfig) -> int:
-    """The training episodes whose moving success is partly the oracle's: those of the
-    exploration's decay, for a variant whose exploration the oracle guides; none otherwise."""
-    if variant.learner == "sb3-dqn" or variant.configure(config).ddqn.guided_exploration <= 0:
+    """The training episodes of exploration's decay, for a variant whose exploration the
+    oracle guides (none otherwise): while exploration is high, the moving success is more the
+    oracle's than the learner's, so episodes to 80 % is counted only after them. (At the
+    exploration's end the oracle still picks ``epsilon_end`` × ``guided_exploration`` of the
+    steps.)"""
+    ddqn = variant.configure(config).ddqn
+    if variant.learner == "sb3-dqn" or ddqn.guided_exploration <= 0:
         return 0
-    return config.ddqn.epsilon_decay_episodes
+    return ddqn.epsilon_decay_episodes
 
 
 def compare(
@@ -292,9 +308,11 @@ def compare(
     started = time.perf_counter()
     runs = run_jobs(jobs, config, workers, ray_address)
     window = config.train.success_window
+    guided = {name: guided_episodes(VARIANTS[name], config) for name in variants}
     for run in runs:
-        guided = guided_episodes(VARIANTS[run["variant"]], config)
-        run["episodes_to_80"] = episodes_to(SUCCESS_TARGET, run["moving_success"], window, guided)
+        run["episodes_to_80"] = episodes_to(
+            SUCCESS_TARGET, run["moving_success"], window, guided[run["variant"]]
+        )
     summary = {
         "scenario": dataclasses.asdict(config.scenario),
         "success_window": window,
@@ -307,13 +325,16 @@ def compare(
         "variants": {
             name: {
                 "what": VARIANTS[name].what,
-                "guided_episodes": guided_episodes(VARIANTS[name], config),
+                "guided_episodes": guided[name],
+                "episodes_to_80_counted_from": guided[name] + window,
                 **_variant_summary([r for r in runs if r["variant"] == name]),
             }
             for name in variants
         },
         "contrasts": [
-            _contrast(c, runs) for c in CONTRASTS if c.first in variants and c.second in variants
+            _contrast(c, runs, window, max(guided[c.first], guided[c.second]))
+            for c in CONTRASTS
+            if c.first in variants and c.second in variants
         ],
         "processing_us": processing_per_step(config),
     }
@@ -344,6 +365,7 @@ def results_table(summary: dict[str, object]) -> str:
     for name, v in summary["variants"].items():
         lines.append(
             f"| {name} | {v['reached']}/{seeds} | {pm(v['episodes_to_80_mean_ci95'])} "
+            f"(from {v['episodes_to_80_counted_from']}) "
             f"| {pm(v['eval_success_mean_ci95'], 100.0, 1)} "
             f"| {pm(v['path_efficiency_mean_ci95'], 1.0, 3)} "
             f"| {v['train_wall_s_mean'] / 60.0:.1f} |"
@@ -352,7 +374,8 @@ def results_table(summary: dict[str, object]) -> str:
         lines += [
             "",
             "| contrast (first less second, seed by seed) | seeds | held-out success, "
-            "points (mean ± 95 % CI) | episodes to 80 % (seeds where both reached it) |",
+            "points (mean ± 95 % CI) | episodes to 80 % (counted from; seeds where both "
+            "reached it) |",
             "|---|---|---|---|",
         ]
     for c in summary.get("contrasts", []):
@@ -360,7 +383,8 @@ def results_table(summary: dict[str, object]) -> str:
         lines.append(
             f"| {c['first']} − {c['second']}: {c['what']} | {len(c['seeds'])} "
             f"| {pm(c['success_difference_mean_ci95'], 100.0, 1)} "
-            f"| {pm(c['episodes_to_80_difference_mean_ci95'])} ({both}) |"
+            f"| {pm(c['episodes_to_80_difference_mean_ci95'])} "
+            f"(from {c['episodes_to_80_counted_from']}; {both} seeds) |"
         )
     return "\n".join(lines) + "\n"
 
@@ -382,9 +406,12 @@ def _variant_summary(runs: list[dict[str, object]]) -> dict[str, object]:
     }
 
 
-def _contrast(contrast: Contrast, runs: list[dict[str, object]]) -> dict[str, object]:
+def _contrast(
+    contrast: Contrast, runs: list[dict[str, object]], window: int, guided: int
+) -> dict[str, object]:
     """Per seed, the first variant's held-out success less the second's, and its episodes to
-    80 % less the second's (on the seeds where both reached it): mean and 95 % CI of each."""
+    80 % less the second's: both counted after the ``guided`` episodes of the more guided of
+    the two, on the seeds where both reached it. Mean and 95 % CI of each."""
     by_seed = {
         name: {r["seed"]: r for r in runs if r["variant"] == name}
         for name in (contrast.first, contrast.second)
@@ -392,13 +419,20 @@ def _contrast(contrast: Contrast, runs: list[dict[str, object]]) -> dict[str, ob
     first, second = by_seed[contrast.first], by_seed[contrast.second]
     seeds = sorted(set(first) & set(second))
     success = [first[s]["eval"]["success_rate"] - second[s]["eval"]["success_rate"] for s in seeds]
-    reached = [(first[s]["episodes_to_80"], second[s]["episodes_to_80"]) for s in seeds]
+    reached = [
+        tuple(
+            episodes_to(SUCCESS_TARGET, run[s]["moving_success"], window, guided)
+            for run in (first, second)
+        )
+        for s in seeds
+    ]
     faster = [a - b for a, b in reached if a is not None and b is not None]
     return {
         "first": contrast.first,
         "second": contrast.second,
         "what": contrast.what,
         "seeds": seeds,
+        "episodes_to_80_counted_from": guided + window,
         "success_difference_per_seed": success,
         "success_difference_mean_ci95": ci95(success),
         "episodes_to_80_difference_per_seed": [

@@ -7,6 +7,7 @@ import os
 import secrets
 import shutil
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -111,6 +112,8 @@ def test_other_evaluation_settings_re_evaluate_and_other_training_is_refused(
     ]
     assert [r["train_wall_s"] for r in again["runs"]] == [r["train_wall_s"] for r in first["runs"]]
     assert all(r["eval_episodes"] == r["eval"]["episodes"] == 3 for r in again["runs"])
+    on_disk = json.loads((work / "master-seed0" / RESULT).read_text())
+    assert on_disk["eval"]["episodes"] == 3 and "episodes_to_80" not in on_disk
     args = ["compare", "--config", str(tiny_config), "--variants", "master", "--seeds", "1"]
     args += ["--episodes", "4", "--out", str(out), "--work", str(work)]
     assert main(args) == 2
@@ -156,7 +159,11 @@ def ray_head(tmp_path) -> tuple[str, dict[str, str]]:
         yield f"127.0.0.1:{port}", env
     finally:
         head.terminate()
-        head.wait(180)
+        try:
+            head.wait(180)
+        except subprocess.TimeoutExpired:
+            head.kill()
+            head.wait()
 
 
 @pytest.mark.slow
@@ -192,6 +199,9 @@ def test_the_compare_statistics() -> None:
     mean, half = ci95([0.8, 0.9, 1.0])
     assert mean == pytest.approx(0.9) and half == pytest.approx(4.303 * 0.1 / 3**0.5)
     assert ci95([0.5])[1] != ci95([0.5])[1]  # no interval from one seed: NaN, not 0
+    many = [float(i % 2) for i in range(23)]  # 22 degrees of freedom: t of 20's, the wider
+    assert ci95(many)[1] == pytest.approx(2.086 * statistics.stdev(many) / 23**0.5)
+    assert ci95(many * 3)[1] == pytest.approx(2.042 * statistics.stdev(many * 3) / 69**0.5)
     guided_then_learned = [1.0] * 50 + [0.5] * 50 + [0.8] * 20
     assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=50) == 101
     assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=0) == 10
@@ -207,24 +217,33 @@ def test_guided_runs_count_episodes_to_80_only_once_the_oracle_has_let_go() -> N
     assert guided["master-plain"] == guided["independent-own-plain"] == guided["sb3-dqn"] == 0
 
 
-def test_a_contrast_pairs_the_runs_of_one_seed() -> None:
-    def run(variant: str, seed: int, success: float, reached: int | None) -> dict:
-        return {
-            "variant": variant,
-            "seed": seed,
-            "eval": {"success_rate": success},
-            "episodes_to_80": reached,
-        }
+def test_a_contrast_pairs_the_runs_of_one_seed_and_counts_both_from_one_episode() -> None:
+    def run(variant: str, seed: int, success: float, reached_at: int | None) -> dict:
+        curve = [0.0] * 20 if reached_at is None else [0.0] * (reached_at - 1) + [0.9] * 20
+        return {"variant": variant, "seed": seed, "eval": {"success_rate": success},
+                "moving_success": curve}  # fmt: skip
 
-    runs = [run("master", 0, 1.0, 140), run("master", 1, 0.9, 150), run("master", 2, 0.8, 160)]
-    runs += [run("master-plain", 1, 0.7, 200), run("master-plain", 0, 0.6, None)]
+    runs = [run("master", 0, 1.0, 12), run("master", 1, 0.9, 15), run("master", 2, 0.8, 16)]
+    runs += [run("master-plain", 1, 0.7, 4), run("master-plain", 0, 0.6, None)]
     oracle = next(c for c in CONTRASTS if (c.first, c.second) == ("master", "master-plain"))
-    c = _contrast(oracle, runs)
+    c = _contrast(oracle, runs, window=2, guided=10)
     assert c["seeds"] == [0, 1]  # seed 2 has no partner
     assert c["success_difference_per_seed"] == pytest.approx([0.4, 0.2])
     assert c["success_difference_mean_ci95"][0] == pytest.approx(0.3)
-    assert c["episodes_to_80_difference_per_seed"] == [None, -50]
-    assert c["episodes_to_80_difference_mean_ci95"][0] == -50
+    # master-plain reached 80 % at episode 4, but counted from the guided master's episode 12
+    # (10 guided and a window of 2) it is 12: as soon as the master could have.
+    assert c["episodes_to_80_difference_per_seed"] == [None, 15 - 12]
+    assert c["episodes_to_80_counted_from"] == 12
+
+
+def test_a_compare_stops_on_a_checkpoint_of_another_budget(tiny_config, tmp_path, capsys):
+    out, work = tmp_path / "results", tmp_path / "work"
+    _compare(tiny_config, out, work, "master")
+    (work / "master-seed0" / RESULT).unlink()  # trained for 3, killed before its result
+    args = ["compare", "--config", str(tiny_config), "--variants", "master", "--seeds", "1"]
+    args += ["--episodes", "2", "--out", str(out), "--work", str(work)]
+    assert main(args) == 2
+    assert "holds a run of 3 episodes, not 2" in capsys.readouterr().err
 
 
 def test_the_sb3_baseline_resumes_and_acts_and_writes_only_its_folder(tiny_config, tmp_path):
@@ -237,7 +256,7 @@ def test_the_sb3_baseline_resumes_and_acts_and_writes_only_its_folder(tiny_confi
     assert len(train_sb3(config, run, 2, seed=0).history) == 2
     resumed = train_sb3(config, run, 3, seed=0, resume=True)
     assert [h["episode"] for h in resumed.history] == [1, 2, 3]
-    assert set(Path(tempfile.gettempdir()).glob("SB3-*")) == before
+    assert set(Path(tempfile.gettempdir()).glob("SB3-*")) <= before  # SB3 made no folder
     env = MasterSlaveCarryEnv(config)
     obs, _ = env.reset(seed=1)
     policy = Sb3Policy(run, config)

@@ -263,6 +263,9 @@ class World:
                 clock.wait(self.time_s)
 
     def close(self) -> None:
+        """Ends the truth log with the state the world stopped in, then closes it."""
         if self._truth_log is not None:
+            if self.step_count % self._log_every:
+                self._truth_log.write(self._truth_row())
             self._truth_log.close()
             self._truth_log = None

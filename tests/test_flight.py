@@ -258,6 +258,22 @@ def test_same_seed_same_flight(tmp_path, world_config, copter_params, seed: int)
     assert gps_a != gps_c
 
 
+def test_the_truth_log_ends_with_the_state_the_world_stopped_in(
+    tmp_path, world_config, copter_params
+) -> None:
+    """A world stopped between two of the log's rows still writes where it stopped, so a
+    landing seen on the link just before the stop is in the log too."""
+    log = tmp_path / "truth.csv"
+    world = World(world_config, copter_params, seed=1, truth_log=log)
+    world.run(0.013)  # between two rows at 50 Hz
+    stopped_s = world.time_s
+    world.close()
+    with open(log, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert float(rows[-1]["t_s"]) == pytest.approx(stopped_s, abs=1e-4)
+    assert float(rows[-2]["t_s"]) == pytest.approx(0.0, abs=1e-4)
+
+
 DEMO_REFERENCE = Path(__file__).parent / "data" / "demo-seed3-truth.csv"
 POSITION_TOLERANCE_M = 0.001
 

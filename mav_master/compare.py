@@ -124,7 +124,8 @@ CONTRASTS = (
     Contrast("master-plain", "independent-shared-plain", "the architecture alone, with no oracle"),
     Contrast("master-plain", "independent-own-plain", "the paper's comparison, with no oracle"),
     Contrast("master", "master-home-frame", "the goal-heading frame against the home frame"),
-    Contrast("master", "sb3-dqn", "this DDQN against Stable-Baselines3's DQN"),
+    Contrast("master", "sb3-dqn", "this DDQN with its oracle against Stable-Baselines3's DQN"),
+    Contrast("master-plain", "sb3-dqn", "this DDQN against Stable-Baselines3's DQN, no oracle"),
 )
 
 

@@ -217,7 +217,10 @@ def _udp_ports_of(pid: int) -> list[int]:
     """The local UDP ports of process ``pid``'s sockets (from /proc, as ``ss -unp`` reads)."""
     inodes = set()
     for fd in Path(f"/proc/{pid}/fd").iterdir():
-        target = os.readlink(fd)
+        try:
+            target = os.readlink(fd)
+        except FileNotFoundError:  # a file the process closed while we listed its fds
+            continue
         if target.startswith("socket:["):
             inodes.add(target[8:-1])
     ports = []

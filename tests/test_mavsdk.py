@@ -117,8 +117,13 @@ def test_mavsdk_goes_to_a_place_flies_a_mission_in_auto_returns_and_lands(tmp_pa
         t_done = clock.link.sim_time_s
 
         action.return_to_launch()
-        clock.wait(lambda: not telemetry.armed(), 180.0, "the landing after RTL")
-        assert not telemetry.in_air()
+        # Armed comes from HEARTBEAT and in-air from EXTENDED_SYS_STATE, each at 1 Hz: MAVSDK
+        # may see the disarm up to a second before the landed state, so wait for both.
+        clock.wait(
+            lambda: not telemetry.armed() and not telemetry.in_air(),
+            180.0,
+            "the landing after RTL, disarmed and on the ground",
+        )
     finally:
         if system is not None:
             system.destroy()

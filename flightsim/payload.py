@@ -60,30 +60,38 @@ class Payload:
         mass = cfg.mass_kg
         drag = cfg.drag_n_s_per_m
         weight_n = mass * G_MPS2
+        limit_n = cfg.tension_limit_n
+        length_m = cfg.tether_length_m
+        stiffness = cfg.tether_stiffness_n_per_m
+        damping = cfg.tether_damping_n_s_per_m
         sum_t1 = sum_t2 = 0.0
         t1 = t2 = 0.0
-        u1 = u2 = (0.0, 0.0, 0.0)
+        un1 = ue1 = ud1 = un2 = ue2 = ud2 = 0.0
         event: str | None = None
         impact_mps = 0.0  # the fastest descent that met the ground in this step
         air_n, air_e, air_d = air_ned_mps
         p, v = self.pos_ned_m, self.vel_ned_mps
         for _ in range(substeps):
             if self.attached and ends is not None:
-                t1, u1 = _tether(p, v, ends[0], cfg)
-                t2, u2 = _tether(p, v, ends[1], cfg)
-                if t1 > cfg.tension_limit_n or t2 > cfg.tension_limit_n:
+                t1, un1, ue1, ud1 = _tether(p, v, ends[0], length_m, stiffness, damping)
+                t2, un2, ue2, ud2 = _tether(p, v, ends[1], length_m, stiffness, damping)
+                if t1 > limit_n or t2 > limit_n:
                     self.attached = False
                     event = "dropped: tension"
                     t1 = t2 = 0.0
             else:
                 t1 = t2 = 0.0
-                u1 = u2 = (0.0, 0.0, 0.0)
+                un1 = ue1 = ud1 = un2 = ue2 = ud2 = 0.0
             vn, ve, vd = v
-            vn += (t1 * u1[0] + t2 * u2[0] - drag * (vn - air_n)) / mass * h
-            ve += (t1 * u1[1] + t2 * u2[1] - drag * (ve - air_e)) / mass * h
-            vd += (t1 * u1[2] + t2 * u2[2] - drag * (vd - air_d) + weight_n) / mass * h
-            p[:] = p[0] + vn * h, p[1] + ve * h, p[2] + vd * h
-            v[:] = vn, ve, vd
+            vn += (t1 * un1 + t2 * un2 - drag * (vn - air_n)) / mass * h
+            ve += (t1 * ue1 + t2 * ue2 - drag * (ve - air_e)) / mass * h
+            vd += (t1 * ud1 + t2 * ud2 - drag * (vd - air_d) + weight_n) / mass * h
+            p[0] += vn * h
+            p[1] += ve * h
+            p[2] += vd * h
+            v[0] = vn
+            v[1] = ve
+            v[2] = vd
             if p[2] >= 0.0:
                 impact_mps = max(impact_mps, vd)
                 self._ground_contact(h)
@@ -102,7 +110,7 @@ class Payload:
                 event = "set_down"
         # A released tether pulls no more: its last pull must not stay on the drone.
         self.force_on_drone_ned_n = (
-            ((-t1 * u1[0], -t1 * u1[1], -t1 * u1[2]), (-t2 * u2[0], -t2 * u2[1], -t2 * u2[2]))
+            ((-t1 * un1, -t1 * ue1, -t1 * ud1), (-t2 * un2, -t2 * ue2, -t2 * ud2))
             if self.attached
             else NO_PULL
         )
@@ -123,16 +131,22 @@ class Payload:
 
 
 def _tether(
-    p: list[float], v: list[float], end: TetherEnd, cfg: PayloadConfig
-) -> tuple[float, Vec3]:
+    p: list[float],
+    v: list[float],
+    end: TetherEnd,
+    length_m: float,
+    stiffness_n_per_m: float,
+    damping_n_s_per_m: float,
+) -> tuple[float, float, float, float]:
     """One tether's tension (N) on the object at ``p`` moving at ``v``, and the unit vector
-    from the object toward the tether's ``end``."""
-    rn, re, rd = end[0] - p[0], end[1] - p[1], end[2] - p[2]
+    (north, east, down) from the object toward the tether's ``end``."""
+    en, ee, ed, evn, eve, evd = end
+    rn, re, rd = en - p[0], ee - p[1], ed - p[2]
     length = math.sqrt(rn * rn + re * re + rd * rd)
-    stretch = length - cfg.tether_length_m
+    stretch = length - length_m
     if stretch <= 0.0 or length == 0.0:
-        return 0.0, (0.0, 0.0, 0.0)
+        return 0.0, 0.0, 0.0, 0.0
     un, ue, ud = rn / length, re / length, rd / length
-    rate = (end[3] - v[0]) * un + (end[4] - v[1]) * ue + (end[5] - v[2]) * ud
-    tension = cfg.tether_stiffness_n_per_m * stretch + cfg.tether_damping_n_s_per_m * rate
-    return max(tension, 0.0), (un, ue, ud)
+    rate = (evn - v[0]) * un + (eve - v[1]) * ue + (evd - v[2]) * ud
+    tension = stiffness_n_per_m * stretch + damping_n_s_per_m * rate
+    return max(tension, 0.0), un, ue, ud

@@ -86,6 +86,13 @@ class Vehicle:
         return local_ned_m[0] + o[0], local_ned_m[1] + o[1], local_ned_m[2] + o[2]
 
 
+def _due_at(k: int, *every: int) -> tuple[bool, ...] | None:
+    """Which of the periodic tasks, each run every ``every[i]`` physics steps, fall on step
+    ``k``; None when none does."""
+    due = tuple(k % n == 0 for n in every)
+    return due if any(due) else None
+
+
 class World:
     """The simulated world, advanced one physics step at a time by ``step``."""
 
@@ -114,6 +121,20 @@ class World:
         self._battery_every = rate // BATTERY_RATE_HZ
         self._battery_dt_s = self._battery_every * self.dt_s
         self._log_every = rate // config.truth_log.rate_hz
+        # What is due at each physics step of a second (every rate divides the physics rate):
+        # (IMU, GPS, autopilot, battery, contacts, truth log), or None when nothing is.
+        self._due = tuple(
+            _due_at(
+                k,
+                self._imu_every,
+                self._gps_every,
+                self._ap_every,
+                self._battery_every,
+                self._contact_every,
+                self._log_every,
+            )
+            for k in range(rate)
+        )
         self.seed = config.seed if seed is None else seed
         heading = math.radians(
             config.formation.start_heading_deg if heading_deg is None else heading_deg
@@ -156,6 +177,7 @@ class World:
             self.payload.lifted = airborne_alt_m is not None
         self._runs = [v.airframe.fdm.run for v in self.vehicles]
         self._tether_ends = [(v.airframe, v.offset_ned_m) for v in self.vehicles]
+        self._calm = config.wind.calm  # still air around the object, the config being frozen
         self.touch = TouchSensor(config.contacts, config.airframe.gear_height_m, vehicles)
         self.events: list[Event] = []
         self.step_count = 0
@@ -179,15 +201,16 @@ class World:
     def step(self) -> None:
         payload = self.payload
         if payload is not None:
+            air = STILL_AIR if self._calm else self._air_at_payload()
             if payload.attached:
                 (a1, o1), (a2, o2) = self._tether_ends
                 ends = (a1.attach_point(o1), a2.attach_point(o2))
-                event = payload.step(self.dt_s, ends, self._air_at_payload())
+                event = payload.step(self.dt_s, ends, air)
                 (f1, f2) = payload.force_on_drone_ned_n
                 a1.apply_force_ned(*f1)
                 a2.apply_force_ned(*f2)
             else:
-                event = payload.step(self.dt_s, None, self._air_at_payload())
+                event = payload.step(self.dt_s, None, air)
             if event:
                 self._payload_event(event)
         for run in self._runs:
@@ -197,9 +220,7 @@ class World:
         self._sample(self.step_count)
 
     def _air_at_payload(self) -> tuple[float, float, float]:
-        """The air the object moves through: still, or the mean of what both drones meet."""
-        if self.config.wind.calm:
-            return STILL_AIR
+        """The air the object moves through in wind: the mean of what both drones meet."""
         (n1, e1, d1), (n2, e2, d2) = (v.airframe.air_velocity_ned_mps() for v in self.vehicles)
         return (n1 + n2) / 2.0, (e1 + e2) / 2.0, (d1 + d2) / 2.0
 
@@ -208,9 +229,10 @@ class World:
         self.events.append(Event(self.time_s, f"payload_{kind}", None, detail))
 
     def _sample(self, k: int) -> None:
-        imu = k % self._imu_every == 0
-        gps = k % self._gps_every == 0
-        ap = k % self._ap_every == 0
+        due = self._due[k % len(self._due)]
+        if due is None:
+            return
+        imu, gps, ap, battery, contacts, log = due
         t = self.time_s
         if imu or gps or ap:
             self._states = states = [v.airframe.state() for v in self.vehicles]
@@ -227,17 +249,17 @@ class World:
                             t, ap_dt_s, state, attitude, v.gps_sample.fix_type, v.battery
                         )
                     )
-        if k % self._battery_every == 0:
+        if battery:
             for v in self.vehicles:
                 pilot = v.autopilot
                 v.battery.step(
                     self._battery_dt_s, pilot.armed, pilot.throttle, v.params.MOT_THST_HOVER
                 )
-        if k % self._contact_every == 0:
+        if contacts:
             drones = [self.world_position_ned_m(i) for i in range(len(self.vehicles))]
             payload_pos = tuple(self.payload.pos_ned_m) if self.payload else (math.inf,) * 3
             self.events += self.touch.check(t, drones, payload_pos)
-        if self._truth_log is not None and k % self._log_every == 0:
+        if log and self._truth_log is not None:
             self._truth_log.write(self._truth_row())
 
     def _truth_row(self) -> list[float | int | str]:

@@ -2,19 +2,25 @@
 
     python benchmarks/profile_top.py bench [--sim-seconds 30] [--top 15]
     python benchmarks/profile_top.py episode [--seed 0] [--top 15]
+    python benchmarks/profile_top.py split [--steps 20000]
 
 Prints the functions with the most time spent in their own body (tottime), with their share
 of the whole run and their call counts. ``episode`` flies one seeded episode of the default
 scenario with the scripted oracle, as training's guided exploration and evaluation do.
 Profiling slows Python down more than JSBSim's C++, so read the shares, not the totals.
+``split``, without a profiler, times a physics step of the hovering pair three ways (the
+least of three runs each): whole, JSBSim's two ``run()`` calls alone, and the Python around
+them alone (JSBSim's state held still). That bounds what a speed-up of either side can reach.
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import math
 import pstats
 import sys
+import time
 from collections.abc import Callable
 
 
@@ -42,13 +48,50 @@ def episode(seed: int) -> Callable[[], object]:
     return fly
 
 
+def split(steps: int) -> None:
+    from flightsim.cli import _build_world, _parser
+    from flightsim.pattern import take_off
+
+    def hovering():
+        world = _build_world(_parser().parse_args(["bench"]))
+        take_off(world, 10.0)
+        return world
+
+    def per_step_us(step: Callable[[], object]) -> float:
+        """The least of three timings of ``steps`` steps, the first one warming up."""
+        best_s = math.inf
+        for _ in range(3):
+            start = time.perf_counter()
+            for _ in range(steps):
+                step()
+            best_s = min(best_s, time.perf_counter() - start)
+        return best_s / steps * 1e6
+
+    whole_us = per_step_us(hovering().step)
+    runs = hovering()._runs
+    jsbsim_us = per_step_us(lambda: [run() for run in runs])
+    python_only = hovering()
+    python_only._runs = []
+    python_us = per_step_us(python_only.step)
+    rate_hz = python_only.config.physics.rate_hz
+    ceiling = 1e6 / (rate_hz * jsbsim_us)
+    print(f"a physics step ({rate_hz} Hz, two drones and the object), microseconds:")
+    print(f"  whole        {whole_us:7.1f}  ({1e6 / (rate_hz * whole_us):.0f}x real time)")
+    print(f"  JSBSim alone {jsbsim_us:7.1f}  (the ceiling with no Python: {ceiling:.0f}x)")
+    print(f"  Python alone {python_us:7.1f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=["bench", "episode"])
+    parser.add_argument("what", choices=["bench", "episode", "split"])
     parser.add_argument("--sim-seconds", type=float, default=30.0, help="for bench")
     parser.add_argument("--seed", type=int, default=0, help="for episode")
     parser.add_argument("--top", type=int, default=15, help="rows to print")
+    parser.add_argument("--steps", type=int, default=20000, help="for split")
     args = parser.parse_args(argv)
+    if args.what == "split":
+        split(args.steps)
+        return 0
     run = bench(args.sim_seconds) if args.what == "bench" else episode(args.seed)
     profile = cProfile.Profile()
     profile.runcall(run)

@@ -10,7 +10,9 @@ Runs go through a local process pool, or through Ray (``ray_address``: ``"local"
 Ray instance on this machine, anything else joins a running cluster), one CPU each. Each run
 keeps its own folder under the work folder: a finished run leaves ``result.json`` and is read
 back when the compare is run again (and evaluated again from its policy if the evaluation
-settings changed); an unfinished one resumes from its checkpoint.
+settings changed); an unfinished one resumes from its checkpoint. The folder records the
+learner configuration its run began with, and a run is never continued or read back under
+another one.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ SUCCESS_TARGET = 0.8
 # other evaluation in docs/results.md has used.
 EVAL_SEED_BASE = 1000
 RESULT = "result.json"
+LEARNER = "learner.json"  # the configuration a run was trained with, as compare gave it
 
 # Two-sided 95 % Student-t quantiles by degrees of freedom.
 _T95 = {
@@ -148,9 +151,10 @@ def _run(job_and_config: tuple[Job, LearnerConfig]) -> dict[str, object]:
     job, base = job_and_config
     variant = VARIANTS[job.variant]
     config = variant.configure(base)
+    _check_learner(job, config)
     done = job.out_dir / RESULT
     if done.exists():
-        run = _finished(job, done)
+        run = _read_json(done)
         if (run.get("eval_seed"), run.get("eval_episodes")) == (job.eval_seed, job.eval_episodes):
             return run
     else:
@@ -185,11 +189,6 @@ def _train(job: Job, variant: Variant, config: LearnerConfig) -> dict[str, objec
         result = train(
             config, job.out_dir, job.episodes, job.seed, variant.learner, resume, progress=False
         )
-    if len(result.history) != job.episodes:
-        raise UserError(
-            f"{job.out_dir} holds a run of {len(result.history)} episodes, not {job.episodes}: "
-            "use another --work folder"
-        )
     return {
         "variant": job.variant,
         "seed": job.seed,
@@ -213,17 +212,44 @@ def _policy(job: Job, variant: Variant, config: LearnerConfig) -> Policy:
     return LearnedPolicy(job.out_dir / POLICY, config.scenario.frame)
 
 
-def _finished(job: Job, path: Path) -> dict[str, object]:
-    """A finished run's result; UserError if it was trained with other settings."""
-    run = json.loads(path.read_text())
-    mine = (job.variant, job.seed, job.episodes)
-    theirs = tuple(run.get(k) for k in ("variant", "seed", "episodes"))
+def _read_json(path: Path) -> dict:
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path} cannot be read back ({exc}): use another --work folder") from None
+    if not isinstance(value, dict):
+        raise UserError(f"{path} does not hold a JSON object: use another --work folder")
+    return value
+
+
+def _check_learner(job: Job, config: LearnerConfig) -> None:
+    """Record the learner configuration a run starts with in its folder (``LEARNER``), or,
+    for a run begun before, refuse to go on under another one."""
+    mine = json.loads(json.dumps(dataclasses.asdict(config)))
+    path = job.out_dir / LEARNER
+    if not path.exists():
+        if job.out_dir.exists() and any(job.out_dir.iterdir()):
+            raise UserError(
+                f"{job.out_dir} holds a run that does not record the learner configuration it "
+                "was trained with: use another --work folder"
+            )
+        job.out_dir.mkdir(parents=True, exist_ok=True)
+        tmp = job.out_dir / f".{LEARNER}.tmp"
+        tmp.write_text(json.dumps(mine, indent=1, sort_keys=True))
+        os.replace(tmp, path)
+        return
+    theirs = _read_json(path)
     if theirs != mine:
-        raise UserError(
-            f"{path} is a finished run of other settings (variant, seed and episodes "
-            f"{theirs}, not {mine}): use another --work folder"
+        differ = sorted(
+            f"{section}.{key}"
+            for section in mine.keys() | theirs.keys()
+            for key in (mine.get(section) or {}).keys() | (theirs.get(section) or {}).keys()
+            if (mine.get(section) or {}).get(key) != (theirs.get(section) or {}).get(key)
         )
-    return run
+        raise UserError(
+            f"{job.out_dir} was trained with another learner configuration "
+            f"({', '.join(differ) or 'its layout'} differ): use another --work folder"
+        )
 
 
 def run_jobs(

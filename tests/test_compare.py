@@ -19,6 +19,7 @@ import pytest
 from mav_master.cli import main
 from mav_master.compare import (
     CONTRASTS,
+    LEARNER,
     RESULT,
     VARIANTS,
     _contrast,
@@ -27,6 +28,7 @@ from mav_master.compare import (
     guided_episodes,
 )
 from mav_master.learner_config import DEFAULT_LEARNER, load_learner
+from mav_master.train import CHECKPOINT
 
 RAY = str(Path(sys.executable).with_name("ray"))
 
@@ -118,7 +120,8 @@ def test_other_evaluation_settings_re_evaluate_and_other_training_is_refused(
     args += ["--episodes", "4", "--out", str(out), "--work", str(work)]
     assert main(args) == 2
     err = capsys.readouterr().err
-    assert "finished run of other settings" in err and "Traceback" not in err
+    assert "another learner configuration (train.episodes differ)" in err
+    assert "Traceback" not in err
 
 
 @pytest.mark.parametrize("bad", ["master,nope", "master,master", ","])
@@ -243,7 +246,35 @@ def test_a_compare_stops_on_a_checkpoint_of_another_budget(tiny_config, tmp_path
     args = ["compare", "--config", str(tiny_config), "--variants", "master", "--seeds", "1"]
     args += ["--episodes", "2", "--out", str(out), "--work", str(work)]
     assert main(args) == 2
-    assert "holds a run of 3 episodes, not 2" in capsys.readouterr().err
+    assert "another learner configuration (train.episodes differ)" in capsys.readouterr().err
+
+
+def test_a_compare_refuses_runs_of_another_learner_configuration(tiny_config, tmp_path, capsys):
+    out, work = tmp_path / "results", tmp_path / "work"
+    _compare(tiny_config, out, work, "master")
+    recorded = json.loads((work / "master-seed0" / LEARNER).read_text())
+    assert recorded["ddqn"]["gamma"] == 0.9 and recorded["train"]["episodes"] == 3
+    other = tmp_path / "other.toml"
+    text = tiny_config.read_text()
+    assert text.count("gamma = 0.9 ") == 2
+    other.write_text(text.replace("gamma = 0.9 ", "gamma = 0.8 ", 1))  # [ddqn]'s, not [sb3]'s
+    args = ["compare", "--config", str(other), "--variants", "master", "--seeds", "1"]
+    args += ["--eval-episodes", "2", "--out", str(out), "--work", str(work)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "another learner configuration (ddqn.gamma differ)" in err and "Traceback" not in err
+    # A killed run under the other configuration would have resumed the wrong run: also refused.
+    (work / "master-seed0" / RESULT).unlink()
+    assert main(args) == 2
+    assert "ddqn.gamma differ" in capsys.readouterr().err
+    # A folder that does not say what it was trained with is not guessed at.
+    (work / "master-seed0" / LEARNER).unlink()
+    assert main(args) == 2
+    assert "does not record the learner configuration" in capsys.readouterr().err
+    assert (work / "master-seed0" / CHECKPOINT).exists()  # nothing was lost
+    (work / "master-seed0" / LEARNER).write_text('{"ddqn": ')  # cut short by hand
+    assert main(args) == 2
+    assert "learner.json cannot be read back" in capsys.readouterr().err
 
 
 def test_the_sb3_baseline_resumes_and_acts_and_writes_only_its_folder(tiny_config, tmp_path):

@@ -31,6 +31,9 @@ PORT_STRIDE = 10
 MAX_READ_BYTES = 512  # per read: small enough to keep a flood's parsing time in check
 MAX_OUTBOX_BYTES = 256 * 1024  # frames queued for a client that does not read, at most
 POLL_EVERY_S = 0.01  # simulated time between socket polls and stream checks
+# Frames sent in one UDP datagram, at most: whole frames within an Ethernet MTU, as
+# ArduPilot packs its UDP telemetry.
+UDP_DATAGRAM_BYTES = 1400
 
 
 @dataclass
@@ -117,19 +120,23 @@ class Endpoint:
             self.tlog.write(frame)
         return frame
 
-    def _deliver(self, frame: bytes, clients: list[_Client]) -> None:
-        """Queue ``frame`` for each client and send what its socket takes. A client too slow
-        to keep up loses whole frames, never parts of one, so its stream stays in sync."""
+    def _deliver(self, frames: list[bytes], clients: list[_Client]) -> None:
+        """Queue ``frames`` for each client and send what its socket takes, in one call. A
+        client too slow to keep up loses whole frames, never parts of one, so its stream stays
+        in sync."""
         for client in list(clients):
             if client.outbox:
-                self.flush(client)  # what is queued goes first
-            if client not in self.clients:
-                continue
-            if len(client.outbox) + len(frame) > MAX_OUTBOX_BYTES:
-                self.errors["client too slow: frame skipped"] += 1
-                continue
-            client.outbox += frame
-            self.flush(client)
+                self.flush(client)  # what is queued goes first, and makes room
+                if client not in self.clients:
+                    continue
+            outbox = client.outbox
+            for frame in frames:
+                if len(outbox) + len(frame) > MAX_OUTBOX_BYTES:
+                    self.errors["client too slow: frame skipped"] += 1
+                else:
+                    outbox += frame
+            if outbox:
+                self.flush(client)
 
     def flush(self, client: _Client) -> None:
         try:
@@ -143,18 +150,29 @@ class Endpoint:
 
     def send(self, messages: list[mavlink.MAVLink_message], clients: list[_Client]) -> None:
         """Replies, to the clients that asked."""
-        for msg in messages:
-            self._deliver(self.pack(msg), clients)
+        if messages:
+            self._deliver([self.pack(msg) for msg in messages], clients)
 
     def broadcast(self, messages: list[mavlink.MAVLink_message]) -> None:
-        """Streams, to every TCP client and the UDP ground-station port."""
-        for msg in messages:
-            frame = self.pack(msg)
-            self._deliver(frame, self.clients)
-            try:
-                self.udp.sendto(frame, ("127.0.0.1", self.udp_port))
-            except OSError:
-                self.errors["udp send failed"] += 1
+        """Streams, to every TCP client and the UDP ground-station port: a poll's frames go
+        to each client in one send and in as few datagrams as UDP_DATAGRAM_BYTES allows."""
+        if not messages:
+            return
+        frames = [self.pack(msg) for msg in messages]
+        self._deliver(frames, self.clients)
+        datagram = bytearray()
+        for frame in frames:
+            if datagram and len(datagram) + len(frame) > UDP_DATAGRAM_BYTES:
+                self._send_udp(datagram)
+                datagram = bytearray()
+            datagram += frame
+        self._send_udp(datagram)
+
+    def _send_udp(self, datagram: bytearray) -> None:
+        try:
+            self.udp.sendto(datagram, ("127.0.0.1", self.udp_port))
+        except OSError:
+            self.errors["udp send failed"] += 1
 
     def close(self) -> None:
         for client in list(self.clients):

@@ -18,6 +18,7 @@ from processes import sitl as start_sitl
 from pymavlink import mavutil
 
 from flightsim.copter_params import load_parm
+from flightsim.sitl import PORT_STRIDE, UDP_BASE_PORT, UDP_DATAGRAM_BYTES
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
 
 ML = mavutil.mavlink
@@ -287,6 +288,34 @@ def test_clients_come_and_go(sitl) -> None:
     assert b.conn.mav.total_receive_errors == 0
     again.close()
     b.close()
+
+
+def test_a_ground_station_on_udp_gets_whole_frames_and_every_stream(sitl) -> None:
+    """Vehicle 2's UDP telemetry, read by a raw socket: each datagram holds whole frames (a
+    poll's frames share datagrams, as ArduPilot's do), none larger than UDP_DATAGRAM_BYTES,
+    and the default streams all arrive, each in order of its sender's sequence numbers."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", UDP_BASE_PORT + PORT_STRIDE))
+    sock.settimeout(5.0)
+    parser = ML.MAVLink(None)
+    frames_per_datagram, kinds, seqs = [], set(), []
+    try:
+        while len(frames_per_datagram) < 300:
+            datagram = sock.recv(65535)
+            assert len(datagram) <= UDP_DATAGRAM_BYTES
+            messages = parser.parse_buffer(datagram) or []
+            assert parser.buf_len() == 0  # nothing left over: whole frames only
+            frames_per_datagram.append(len(messages))
+            for msg in messages:
+                assert msg.get_srcSystem() == 2
+                kinds.add(msg.get_type())
+                seqs.append(msg.get_seq())
+    finally:
+        sock.close()
+    assert parser.total_receive_errors == 0 and min(frames_per_datagram) >= 1
+    assert max(frames_per_datagram) > 1
+    assert {"HEARTBEAT", "SYS_STATUS", "GPS_RAW_INT", "ATTITUDE", "GLOBAL_POSITION_INT"} <= kinds
+    assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False))
 
 
 def test_sigterm_stops_cleanly_and_the_tlog_opens_in_mavlogdump(sitl, links, tmp_path) -> None:

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from typing import Any
 
 
@@ -18,20 +17,15 @@ class CpuAccount:
         self.seconds: Counter[str] = Counter()
         self.calls: Counter[str] = Counter()
         self._started = time.process_time()
-        self._inner_s = [0.0]  # per open part: the time its inner parts took
+        self._open: list[list[float]] = [[0.0, 0.0]]  # per open part: its start, its inner parts'
+        self._parts: dict[str, _Part] = {}
 
-    @contextmanager
-    def part(self, name: str) -> Iterator[None]:
-        start = time.process_time()
-        self._inner_s.append(0.0)
-        try:
-            yield
-        finally:
-            took = time.process_time() - start
-            inner = self._inner_s.pop()
-            self.seconds[name] += took - inner
-            self.calls[name] += 1
-            self._inner_s[-1] += took
+    def part(self, name: str) -> _Part:
+        """``with account.part(name):`` counts the CPU time of the block as ``name``'s."""
+        part = self._parts.get(name)
+        if part is None:
+            part = self._parts[name] = _Part(self, name)
+        return part
 
     def timed(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
         """``fn``, its every call counted as part ``name``."""
@@ -57,3 +51,25 @@ class CpuAccount:
             out["core_percent"] = 100.0 * total / span_s
             out["parts_core_percent"] = {k: 100.0 * v / span_s for k, v in parts.items()}
         return out
+
+
+class _Part:
+    """One named part's context manager, kept by its account and reused: a class, not a
+    generator, since it wraps every message a companion handles."""
+
+    __slots__ = ("_account", "_name")
+
+    def __init__(self, account: CpuAccount, name: str) -> None:
+        self._account = account
+        self._name = name
+
+    def __enter__(self) -> None:
+        self._account._open.append([time.process_time(), 0.0])
+
+    def __exit__(self, *exc_info: object) -> None:
+        account = self._account
+        start_s, inner_s = account._open.pop()
+        took_s = time.process_time() - start_s
+        account.seconds[self._name] += took_s - inner_s
+        account.calls[self._name] += 1
+        account._open[-1][1] += took_s

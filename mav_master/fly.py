@@ -279,7 +279,7 @@ class Mission:
 
     def _send(self, speeds: WheelSpeeds) -> None:
         heading = formation_heading(self._estimators())
-        ms = int(self.link.time_s * 1000)
+        ms = round(self.link.time_s * 1000)  # the autopilot's own millisecond, exactly
         for sysid, msg in zip(self.both, setpoints(speeds, heading, *self.both, ms), strict=True):
             self.link.send(sysid, msg)
 

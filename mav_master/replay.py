@@ -6,7 +6,9 @@ paper's 7-D state is sampled once per action period of the vehicle's own clock i
 vehicles' homes; ``goal-heading`` turns each row to that vehicle's own heading, the pair's
 observation to the pair's), and the estimated tracks are drawn into ``trajectory.png``.
 With a policy and two vehicles, each recorded decision of the first vehicle is compared with
-the action the policy picks from the same estimate.
+the action the policy picks from the same estimate. A master's own logs are estimated from
+where its estimators started, once its streams were acknowledged, so that the estimate is
+the one it decided on.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from mav_common.geo import GeoOrigin
 from mav_common.protocol import AUTOPILOT_COMPID, GPS_FIX_3D, home_of
 from mav_master.actions import Action
 from mav_master.config import MasterConfig
-from mav_master.estimator import DroneEstimator, PairObservation, PaperState
+from mav_master.estimator import FAST_STREAMS, DroneEstimator, PairObservation, PaperState
 from mav_master.policies import Policy, Situation
 from mav_master.tlog_reader import read_tlog
 
@@ -35,6 +37,7 @@ WANTED = (
     mavlink.MAVLINK_MSG_ID_ATTITUDE,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION,
     mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+    mavlink.MAVLINK_MSG_ID_COMMAND_ACK,
 )
 # One IMU stream feeds the estimator; the first of these a log holds.
 IMU_PREFERENCE = (
@@ -105,12 +108,26 @@ def replay(
     period = config.actions.period_s
     pair = vehicles[:2] if policy is not None and len(vehicles) >= 2 else None
     last_decision_s = -math.inf
+    # A master's own logs: its estimators started once every drone had acknowledged its fast
+    # streams (Mission.prepare), and so do these, or their histories differ and a decision
+    # near a tie goes the other way. A ground station's logs: from their start.
+    stream_acks = {msg.get_srcSystem(): 0 for _, msg in messages if _stream_ack(msg)}
+    started = not stream_acks
     for _, msg in messages:
         sysid = msg.get_srcSystem()
+        if msg.get_type() == "COMMAND_ACK":
+            if _stream_ack(msg):
+                stream_acks[sysid] += 1
+                started = started or min(stream_acks.values()) >= len(FAST_STREAMS)
+            continue
+        if not started:
+            continue
         if pair and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-            # Decisions come once a period; the setpoints between them are re-sends.
+            # Decisions come once a period; the setpoints between them are re-sends, each
+            # sent before the period ends (however late a loaded master sends it), and the
+            # next decision at its end or after, both stamped with the autopilot's exact ms.
             decided_s = msg.time_boot_ms / 1000.0
-            if msg.target_system != pair[0] or decided_s < last_decision_s + 0.9 * period:
+            if msg.target_system != pair[0] or decided_s < last_decision_s + period - 0.0005:
                 continue
             if all(estimators[s].initialised for s in pair):
                 last_decision_s = decided_s
@@ -152,6 +169,15 @@ def replay(
         {s: (e.gps_accepted, e.gps_rejected) for s, e in estimators.items()},
         [tracks[s] for s in vehicles],
         (float(goal[0]), float(goal[1])),
+    )
+
+
+def _stream_ack(msg: mavlink.MAVLink_message) -> bool:
+    """An autopilot's acceptance of a SET_MESSAGE_INTERVAL (a master asking for its streams)."""
+    return (
+        msg.get_type() == "COMMAND_ACK"
+        and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+        and msg.result == mavlink.MAV_RESULT_ACCEPTED
     )
 
 

@@ -63,11 +63,15 @@ def test_the_main_job_delivers_and_leaves_a_complete_run_folder(
     assert (out / "radio.key").stat().st_mode & 0o777 == 0o600
     assert _port_free(5760) and _port_free(5770)
     policy = load_policy("default", "goal-heading")
-    # Replay re-derives the shipped policy's decisions from the master's own two logs.
+    # Replay re-derives the shipped policy's decisions from the master's own two logs, from
+    # where the master's estimators started: all of them in 13 sessions measured, where from
+    # the logs' start near ties went the other way down to 86 %. One near tie may still go
+    # either way, since the logs do not say which of the frames read with the last stream
+    # acknowledgement came after it.
     config = load_master()
     logs = [out / "tlogs" / f"master-{link}.tlog" for link in ("autopilot", "radio")]
     result = replay(logs, config, tmp_path / "replay", config.mission.goal_ned_m(goal), policy)
-    assert result.compared >= 10 and result.agreement >= 0.9, result.agreement
+    assert result.compared >= 10 and result.agreement >= 1.0 - 1.5 / result.compared, result
 
 
 @pytest.mark.slow

@@ -37,7 +37,7 @@ WANTED = (
     mavlink.MAVLINK_MSG_ID_ATTITUDE,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION,
     mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
-    mavlink.MAVLINK_MSG_ID_COMMAND_ACK,
+    mavlink.MAVLINK_MSG_ID_COMMAND_ACK,  # only to find where a master's estimators began
 )
 # One IMU stream feeds the estimator; the first of these a log holds.
 IMU_PREFERENCE = (
@@ -108,20 +108,8 @@ def replay(
     period = config.actions.period_s
     pair = vehicles[:2] if policy is not None and len(vehicles) >= 2 else None
     last_decision_s = -math.inf
-    # A master's own logs: its estimators started once every drone had acknowledged its fast
-    # streams (Mission.prepare), and so do these, or their histories differ and a decision
-    # near a tie goes the other way. A ground station's logs: from their start.
-    stream_acks = {msg.get_srcSystem(): 0 for _, msg in messages if _stream_ack(msg)}
-    started = not stream_acks
-    for _, msg in messages:
+    for _, msg in messages[_estimators_start(messages) :]:
         sysid = msg.get_srcSystem()
-        if msg.get_type() == "COMMAND_ACK":
-            if _stream_ack(msg):
-                stream_acks[sysid] += 1
-                started = started or min(stream_acks.values()) >= len(FAST_STREAMS)
-            continue
-        if not started:
-            continue
         if pair and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
             # Decisions come once a period; the setpoints between them are re-sends, each
             # sent before the period ends (however late a loaded master sends it), and the
@@ -141,6 +129,8 @@ def replay(
             continue
         est = estimators.get(sysid)
         if est is None or msg.get_srcComponent() != AUTOPILOT_COMPID:
+            continue
+        if msg.get_type() == "COMMAND_ACK":
             continue
         est.feed(msg)
         if not est.initialised:
@@ -172,13 +162,29 @@ def replay(
     )
 
 
-def _stream_ack(msg: mavlink.MAVLink_message) -> bool:
-    """An autopilot's acceptance of a SET_MESSAGE_INTERVAL (a master asking for its streams)."""
-    return (
-        msg.get_type() == "COMMAND_ACK"
-        and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
-        and msg.result == mavlink.MAV_RESULT_ACCEPTED
-    )
+def _estimators_start(messages: list[tuple[float, mavlink.MAVLink_message]]) -> int:
+    """Where the estimators start. A master's logs (it sent setpoints): where its own did,
+    once every drone had accepted its fast streams (Mission.prepare); otherwise their
+    histories differ, and a decision near a tie goes the other way. Other logs, or a
+    master's without those acknowledgements: from the start."""
+    if not any(
+        m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.get_srcComponent() != AUTOPILOT_COMPID
+        for _, m in messages
+    ):
+        return 0
+    acks = [
+        (i, m.get_srcSystem())
+        for i, (_, m) in enumerate(messages)
+        if m.get_type() == "COMMAND_ACK"
+        and m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+        and m.result == mavlink.MAV_RESULT_ACCEPTED
+    ]
+    count = dict.fromkeys((sysid for _, sysid in acks), 0)
+    for i, sysid in acks:
+        count[sysid] += 1
+        if min(count.values()) >= len(FAST_STREAMS):
+            return i + 1
+    return 0
 
 
 def _origin(

@@ -33,6 +33,8 @@ class Clock:
         self.link.wait_message("HEARTBEAT", 5.0)
 
     def wait(self, done, timeout_s: float, what: str) -> float:
+        """Wait until ``done()``; the vehicle's time once it was seen to be done (read after
+        MAVSDK saw it, since MAVSDK reads the stream on its own and may be ahead)."""
         link = self.link
         link.drain()
         start = link.sim_time_s
@@ -42,6 +44,7 @@ class Clock:
             link.drain()
             if link.sim_time_s - start > timeout_s or time.monotonic() > wall_deadline:
                 raise WaitTimeoutError(f"timed out after {timeout_s:g} s (sim) waiting for {what}")
+        link.wait_message("ATTITUDE", 5.0)  # stamped, and sent after the drain: the present
         return link.sim_time_s
 
 
@@ -111,10 +114,9 @@ def test_mavsdk_goes_to_a_place_flies_a_mission_in_auto_returns_and_lands(tmp_pa
         mission.upload_mission(MissionPlan(items))
         mission.start_mission()
         t_auto = clock.link.sim_time_s
-        clock.wait(mission.is_mission_finished, 120.0, "the mission to finish")
+        t_done = clock.wait(mission.is_mission_finished, 120.0, "the mission to finish")
         progress = mission.mission_progress()
         assert (progress.current, progress.total) == (len(items), len(items))
-        t_done = clock.link.sim_time_s
 
         action.return_to_launch()
         # Armed comes from HEARTBEAT and in-air from EXTENDED_SYS_STATE, each at 1 Hz: MAVSDK

@@ -222,6 +222,16 @@ def _read_json(path: Path) -> dict:
     return value
 
 
+def _settings(config: dict) -> dict[str, object]:
+    """A configuration's settings by ``section.key`` (a section that is not a table, by its
+    own name)."""
+    return {
+        f"{section}.{key}" if isinstance(fields, dict) else section: value
+        for section, fields in config.items()
+        for key, value in (fields.items() if isinstance(fields, dict) else [(section, fields)])
+    }
+
+
 def _check_learner(job: Job, config: LearnerConfig) -> None:
     """Record the learner configuration a run starts with in its folder (``LEARNER``), or,
     for a run begun before, refuse to go on under another one."""
@@ -240,12 +250,8 @@ def _check_learner(job: Job, config: LearnerConfig) -> None:
         return
     theirs = _read_json(path)
     if theirs != mine:
-        differ = sorted(
-            f"{section}.{key}"
-            for section in mine.keys() | theirs.keys()
-            for key in (mine.get(section) or {}).keys() | (theirs.get(section) or {}).keys()
-            if (mine.get(section) or {}).get(key) != (theirs.get(section) or {}).get(key)
-        )
+        a, b = _settings(mine), _settings(theirs)
+        differ = sorted(name for name in a.keys() | b.keys() if a.get(name) != b.get(name))
         raise UserError(
             f"{job.out_dir} was trained with another learner configuration "
             f"({', '.join(differ) or 'its layout'} differ): use another --work folder"

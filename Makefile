@@ -4,7 +4,7 @@ VENV   := .venv
 PYTHON := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test bench lint kernel clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -12,19 +12,24 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
+# flightsim's compiled kernel, rebuilt in place where its source changed since the last build
+# (the install builds it first; flightsim/kernel.py).
+kernel: $(STAMP)
+	$(PYTHON) setup.py --quiet build_ext --inplace
+
 # The main job: the whole mission, three processes, flying the shipped learned policy.
-demo: $(STAMP)
+demo: kernel
 	$(VENV)/bin/mav-master session --out runs/session
 
-test: $(STAMP)
+test: kernel
 	$(VENV)/bin/ruff check .
 	$(PYTHON) -m pytest
 
-bench: $(STAMP)
+bench: kernel
 	$(VENV)/bin/flightsim bench --sim-seconds 120
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache
+	rm -rf $(VENV) runs .pytest_cache build flightsim/*.c flightsim/*.so flightsim/kernel.json

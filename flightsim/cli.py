@@ -13,7 +13,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from flightsim import pattern
+from flightsim import kernel, pattern
 from flightsim.contacts import Event
 from flightsim.copter_params import DEFAULT_PARM, load_parm
 from flightsim.radio import Faults, Outage, RadioChannel
@@ -233,6 +233,7 @@ def _bench(args: argparse.Namespace) -> int:
         "physics_hz": world.config.physics.rate_hz,
         "vehicles": len(world.vehicles),
         "payload_attached": bool(world.payload and world.payload.attached),
+        "kernel": "compiled" if kernel.compiled() else "python",
     }
     if args.json:
         print(json.dumps(result))
@@ -241,7 +242,7 @@ def _bench(args: argparse.Namespace) -> int:
             f"simulated {world.time_s:.1f} s in {wall_s:.2f} s wall: real-time factor "
             f"{result['real_time_factor']:.0f}x ({result['vehicles']} vehicles, object "
             f"{'attached' if result['payload_attached'] else 'dropped'}, physics "
-            f"{result['physics_hz']} Hz)"
+            f"{result['physics_hz']} Hz, {result['kernel']} kernel)"
         )
     return 0
 

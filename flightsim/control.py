@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from math import hypot  # Python's, also when compiled (control.pxd)
 
 from flightsim.copter_params import CopterParams
 from mav_common.geo import wrap_pi
@@ -126,7 +127,7 @@ class PositionController:
             self.follow_ne[1] += cmd_e * dt_s
             err_pn = self.follow_ne[0] - pos_ne_m[0]
             err_pe = self.follow_ne[1] - pos_ne_m[1]
-            lag = math.hypot(err_pn, err_pe)
+            lag = hypot(err_pn, err_pe)
             if lag > LEASH_M:
                 err_pn *= LEASH_M / lag
                 err_pe *= LEASH_M / lag
@@ -138,7 +139,7 @@ class PositionController:
             vn_t, ve_t = vel_target_n_mps, vel_target_e_mps
             vn_t += g.pos_xy_p * (pos_target_ne_m[0] - pos_ne_m[0])
             ve_t += g.pos_xy_p * (pos_target_ne_m[1] - pos_ne_m[1])
-            speed = math.hypot(vn_t, ve_t)
+            speed = hypot(vn_t, ve_t)
             if speed > g.speed_xy_mps:
                 vn_t *= g.speed_xy_mps / speed
                 ve_t *= g.speed_xy_mps / speed
@@ -153,14 +154,14 @@ class PositionController:
         self.prev_err_ne = (err_n, err_e)
         self.i_ne[0] += g.vel_xy_i * err_n * dt_s
         self.i_ne[1] += g.vel_xy_i * err_e * dt_s
-        i_mag = math.hypot(*self.i_ne)
+        i_mag = hypot(*self.i_ne)
         if i_mag > g.vel_xy_imax_mps2:
             self.i_ne[0] *= g.vel_xy_imax_mps2 / i_mag
             self.i_ne[1] *= g.vel_xy_imax_mps2 / i_mag
         an = ff_n + g.vel_xy_p * err_n + self.i_ne[0] + g.vel_xy_d * d_n
         ae = ff_e + g.vel_xy_p * err_e + self.i_ne[1] + g.vel_xy_d * d_e
         a_max = g.lean_accel_max_mps2
-        a_mag = math.hypot(an, ae)
+        a_mag = hypot(an, ae)
         if a_mag > a_max:
             an *= a_max / a_mag
             ae *= a_max / a_mag
@@ -174,7 +175,7 @@ class PositionController:
         cmd = self.vel_cmd_ne
         dvn = vn_target_mps - cmd[0]
         dve = ve_target_mps - cmd[1]
-        dv = math.hypot(dvn, dve)
+        dv = hypot(dvn, dve)
         step = self.gains.accel_xy_mps2 * dt_s
         if dv > step:
             dvn *= step / dv

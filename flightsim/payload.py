@@ -13,6 +13,7 @@ tethers lift it. Its state is one of three words:
 from __future__ import annotations
 
 import math
+from math import hypot  # Python's, also when compiled (payload.pxd)
 
 from flightsim.world_config import PayloadConfig
 
@@ -121,7 +122,7 @@ class Payload:
         p, v = self.pos_ned_m, self.vel_ned_mps
         p[2] = 0.0
         v[2] = min(v[2], 0.0)
-        speed = math.hypot(v[0], v[1])
+        speed = hypot(v[0], v[1])
         slow = GROUND_FRICTION * G_MPS2 * h
         if speed <= slow:
             v[0] = v[1] = 0.0

@@ -207,8 +207,8 @@ class World:
                 ends = (a1.attach_point(o1), a2.attach_point(o2))
                 event = payload.step(self.dt_s, ends, air)
                 (f1, f2) = payload.force_on_drone_ned_n
-                a1.apply_force_ned(*f1)
-                a2.apply_force_ned(*f2)
+                a1.apply_force_ned(f1[0], f1[1], f1[2])
+                a2.apply_force_ned(f2[0], f2[1], f2[2])
             else:
                 event = payload.step(self.dt_s, None, air)
             if event:

@@ -1,0 +1,40 @@
+# C types for world.py, which Cython compiles unchanged into the kernel (see setup.py).
+cimport cython
+from libc cimport math
+
+from flightsim.airframe cimport Airframe
+from flightsim.autopilot cimport Autopilot
+from flightsim.payload cimport Payload
+from flightsim.sensors cimport Ahrs, Gps, Imu
+
+
+cdef class Vehicle:
+    cdef public int index
+    cdef public tuple offset_ned_m
+    cdef public object origin, params, battery
+    cdef public Airframe airframe
+    cdef public Autopilot autopilot
+    cdef public Gps gps
+    cdef public Imu imu
+    cdef public Ahrs ahrs
+    cdef public object gps_sample, imu_sample, attitude
+
+
+cdef class World:
+    cdef public object config, seed, touch, _truth_log
+    cdef public double dt_s, _ap_dt_s, _battery_dt_s, heading_rad, time_s
+    cdef public int _imu_every, _gps_every, _ap_every, _contact_every, _battery_every
+    cdef public int _log_every
+    cdef public long step_count
+    cdef public tuple _due
+    cdef public list vehicles, events, _runs, _tether_ends, _states
+    cdef public Payload payload
+    cdef public bint _calm
+
+    @cython.locals(
+        payload=Payload, a1=Airframe, a2=Airframe, o1=tuple, o2=tuple, f1=tuple, f2=tuple,
+    )
+    cpdef step(self)
+
+    @cython.locals(v=Vehicle, t=double, ap_dt_s=double)
+    cpdef _sample(self, long k)

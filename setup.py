@@ -1,0 +1,48 @@
+"""Builds flightsim's compiled kernel (flightsim/kernel.py): every flightsim module with a
+``.pxd`` beside it, compiled by Cython from its unchanged Python source. Each extension is
+optional, so that without a C compiler the install still succeeds and runs the Python source.
+The build records the digest of what it compiled in ``flightsim/kernel.json``.
+"""
+
+import importlib.util
+import json
+from pathlib import Path
+
+from Cython.Build import cythonize
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+HERE = Path(__file__).resolve().parent
+# The kernel's own helpers, loaded by path: importing the package would choose a kernel.
+_spec = importlib.util.spec_from_file_location("_kernel", HERE / "flightsim" / "kernel.py")
+kernel = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(kernel)
+
+# annotation_typing off: the modules' hints (tuple[float, float], ...) stay hints, and only
+# the .pxd files give C types.
+DIRECTIVES = {"language_level": 3, "annotation_typing": False}
+
+
+class BuildKernel(build_ext):
+    def run(self) -> None:
+        super().run()
+        built = {
+            ext.name: kernel.source_digest(ext.name)
+            for ext in self.extensions
+            if Path(self.get_ext_fullpath(ext.name)).is_file()
+        }
+        if built:
+            folder = Path(self.get_ext_fullpath(self.extensions[0].name)).parent
+            folder.mkdir(parents=True, exist_ok=True)
+            record = {"cython": __import__("Cython").__version__, "modules": built}
+            (folder / kernel.RECORD.name).write_text(json.dumps(record, indent=1) + "\n")
+
+
+extensions = [
+    Extension(name, [f"flightsim/{name.rpartition('.')[2]}.py"], optional=True)
+    for name in kernel.module_names()
+]
+setup(
+    ext_modules=cythonize(extensions, compiler_directives=DIRECTIVES, quiet=True),
+    cmdclass={"build_ext": BuildKernel},
+)

@@ -331,12 +331,15 @@ class Airframe:
 
     def state(self) -> AirframeState:
         g = G_MPS2
-        return AirframeState(
-            self.position_ned_m(),
-            (self._vn() * FT_M, self._ve() * FT_M, self._vd() * FT_M),
-            self._phi(),
-            self._theta(),
-            self._psi(),
-            (self._p(), self._q(), self._r()),
-            (self._nx() * g, self._ny() * g, -self._nz() * g),
+        return tuple.__new__(
+            AirframeState,
+            (
+                self.position_ned_m(),
+                (self._vn() * FT_M, self._ve() * FT_M, self._vd() * FT_M),
+                self._phi(),
+                self._theta(),
+                self._psi(),
+                (self._p(), self._q(), self._r()),
+                (self._nx() * g, self._ny() * g, -self._nz() * g),
+            ),
         )

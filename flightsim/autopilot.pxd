@@ -2,11 +2,12 @@
 cimport cython
 from libc cimport math
 
-from flightsim.control cimport AttitudeController, PositionController
+from flightsim.control cimport AttitudeController, Gains, PositionController, lean_angles
 
 
 cdef class Autopilot:
-    cdef public object params, gains
+    cdef public object params
+    cdef public Gains gains
     cdef public PositionController pos_ctrl
     cdef public AttitudeController att_ctrl
     cdef public object mode, guided

@@ -347,7 +347,7 @@ class Autopilot:
             self._detect_landing(time_s, nav, accel_d)
         if self.landed:
             return Output(self.armed, self.params.MOT_SPIN_ARM, (0.0, 0.0, 0.0), True)
-        return Output(True, self.throttle, rates, False)
+        return tuple.__new__(Output, (True, self.throttle, rates, False))
 
     def _targets(self, time_s: float, nav: AirframeState) -> Targets:
         zero = (0.0, 0.0, 0.0)
@@ -372,14 +372,17 @@ class Autopilot:
             if self.guided == Guided.VELOCITY:
                 if time_s - self.last_velocity_target_s > self.params.GUID_TIMEOUT:
                     return Targets(None, None, zero, None, 0.0)
-                return Targets(
-                    None,
-                    None,
-                    self.vel_target_ned_mps,
-                    self.yaw_target_rad,
-                    self.yaw_rate_target_rps,
+                return tuple.__new__(
+                    Targets,
+                    (
+                        None,
+                        None,
+                        self.vel_target_ned_mps,
+                        self.yaw_target_rad,
+                        self.yaw_rate_target_rps,
+                    ),
                 )
-        return Targets((pt[0], pt[1]), pt[2], zero, self.yaw_target_rad, 0.0)
+        return tuple.__new__(Targets, ((pt[0], pt[1]), pt[2], zero, self.yaw_target_rad, 0.0))
 
     def _land_targets(
         self, nav: AirframeState, onto_ne_m: tuple[float, float] | None = None

@@ -1,10 +1,11 @@
-"""The compiled kernel: the modules of the physics step, compiled by Cython from their unchanged
-Python source.
+"""The compiled kernel: the modules of the physics step, compiled by Cython from the same
+Python source that runs without it.
 
 Each module with a ``.pxd`` beside it (``world``, ``airframe``, ``payload``, ``autopilot``,
-``control``, ``sensors``) is compiled when the package is installed with a C compiler at hand;
-its ``.pxd`` only declares C types. The build records a digest of each compiled source in
-``kernel.json``. The compiled modules are used together or not at all (they share C types):
+``control``, ``sensors``, ``contacts``) is compiled when the package is installed with a C
+compiler at hand; its ``.pxd`` only declares C types. The build records a digest of each
+compiled source in ``kernel.json``. The compiled modules are used together or not at all
+(they share C types):
 
 - all of them, when each is compiled from the source beside it;
 - the Python source of every one, when ``FLIGHTSIM_PURE_PYTHON=1`` is set, when none is

@@ -29,7 +29,7 @@ cdef class Payload:
     rd=double, length=double, stretch=double, un=double, ue=double, ud=double, rate=double,
     tension=double,
 )
-cdef tuple _tether(
+cdef (double, double, double, double) _tether(
     list p, list v, tuple end, double length_m, double stiffness_n_per_m,
     double damping_n_s_per_m,
 )

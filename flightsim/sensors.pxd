@@ -2,8 +2,17 @@
 cimport cython
 
 
+cdef class GaussianBlocks:
+    cdef object _rng
+    cdef int _width, _block_rows, _next
+    cdef list _block
+
+    cpdef list row(self)
+
+
 cdef class Gps:
-    cdef public object config, origin, _noise
+    cdef public object config, origin
+    cdef public GaussianBlocks _noise
 
     @cython.locals(z=list, n=double, e=double, d=double, vn=double, ve=double, vd=double, s=double)
     cpdef sample(self, double time_s, object truth)
@@ -12,14 +21,18 @@ cdef class Gps:
 cdef class Imu:
     cdef public object config
     cdef public tuple accel_bias_mps2, gyro_bias_rps
-    cdef public object _noise
+    cdef public GaussianBlocks _noise
 
-    @cython.locals(z=list, f=tuple, w=tuple, ab=tuple, gb=tuple, an=double, gn=double)
+    @cython.locals(
+        z=list, f=tuple, w=tuple, ab=tuple, gb=tuple, an=double, gn=double, accel=tuple,
+        gyro=tuple,
+    )
     cpdef sample(self, double time_s, object truth)
 
 
 cdef class Ahrs:
-    cdef public object config, _noise
+    cdef public object config
+    cdef public GaussianBlocks _noise
 
-    @cython.locals(s=double, z=list)
+    @cython.locals(s=double, z=list, roll=double, pitch=double, yaw=double)
     cpdef sample(self, double time_s, object truth)

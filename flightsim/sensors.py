@@ -6,7 +6,6 @@ list lookup; the same seed gives the same samples.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
 from typing import NamedTuple
 
 import numpy as np
@@ -25,11 +24,15 @@ class GaussianBlocks:
         self._rng = rng
         self._width = width
         self._block_rows = block_rows
-        self.row: Callable[[], list[float]] = self._rows().__next__
+        self._block: list[list[float]] = []
+        self._next = 0
 
-    def _rows(self) -> Iterator[list[float]]:
-        while True:
-            yield from self._rng.standard_normal((self._block_rows, self._width)).tolist()
+    def row(self) -> list[float]:
+        if self._next == len(self._block):
+            self._block = self._rng.standard_normal((self._block_rows, self._width)).tolist()
+            self._next = 0
+        self._next += 1
+        return self._block[self._next - 1]
 
 
 class GpsSample(NamedTuple):
@@ -100,11 +103,9 @@ class Imu:
         f, w = truth.specific_force_frd_mps2, truth.rates_frd_rps
         ab, gb = self.accel_bias_mps2, self.gyro_bias_rps
         an, gn = c.accel_noise_mps2, c.gyro_noise_rps
-        return ImuSample(
-            time_s,
-            (f[0] + ab[0] + an * z[0], f[1] + ab[1] + an * z[1], f[2] + ab[2] + an * z[2]),
-            (w[0] + gb[0] + gn * z[3], w[1] + gb[1] + gn * z[4], w[2] + gb[2] + gn * z[5]),
-        )
+        accel = (f[0] + ab[0] + an * z[0], f[1] + ab[1] + an * z[1], f[2] + ab[2] + an * z[2])
+        gyro = (w[0] + gb[0] + gn * z[3], w[1] + gb[1] + gn * z[4], w[2] + gb[2] + gn * z[5])
+        return tuple.__new__(ImuSample, (time_s, accel, gyro))
 
 
 class Ahrs:
@@ -117,10 +118,9 @@ class Ahrs:
     def sample(self, time_s: float, truth: AirframeState) -> AttitudeSample:
         s = self.config.attitude_noise_rad
         z = self._noise.row()
-        return AttitudeSample(
-            time_s,
+        roll, pitch, yaw = (
             truth.roll_rad + s * z[0],
             truth.pitch_rad + s * z[1],
             truth.yaw_rad + s * z[2],
-            truth.rates_frd_rps,
         )
+        return tuple.__new__(AttitudeSample, (time_s, roll, pitch, yaw, truth.rates_frd_rps))

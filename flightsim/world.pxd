@@ -5,6 +5,7 @@ from libc cimport math
 from flightsim.airframe cimport Airframe
 from flightsim.autopilot cimport Autopilot
 from flightsim.payload cimport Payload
+from flightsim.contacts cimport TouchSensor
 from flightsim.sensors cimport Ahrs, Gps, Imu
 
 
@@ -21,7 +22,8 @@ cdef class Vehicle:
 
 
 cdef class World:
-    cdef public object config, seed, touch, _truth_log
+    cdef public object config, seed, _truth_log
+    cdef public TouchSensor touch
     cdef public double dt_s, _ap_dt_s, _battery_dt_s, heading_rad, time_s
     cdef public int _imu_every, _gps_every, _ap_every, _contact_every, _battery_every
     cdef public int _log_every

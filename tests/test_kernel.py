@@ -36,6 +36,7 @@ def test_the_install_compiled_the_kernel() -> None:
     assert kernel.module_names() == [
         "flightsim.airframe",
         "flightsim.autopilot",
+        "flightsim.contacts",
         "flightsim.control",
         "flightsim.payload",
         "flightsim.sensors",

@@ -20,8 +20,9 @@ cdef class Airframe:
     @cython.locals(
         pn=double, pe=double, pd=double, phi=double, theta=double, psi=double, z=double,
         cphi=double, sphi=double, cth=double, sth=double, cpsi=double, spsi=double,
+        vn=double, ve=double, vd=double,
     )
-    cpdef tuple attach_point(self, tuple offset_ned_m)
+    cpdef tuple attach_point(self, tuple offset_ned_m, object state=*)
 
     @cython.locals(g=double)
     cpdef state(self)

@@ -310,11 +310,19 @@ class Airframe:
             self._alt0_m - self._alt(),
         )
 
-    def attach_point(self, offset_ned_m: tuple[float, float, float]) -> TetherEnd:
+    def attach_point(
+        self, offset_ned_m: tuple[float, float, float], state: AirframeState | None = None
+    ) -> TetherEnd:
         """The attach point's position (local NED plus ``offset_ned_m``; the body's rotation
-        included) and velocity (the centre of gravity's), flat."""
-        pn, pe, pd = self.position_ned_m()
-        phi, theta, psi = self._phi(), self._theta(), self._psi()
+        included) and velocity (the centre of gravity's), flat. ``state``: this airframe's
+        ``state()`` if it was read since the last step, so that nothing is read twice."""
+        if state is None:
+            pn, pe, pd = self.position_ned_m()
+            phi, theta, psi = self._phi(), self._theta(), self._psi()
+            vn, ve, vd = self._vn() * FT_M, self._ve() * FT_M, self._vd() * FT_M
+        else:
+            (pn, pe, pd), (vn, ve, vd) = state.pos_ned_m, state.vel_ned_mps
+            phi, theta, psi = state.roll_rad, state.pitch_rad, state.yaw_rad
         z = self._attach_z_m
         # Third column of the body-to-NED rotation, times the offset along body z.
         cphi, sphi = math.cos(phi), math.sin(phi)
@@ -324,9 +332,9 @@ class Airframe:
             pn + z * (cphi * sth * cpsi + sphi * spsi) + offset_ned_m[0],
             pe + z * (cphi * sth * spsi - sphi * cpsi) + offset_ned_m[1],
             pd + z * (cphi * cth) + offset_ned_m[2],
-            self._vn() * FT_M,
-            self._ve() * FT_M,
-            self._vd() * FT_M,
+            vn,
+            ve,
+            vd,
         )
 
     def state(self) -> AirframeState:

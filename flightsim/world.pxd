@@ -31,10 +31,11 @@ cdef class World:
     cdef public tuple _due
     cdef public list vehicles, events, _runs, _tether_ends, _states
     cdef public Payload payload
-    cdef public bint _calm
+    cdef public bint _calm, _states_fresh
 
     @cython.locals(
         payload=Payload, a1=Airframe, a2=Airframe, o1=tuple, o2=tuple, f1=tuple, f2=tuple,
+        s1=object, s2=object,
     )
     cpdef step(self)
 

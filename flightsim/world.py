@@ -183,6 +183,7 @@ class World:
         self.step_count = 0
         self.time_s = 0.0
         self._states: list[AirframeState] = [v.airframe.state() for v in self.vehicles]
+        self._states_fresh = True  # read since the last physics step
         self._truth_log = TruthLog(truth_log, vehicles) if truth_log else None
         if airborne_alt_m is not None:
             for v, state in zip(self.vehicles, self._states, strict=True):
@@ -204,7 +205,8 @@ class World:
             air = STILL_AIR if self._calm else self._air_at_payload()
             if payload.attached:
                 (a1, o1), (a2, o2) = self._tether_ends
-                ends = (a1.attach_point(o1), a2.attach_point(o2))
+                s1, s2 = self._states if self._states_fresh else (None, None)
+                ends = (a1.attach_point(o1, s1), a2.attach_point(o2, s2))
                 event = payload.step(self.dt_s, ends, air)
                 (f1, f2) = payload.force_on_drone_ned_n
                 a1.apply_force_ned(f1[0], f1[1], f1[2])
@@ -213,6 +215,7 @@ class World:
                 event = payload.step(self.dt_s, None, air)
             if event:
                 self._payload_event(event)
+        self._states_fresh = False
         for run in self._runs:
             run()
         self.step_count += 1
@@ -236,6 +239,7 @@ class World:
         t = self.time_s
         if imu or gps or ap:
             self._states = states = [v.airframe.state() for v in self.vehicles]
+            self._states_fresh = True
             ap_dt_s = self._ap_dt_s
             for v, state in zip(self.vehicles, states, strict=True):
                 if imu:

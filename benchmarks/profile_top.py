@@ -8,6 +8,8 @@ Prints the functions with the most time spent in their own body (tottime), with 
 of the whole run and their call counts. ``episode`` flies one seeded episode of the default
 scenario with the scripted oracle, as training's guided exploration and evaluation do.
 Profiling slows Python down more than JSBSim's C++, so read the shares, not the totals.
+cProfile sees Python functions only: with flightsim's compiled kernel, the physics step's
+modules show as their callers' own time. FLIGHTSIM_PURE_PYTHON=1 profiles them one by one.
 ``split``, without a profiler, times a physics step of the hovering pair three ways (the
 least of three runs each): whole, JSBSim's two ``run()`` calls alone, and the Python around
 them alone (JSBSim's state held still). That bounds what a speed-up of either side can reach.
@@ -79,6 +81,13 @@ def split(steps: int) -> None:
     print(f"  whole        {whole_us:7.1f}  ({1e6 / (rate_hz * whole_us):.0f}x real time)")
     print(f"  JSBSim alone {jsbsim_us:7.1f}  (the ceiling with no Python: {ceiling:.0f}x)")
     print(f"  Python alone {python_us:7.1f}")
+    print(_which_kernel())
+
+
+def _which_kernel() -> str:
+    from flightsim import kernel
+
+    return f"(the {'compiled' if kernel.compiled() else 'Python'} kernel)"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{path.rsplit('/', 2)[-2:][-1]}:{line}" if line else path
         print(f"{own:8.3f} {100 * own / total:5.1f}% {calls:10d}  {name} ({where})")
     print(f"{total:8.3f} 100.0%              total")
+    print(_which_kernel())
     return 0
 
 

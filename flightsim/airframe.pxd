@@ -12,6 +12,10 @@ cdef class Airframe:
     cdef object _set_armed, _set_throttle, _set_reset
     cdef tuple _set_rates, _set_force
 
+    cpdef command(
+        self, bint armed, double throttle, tuple rate_targets_frd_rps, bint reset_integrators,
+    )
+
     @cython.locals(mag=double)
     cpdef apply_force_ned(self, double fn, double fe, double fd)
 

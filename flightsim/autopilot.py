@@ -40,6 +40,7 @@ SUPPORTED_MODES = frozenset(
 )
 ARMABLE_MODES = frozenset({Mode.STABILIZE, Mode.GUIDED, Mode.LOITER})
 LANDING_MODES = frozenset({Mode.LAND, Mode.RTL, Mode.AUTO})  # these disarm on touching down
+LEG_MODES = frozenset({Mode.RTL, Mode.AUTO})  # these fly navigation.py's legs
 AUTO_TAKEOFF_WITHOUT_THROTTLE = 2  # AUTO_OPTIONS bit 1
 BATT_FS_ACTIONS = {0: None, 1: Mode.LAND, 2: Mode.RTL}  # BATT_FS_LOW_ACT: what is supported
 
@@ -351,25 +352,11 @@ class Autopilot:
 
     def _targets(self, time_s: float, nav: AirframeState) -> Targets:
         zero = (0.0, 0.0, 0.0)
-        if self.mode in (Mode.RTL, Mode.AUTO):
-            if self.mode == Mode.RTL:
-                leg = self.rtl.leg(time_s, nav.pos_ned_m) if self.rtl else None
-            else:
-                leg = self.mission.leg(time_s, nav.pos_ned_m, landed=False)
-            if leg is not None and leg.pos_ned_m is None:
-                return self._land_targets(nav, leg.land_ne_m)
-            self.landing = False
-            if leg is not None:  # else: the mission is done, hold where it ended
-                self.pos_target_ned_m = leg.pos_ned_m
-                self._use_speed(leg.speed_mps)
-        if self.mode == Mode.LAND:
-            return self._land_targets(nav)
-        pt = self.pos_target_ned_m
-        if self.mode == Mode.GUIDED:
+        mode = self.mode
+        if mode == Mode.GUIDED:  # first, as the mode a companion flies in
             self._use_speed(self.speed_xy_mps)
-            if self.guided == Guided.TAKEOFF and nav.pos_ned_m[2] <= pt[2] + TAKEOFF_COMPLETE_M:
-                self.guided = Guided.POSITION
-            if self.guided == Guided.VELOCITY:
+            guided = self.guided
+            if guided == Guided.VELOCITY:
                 if time_s - self.last_velocity_target_s > self.params.GUID_TIMEOUT:
                     return Targets(None, None, zero, None, 0.0)
                 return tuple.__new__(
@@ -382,6 +369,23 @@ class Autopilot:
                         self.yaw_rate_target_rps,
                     ),
                 )
+            alt_reached = nav.pos_ned_m[2] <= self.pos_target_ned_m[2] + TAKEOFF_COMPLETE_M
+            if guided == Guided.TAKEOFF and alt_reached:
+                self.guided = Guided.POSITION
+        elif mode in LEG_MODES:
+            if mode == Mode.RTL:
+                leg = self.rtl.leg(time_s, nav.pos_ned_m) if self.rtl else None
+            else:
+                leg = self.mission.leg(time_s, nav.pos_ned_m, landed=False)
+            if leg is not None and leg.pos_ned_m is None:
+                return self._land_targets(nav, leg.land_ne_m)
+            self.landing = False
+            if leg is not None:  # else: the mission is done, hold where it ended
+                self.pos_target_ned_m = leg.pos_ned_m
+                self._use_speed(leg.speed_mps)
+        elif mode == Mode.LAND:
+            return self._land_targets(nav)
+        pt = self.pos_target_ned_m
         return tuple.__new__(Targets, ((pt[0], pt[1]), pt[2], zero, self.yaw_target_rad, 0.0))
 
     def _land_targets(

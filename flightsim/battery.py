@@ -9,6 +9,8 @@ with a little measurement noise. The pack's starting charge and the noise come f
 
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import numpy as np
 
 from flightsim.world_config import BatteryConfig
@@ -44,6 +46,18 @@ class Battery:
 
     def _terminal_v(self) -> float:
         c = self.config
-        cell_v = float(np.interp(self.charge, _CHARGE, _CELL_V))
+        cell_v = _cell_v(self.charge)
         sag_v = self.current_a * c.internal_resistance_ohm
         return c.cells * cell_v - sag_v + float(self._rng.normal(0.0, c.voltage_noise_v))
+
+
+def _cell_v(charge: float) -> float:
+    """The cell's open-circuit voltage at ``charge``, linear between the curve's points and
+    held beyond its ends: numpy.interp's arithmetic, for one value at a fraction of its cost."""
+    if charge >= _CHARGE[-1]:
+        return _CELL_V[-1]
+    j = bisect_right(_CHARGE, charge) - 1
+    if j < 0:
+        return _CELL_V[0]
+    slope = (_CELL_V[j + 1] - _CELL_V[j]) / (_CHARGE[j + 1] - _CHARGE[j])
+    return slope * (charge - _CHARGE[j]) + _CELL_V[j]

@@ -20,6 +20,8 @@ cdef class Vehicle:
     cdef public Ahrs ahrs
     cdef public object gps_sample, imu_sample, attitude
 
+    cpdef tuple to_world(self, tuple local_ned_m)
+
 
 cdef class World:
     cdef public object config, seed, _truth_log
@@ -33,11 +35,16 @@ cdef class World:
     cdef public Payload payload
     cdef public bint _calm, _states_fresh
 
+    @cython.locals(v=Vehicle)
+    cpdef tuple world_position_ned_m(self, int index)
+
     @cython.locals(
         payload=Payload, a1=Airframe, a2=Airframe, o1=tuple, o2=tuple, f1=tuple, f2=tuple,
         s1=object, s2=object,
     )
     cpdef step(self)
 
-    @cython.locals(v=Vehicle, t=double, ap_dt_s=double)
+    @cython.locals(
+        v=Vehicle, t=double, ap_dt_s=double, armed=bint, throttle=double, rates=tuple, reset=bint,
+    )
     cpdef _sample(self, long k)

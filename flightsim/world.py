@@ -248,11 +248,10 @@ class World:
                     v.gps_sample = v.gps.sample(t, state)
                 if ap:
                     v.attitude = attitude = v.ahrs.sample(t, state)
-                    v.airframe.command(
-                        *v.autopilot.update(
-                            t, ap_dt_s, state, attitude, v.gps_sample.fix_type, v.battery
-                        )
+                    armed, throttle, rates, reset = v.autopilot.update(
+                        t, ap_dt_s, state, attitude, v.gps_sample.fix_type, v.battery
                     )
+                    v.airframe.command(armed, throttle, rates, reset)
         if battery:
             for v in self.vehicles:
                 pilot = v.autopilot

@@ -25,17 +25,27 @@ DIRECTIVES = {"language_level": 3, "annotation_typing": False}
 
 class BuildKernel(build_ext):
     def run(self) -> None:
+        self.failed: set[str] = set()
         super().run()
         built = {
             ext.name: kernel.source_digest(ext.name)
             for ext in self.extensions
-            if Path(self.get_ext_fullpath(ext.name)).is_file()
+            if ext.name not in self.failed and Path(self.get_ext_fullpath(ext.name)).is_file()
         }
         if built:
             folder = Path(self.get_ext_fullpath(self.extensions[0].name)).parent
             folder.mkdir(parents=True, exist_ok=True)
             record = {"cython": __import__("Cython").__version__, "modules": built}
             (folder / kernel.RECORD.name).write_text(json.dumps(record, indent=1) + "\n")
+
+    def build_extension(self, ext: Extension) -> None:
+        """An optional extension that fails is left out of the record, even where an older
+        build of it remains."""
+        try:
+            super().build_extension(ext)
+        except Exception:
+            self.failed.add(ext.name)
+            raise
 
 
 extensions = [

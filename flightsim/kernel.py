@@ -11,7 +11,7 @@ compiled source in ``kernel.json``. The compiled modules are used together or no
 - the Python source of every one, when ``FLIGHTSIM_PURE_PYTHON=1`` is set, when none is
   compiled, or, with a warning, when any source has changed since it was compiled.
 
-The flight is the same either way, bit for bit; the Python runs about 1.6 times slower.
+The flight is the same either way, bit for bit; the Python runs about 1.8 times slower.
 """
 
 from __future__ import annotations

@@ -339,6 +339,8 @@ class Airframe:
 
     def state(self) -> AirframeState:
         g = G_MPS2
+        # tuple.__new__ builds the NamedTuple without its Python-level __new__: the physics
+        # step builds several of these at every autopilot loop.
         return tuple.__new__(
             AirframeState,
             (

@@ -348,7 +348,7 @@ class Autopilot:
             self._detect_landing(time_s, nav, accel_d)
         if self.landed:
             return Output(self.armed, self.params.MOT_SPIN_ARM, (0.0, 0.0, 0.0), True)
-        return tuple.__new__(Output, (True, self.throttle, rates, False))
+        return tuple.__new__(Output, (True, self.throttle, rates, False))  # as in Airframe.state
 
     def _targets(self, time_s: float, nav: AirframeState) -> Targets:
         zero = (0.0, 0.0, 0.0)

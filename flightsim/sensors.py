@@ -105,7 +105,7 @@ class Imu:
         an, gn = c.accel_noise_mps2, c.gyro_noise_rps
         accel = (f[0] + ab[0] + an * z[0], f[1] + ab[1] + an * z[1], f[2] + ab[2] + an * z[2])
         gyro = (w[0] + gb[0] + gn * z[3], w[1] + gb[1] + gn * z[4], w[2] + gb[2] + gn * z[5])
-        return tuple.__new__(ImuSample, (time_s, accel, gyro))
+        return tuple.__new__(ImuSample, (time_s, accel, gyro))  # as in Airframe.state
 
 
 class Ahrs:

@@ -1,5 +1,5 @@
 """Builds flightsim's compiled kernel (flightsim/kernel.py): every flightsim module with a
-``.pxd`` beside it, compiled by Cython from its unchanged Python source. Each extension is
+``.pxd`` beside it, compiled by Cython from its Python source. Each extension is
 optional, so that without a C compiler the install still succeeds and runs the Python source.
 The build records the digest of what it compiled in ``flightsim/kernel.json``.
 """
@@ -8,6 +8,7 @@ import importlib.util
 import json
 from pathlib import Path
 
+import Cython
 from Cython.Build import cythonize
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
@@ -35,7 +36,7 @@ class BuildKernel(build_ext):
         if built:
             folder = Path(self.get_ext_fullpath(self.extensions[0].name)).parent
             folder.mkdir(parents=True, exist_ok=True)
-            record = {"cython": __import__("Cython").__version__, "modules": built}
+            record = {"cython": Cython.__version__, "modules": built}
             (folder / kernel.RECORD.name).write_text(json.dumps(record, indent=1) + "\n")
 
     def build_extension(self, ext: Extension) -> None:

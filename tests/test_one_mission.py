@@ -18,6 +18,7 @@ from mav_master.policies import ScriptedPolicy
 
 GOAL_NE_M = (12.0, -6.0)
 TURN_DECISIONS = 5  # the first decisions, turning toward the goal and setting off
+TURN_DIFFERENCES = 1  # of them (measured: none unloaded; one in about a third of loaded runs)
 MAX_EXTRA_DECISIONS = 5  # of about 24 (measured: 21 to 23 live against 24 in training)
 END_WITHIN_M = 1.0  # the pair's true midpoints when each mission declared the goal reached
 # (measured: 0.10 to 0.28 m apart over six runs)
@@ -59,10 +60,12 @@ def test_the_env_and_a_live_flight_take_the_same_decisions(tmp_path) -> None:
         sim.stop()
     flight = json.loads((tmp_path / "master.json").read_text())
     flown = [a["action"] for a in flight["actions"]]
-    # The turn toward the goal is geometry alone: identical. The corrections after it follow the
-    # GPS noise, which the live stack samples at other instants (its processes start while the
-    # simulator runs): alike, not identical, and both end at the same place.
-    assert flown[:TURN_DECISIONS] == trained[:TURN_DECISIONS], (trained, flown)
+    # The turn toward the goal is geometry: the same but for at most one near-tie, at its end or
+    # the first correction after it, which the GPS noise decides. The live stack samples that
+    # noise at other instants (its processes start while the simulator runs, later on a loaded
+    # machine), so the corrections after it are alike, not identical, and both end at one place.
+    turn = zip(flown[:TURN_DECISIONS], trained[:TURN_DECISIONS], strict=True)
+    assert sum(live != env for live, env in turn) <= TURN_DIFFERENCES, (trained, flown)
     assert abs(len(flown) - len(trained)) <= MAX_EXTRA_DECISIONS, (trained, flown)
     rows = read_truth(tmp_path / "truth.csv")
     at_goal = min(range(len(rows["t_s"])), key=lambda i: abs(rows["t_s"][i] - flight["goal_s"]))

@@ -369,8 +369,9 @@ class Autopilot:
                         self.yaw_rate_target_rps,
                     ),
                 )
-            alt_reached = nav.pos_ned_m[2] <= self.pos_target_ned_m[2] + TAKEOFF_COMPLETE_M
-            if guided == Guided.TAKEOFF and alt_reached:
+            if guided == Guided.TAKEOFF and (
+                nav.pos_ned_m[2] <= self.pos_target_ned_m[2] + TAKEOFF_COMPLETE_M
+            ):
                 self.guided = Guided.POSITION
         elif mode in LEG_MODES:
             if mode == Mode.RTL:

@@ -87,7 +87,7 @@ def split(steps: int) -> None:
 def _which_kernel() -> str:
     from flightsim import kernel
 
-    return f"(the {'compiled' if kernel.compiled() else 'Python'} kernel)"
+    return f"(the {kernel.name()} kernel)"
 
 
 def main(argv: list[str] | None = None) -> int:

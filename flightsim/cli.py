@@ -233,7 +233,7 @@ def _bench(args: argparse.Namespace) -> int:
         "physics_hz": world.config.physics.rate_hz,
         "vehicles": len(world.vehicles),
         "payload_attached": bool(world.payload and world.payload.attached),
-        "kernel": "compiled" if kernel.compiled() else "python",
+        "kernel": kernel.name(),
     }
     if args.json:
         print(json.dumps(result))

@@ -105,3 +105,8 @@ def compiled() -> bool:
     import flightsim.world
 
     return not flightsim.world.__file__.endswith(".py")
+
+
+def name() -> str:
+    """``compiled`` or ``python``: which kernel runs, as ``flightsim bench`` reports it."""
+    return "compiled" if compiled() else "python"

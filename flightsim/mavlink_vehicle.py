@@ -75,6 +75,7 @@ class MavlinkVehicle:
         self.telemetry = Telemetry(world, index, self.mav, self.mission, epoch_us)
         self.intervals_s = dict(DEFAULT_INTERVALS_S)
         self._next_due_s: dict[int, float] = {}
+        self._soonest_due_s = 0.0  # the earliest of _next_due_s: no stream is due before it
         self.dropped: Counter[str] = Counter()  # messages ignored: malformed, misaddressed, bad
         self.refused: Counter[str] = Counter()  # valid commands the autopilot turned down
         self._param_names = self.vehicle.params.names()
@@ -253,6 +254,7 @@ class MavlinkVehicle:
         else:
             self.intervals_s[msg_id] = interval_us / 1e6
         self._next_due_s.pop(msg_id, None)
+        self._soonest_due_s = 0.0
 
     def _request_data_stream(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         group = STREAM_GROUPS.get(msg.req_stream_id)
@@ -450,10 +452,15 @@ class MavlinkVehicle:
         for seq in ap.mission.reached:
             out.append(self.mav.mission_item_reached_encode(seq))
         ap.mission.reached.clear()
-        for msg_id, interval in self.intervals_s.items():
-            if now_s + 1e-9 >= self._next_due_s.get(msg_id, 0.0):
-                self._next_due_s[msg_id] = now_s + interval
-                out += self.build(msg_id)
+        if now_s + 1e-9 >= self._soonest_due_s:
+            next_due_s = self._next_due_s
+            for msg_id, interval in self.intervals_s.items():
+                if now_s + 1e-9 >= next_due_s.get(msg_id, 0.0):
+                    next_due_s[msg_id] = now_s + interval
+                    out += self.build(msg_id)
+            self._soonest_due_s = min(
+                (next_due_s.get(msg_id, 0.0) for msg_id in self.intervals_s), default=math.inf
+            )
         return out
 
     def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:

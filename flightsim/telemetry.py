@@ -7,6 +7,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from flightsim.airframe import G_MPS2
 from flightsim.autopilot import Guided
 from flightsim.mission_protocol import MissionProtocol
 from flightsim.world import Vehicle, World
@@ -118,7 +119,8 @@ EKF_NO_GPS = (
 
 
 def _int16(value: float) -> int:
-    return max(-INT16_MAX, min(INT16_MAX, int(round(value))))
+    n = round(value)
+    return INT16_MAX if n > INT16_MAX else -INT16_MAX if n < -INT16_MAX else n
 
 
 class Telemetry:
@@ -338,8 +340,14 @@ class Telemetry:
         """mG and mrad/s, saturated at the int16 fields' range (a tumbling airframe on the
         ground can exceed 32 g for a step, and a real IMU clips too)."""
         imu = self.vehicle.imu_sample
-        accel_mg = [_int16(a / 9.80665 * 1000) for a in imu.accel_frd_mps2]
-        gyro_mrad = [_int16(w * 1000) for w in imu.gyro_frd_rps]
+        ax, ay, az = imu.accel_frd_mps2
+        wx, wy, wz = imu.gyro_frd_rps
+        accel_mg = [
+            _int16(ax / G_MPS2 * 1000),
+            _int16(ay / G_MPS2 * 1000),
+            _int16(az / G_MPS2 * 1000),
+        ]
+        gyro_mrad = [_int16(wx * 1000), _int16(wy * 1000), _int16(wz * 1000)]
         return accel_mg, gyro_mrad
 
     def raw_imu(self) -> mavlink.MAVLink_message:

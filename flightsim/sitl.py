@@ -31,6 +31,10 @@ PORT_STRIDE = 10
 MAX_READ_BYTES = 512  # per read: small enough to keep a flood's parsing time in check
 MAX_OUTBOX_BYTES = 256 * 1024  # frames queued for a client that does not read, at most
 POLL_EVERY_S = 0.01  # simulated time between socket polls and stream checks
+# Simulated time between socket polls while the world runs behind the wall clock: the
+# streams' frames queue meanwhile (their contents and stamps are unchanged), so that a high
+# speed-up is not spent on system calls.
+BEHIND_IO_EVERY_S = 0.05
 # Frames sent in one UDP datagram, at most: whole frames within an Ethernet MTU, as
 # ArduPilot packs its UDP telemetry.
 UDP_DATAGRAM_BYTES = 1400
@@ -80,6 +84,7 @@ class Endpoint:
         self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.udp.setblocking(False)
         self.clients: list[_Client] = []
+        self._udp_frames: list[bytes] = []  # stream frames not yet sent to the UDP port
         self.errors: Counter[str] = Counter()
 
     def accept(self) -> None:
@@ -120,25 +125,19 @@ class Endpoint:
             self.tlog.write(frame)
         return frame
 
-    def _deliver(self, frames: list[bytes], clients: list[_Client]) -> None:
-        """Queue ``frames`` for each client and send what its socket takes, in one call. A
-        client too slow to keep up loses whole frames, never parts of one, so its stream stays
-        in sync."""
-        for client in list(clients):
-            if client.outbox:
-                self.flush(client)  # what is queued goes first, and makes room
-                if client not in self.clients:
-                    continue
+    def _queue(self, frames: list[bytes], clients: list[_Client]) -> None:
+        """Queue ``frames`` for each client. A client too slow to keep up loses whole frames,
+        never parts of one, so its stream stays in sync."""
+        for client in clients:
             outbox = client.outbox
             for frame in frames:
                 if len(outbox) + len(frame) > MAX_OUTBOX_BYTES:
                     self.errors["client too slow: frame skipped"] += 1
                 else:
                     outbox += frame
-            if outbox:
-                self.flush(client)
 
-    def flush(self, client: _Client) -> None:
+    def _flush_client(self, client: _Client) -> None:
+        """Send what the client's socket takes of its outbox, in one call."""
         try:
             sent = client.sock.send(client.outbox)
         except BlockingIOError:
@@ -149,24 +148,37 @@ class Endpoint:
         del client.outbox[:sent]
 
     def send(self, messages: list[mavlink.MAVLink_message], clients: list[_Client]) -> None:
-        """Replies, to the clients that asked."""
-        if messages:
-            self._deliver([self.pack(msg) for msg in messages], clients)
-
-    def broadcast(self, messages: list[mavlink.MAVLink_message]) -> None:
-        """Streams, to every TCP client and the UDP ground-station port: a poll's frames go
-        to each client in one send and in as few datagrams as UDP_DATAGRAM_BYTES allows."""
+        """Replies, to the clients that asked, at once: after what is queued for them."""
         if not messages:
             return
-        frames = [self.pack(msg) for msg in messages]
-        self._deliver(frames, self.clients)
+        self._queue([self.pack(msg) for msg in messages], clients)
+        for client in list(clients):
+            if client in self.clients:
+                self._flush_client(client)
+
+    def broadcast(self, messages: list[mavlink.MAVLink_message]) -> None:
+        """Streams, queued for every TCP client and the UDP ground-station port until
+        ``flush()``."""
+        if messages:
+            frames = [self.pack(msg) for msg in messages]
+            self._queue(frames, self.clients)
+            self._udp_frames += frames
+
+    def flush(self) -> None:
+        """Send what is queued: each client's frames in one call, and the UDP frames in as few
+        datagrams as UDP_DATAGRAM_BYTES allows, as ArduPilot packs its UDP telemetry."""
+        for client in list(self.clients):
+            if client.outbox:
+                self._flush_client(client)
         datagram = bytearray()
-        for frame in frames:
+        for frame in self._udp_frames:
             if datagram and len(datagram) + len(frame) > UDP_DATAGRAM_BYTES:
                 self._send_udp(datagram)
                 datagram = bytearray()
             datagram += frame
-        self._send_udp(datagram)
+        if datagram:
+            self._send_udp(datagram)
+        self._udp_frames.clear()
 
     def _send_udp(self, datagram: bytearray) -> None:
         try:
@@ -228,6 +240,8 @@ class Sitl:
         """Fly until ``until_s`` (simulated) or until ``stop()``."""
         world = self.world
         steps_per_poll = max(1, round(POLL_EVERY_S / world.dt_s))
+        polls_per_io_behind = max(1, round(BEHIND_IO_EVERY_S / POLL_EVERY_S))
+        polls_since_io = 0
         reported = len(world.events)
         while not self.stopping and (until_s is None or world.time_s < until_s):
             for _ in range(steps_per_poll):
@@ -237,7 +251,13 @@ class Sitl:
             reported = len(world.events)
             for ep in self.endpoints:
                 ep.broadcast(ep.face.due(world.time_s))
+            polls_since_io += 1
             deadline = self.clock.wall_deadline(world.time_s)
+            if polls_since_io < polls_per_io_behind and time.monotonic() >= deadline:
+                continue  # behind the wall clock: catch up before the next system calls
+            polls_since_io = 0
+            for ep in self.endpoints:
+                ep.flush()
             # One turn each even when running behind; more only while ahead of the clock. So a
             # flooding client costs the physics at most one short read per poll.
             self._serve(0.0)

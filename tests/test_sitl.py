@@ -318,6 +318,43 @@ def test_a_ground_station_on_udp_gets_whole_frames_and_every_stream(sitl) -> Non
     assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False))
 
 
+def test_a_sitl_behind_the_wall_clock_still_sends_every_frame_whole_and_in_order(
+    tmp_path,
+) -> None:
+    """At a speed-up no machine keeps, the sockets are served every few polls: vehicle 2's
+    datagrams then carry several polls' frames, and none is lost, split or reordered (its
+    ATTITUDE, asked for at every 10 ms poll, arrives for each poll)."""
+    proc = start_sitl(tmp_path, speedup=1000.0)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        link = SimLink(5770, 2)
+        assert link.command(ML.MAV_CMD_SET_MESSAGE_INTERVAL, ML.MAVLINK_MSG_ID_ATTITUDE, 1e4) == (
+            ACCEPTED
+        )
+        link.close()  # from here on, only the streams take sequence numbers
+        sock.bind(("127.0.0.1", UDP_BASE_PORT + PORT_STRIDE))
+        sock.settimeout(5.0)
+        parser = ML.MAVLink(None)
+        attitude_ms, attitudes_per_datagram, seqs = [], [], []
+        while len(attitude_ms) < 500:
+            datagram = sock.recv(65535)
+            assert len(datagram) <= UDP_DATAGRAM_BYTES
+            messages = parser.parse_buffer(datagram) or []
+            assert parser.buf_len() == 0
+            seqs += [msg.get_seq() for msg in messages]
+            stamps = [m.time_boot_ms for m in messages if m.get_type() == "ATTITUDE"]
+            attitude_ms += stamps
+            attitudes_per_datagram.append(len(stamps))
+    finally:
+        sock.close()
+        proc.stop()
+    assert parser.total_receive_errors == 0
+    assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False))
+    steps = [b - a for a, b in zip(attitude_ms, attitude_ms[1:], strict=False)]
+    assert all(9 <= step <= 11 for step in steps), sorted(set(steps))
+    assert max(attitudes_per_datagram) >= 3
+
+
 def test_sigterm_stops_cleanly_and_the_tlog_opens_in_mavlogdump(sitl, links, tmp_path) -> None:
     """SIGTERM flushes the logs; mavlogdump.py reads the tlog, with messages in and out."""
     links[0].wait_gps_fix()

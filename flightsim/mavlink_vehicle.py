@@ -73,7 +73,7 @@ class MavlinkVehicle:
             self.mav, self.vehicle.origin, ap.load_mission, self._home, self._flying_mission
         )
         self.telemetry = Telemetry(world, index, self.mav, self.mission, epoch_us)
-        self.intervals_s = dict(DEFAULT_INTERVALS_S)
+        self.intervals_s = dict(DEFAULT_INTERVALS_S)  # changed before due() or by _set_interval
         self._next_due_s: dict[int, float] = {}
         self._soonest_due_s = 0.0  # the earliest of _next_due_s: no stream is due before it
         self.dropped: Counter[str] = Counter()  # messages ignored: malformed, misaddressed, bad

@@ -259,7 +259,7 @@ class Sitl:
             for ep in self.endpoints:
                 ep.flush()
             # One turn each even when running behind; more only while ahead of the clock. So a
-            # flooding client costs the physics at most one short read per poll.
+            # flooding client costs the physics at most one short read per turn.
             self._serve(0.0)
             while not self.stopping and (wait := deadline - time.monotonic()) > 0:
                 self._serve(wait)

@@ -3,6 +3,7 @@
     python benchmarks/profile_top.py bench [--sim-seconds 30] [--top 15]
     python benchmarks/profile_top.py episode [--seed 0] [--top 15]
     python benchmarks/profile_top.py split [--steps 20000]
+    python benchmarks/profile_top.py live [--sim-seconds 30]
 
 Prints the functions with the most time spent in their own body (tottime), with their share
 of the whole run and their call counts. ``episode`` flies one seeded episode of the default
@@ -13,6 +14,10 @@ modules show as their callers' own time. FLIGHTSIM_PURE_PYTHON=1 profiles them o
 ``split``, without a profiler, times a physics step of the hovering pair three ways (the
 least of three runs each): whole, JSBSim's two ``run()`` calls alone, and the Python around
 them alone (JSBSim's state held still). That bounds what a speed-up of either side can reach.
+``live``, without a profiler, runs ``flightsim sitl``'s loop in this process, at a speed-up
+no machine keeps, with both vehicles streaming the master's 50 Hz IMU and attitude (to their
+UDP ports; no TCP client), and times each part per simulated second against the physics
+alone. It needs the SITL's ports free.
 """
 
 from __future__ import annotations
@@ -84,6 +89,66 @@ def split(steps: int) -> None:
     print(_which_kernel())
 
 
+def live(sim_seconds: float) -> None:
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from flightsim.copter_params import load_parm
+    from flightsim.sitl import Sitl
+    from flightsim.world import World
+    from flightsim.world_config import load_world
+    from mav_common.protocol import command_long
+
+    totals_s = dict.fromkeys(("build", "pack", "broadcast", "send"), 0.0)
+    calls = dict.fromkeys(totals_s, 0)
+
+    def timed(part: str, call: Callable) -> Callable:
+        def timed_call(*args: object) -> object:
+            start = time.perf_counter()
+            out = call(*args)
+            totals_s[part] += time.perf_counter() - start
+            calls[part] += 1
+            return out
+
+        return timed_call
+
+    alone = World(load_world(), load_parm())
+    start = time.perf_counter()
+    alone.run(sim_seconds)
+    alone_s = time.perf_counter() - start
+    alone.close()
+    sitl = Sitl(World(load_world(), load_parm()), speedup=1e9)
+    try:
+        for ep in sitl.endpoints:
+            for msg_id in (mavlink.MAVLINK_MSG_ID_SCALED_IMU, mavlink.MAVLINK_MSG_ID_ATTITUDE):
+                request = command_long(
+                    ep.face.sysid, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 20_000
+                )
+                ep.face.handle(request)
+            ep.face.due = timed("build", ep.face.due)
+            ep.pack = timed("pack", ep.pack)
+            ep.broadcast = timed("broadcast", ep.broadcast)
+            ep.flush = timed("send", ep.flush)
+        start = time.perf_counter()
+        sitl.run(sim_seconds)
+        whole_s = time.perf_counter() - start
+    finally:
+        sitl.close()
+    parts_s = {
+        "building the streams": totals_s["build"],
+        "packing them": totals_s["pack"],
+        "queueing them": totals_s["broadcast"] - totals_s["pack"],
+        "sending (UDP)": totals_s["send"],
+    }
+    parts_s["physics and the loop"] = whole_s - sum(parts_s.values())
+    ms = 1e3 / sim_seconds
+    print(f"the live loop, ms per simulated second ({calls['pack'] / sim_seconds:.0f} messages):")
+    for part, part_s in parts_s.items():
+        print(f"  {part:22s} {part_s * ms:6.2f}")
+    print(f"  {'whole':22s} {whole_s * ms:6.2f}  ({sim_seconds / whole_s:.0f}x real time)")
+    print(f"  {'the physics alone':22s} {alone_s * ms:6.2f}  ({sim_seconds / alone_s:.0f}x)")
+    print(_which_kernel())
+
+
 def _which_kernel() -> str:
     from flightsim import kernel
 
@@ -92,14 +157,17 @@ def _which_kernel() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=["bench", "episode", "split"])
-    parser.add_argument("--sim-seconds", type=float, default=30.0, help="for bench")
+    parser.add_argument("what", choices=["bench", "episode", "split", "live"])
+    parser.add_argument("--sim-seconds", type=float, default=30.0, help="for bench and live")
     parser.add_argument("--seed", type=int, default=0, help="for episode")
     parser.add_argument("--top", type=int, default=15, help="rows to print")
     parser.add_argument("--steps", type=int, default=20000, help="for split")
     args = parser.parse_args(argv)
     if args.what == "split":
         split(args.steps)
+        return 0
+    if args.what == "live":
+        live(args.sim_seconds)
         return 0
     run = bench(args.sim_seconds) if args.what == "bench" else episode(args.seed)
     profile = cProfile.Profile()

@@ -1,10 +1,12 @@
-"""What one telemetry message costs the SITL: building it from the world, then packing it
-into a MAVLink 2 frame, for each message the vehicle streams, in microseconds.
+"""What one telemetry message costs the SITL, in microseconds, for each message the vehicle
+streams: its fields read from the world (the physics process's share), then the pymavlink
+message built from them and packed into a MAVLink 2 frame (the link process's share).
 
     python benchmarks/encode_cost.py [--repeat 20000] [--json]
 
 The vehicle is a landed pair after its GPS fix, so every message can be built. At a
-speed-up of S, a stream at R Hz costs S * R * (build + pack) microseconds per wall second.
+speed-up of S, a stream at R Hz costs S * R * fields microseconds per wall second of the
+physics process, and S * R * (encode + pack) of the link process.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.copter_params import load_parm
 from flightsim.mavlink_vehicle import MavlinkVehicle
+from flightsim.message_spec import message_of
 from flightsim.telemetry import DEFAULT_INTERVALS_S
 from flightsim.world import World
 from flightsim.world_config import load_world
@@ -41,22 +44,23 @@ def main(argv: list[str] | None = None) -> int:
     face = MavlinkVehicle(world, 0)
     rows = []
     for msg_id in DEFAULT_INTERVALS_S:
-        (msg,) = face.build(msg_id)
-        rows.append(
-            {
-                "message": mavlink.mavlink_map[msg_id].msgname,
-                "build_us": round(_per_call_us(lambda i=msg_id: face.build(i), args.repeat), 2),
-                "pack_us": round(
-                    _per_call_us(lambda m=msg: pack_frame(face.mav, m), args.repeat), 2
-                ),
-            }
-        )
+        spec = face.telemetry.spec(msg_id)
+        msg = message_of(spec)
+        calls = {
+            "fields_us": lambda i=msg_id: face.telemetry.spec(i),
+            "encode_us": lambda s=spec: message_of(s),
+            "pack_us": lambda m=msg: pack_frame(face.mav, m),
+        }
+        row = {"message": mavlink.mavlink_map[msg_id].msgname}
+        row.update({k: round(_per_call_us(call, args.repeat), 2) for k, call in calls.items()})
+        rows.append(row)
     if args.json:
         print(json.dumps(rows))
     else:
-        print(f"{'message':24s} {'build us':>9s} {'pack us':>9s}")
+        print(f"{'message':24s} {'fields us':>9s} {'encode us':>9s} {'pack us':>9s}")
         for r in rows:
-            print(f"{r['message']:24s} {r['build_us']:9.2f} {r['pack_us']:9.2f}")
+            costs = " ".join(f"{r[k]:9.2f}" for k in ("fields_us", "encode_us", "pack_us"))
+            print(f"{r['message']:24s} {costs}")
     return 0
 
 

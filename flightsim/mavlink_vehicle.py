@@ -14,6 +14,7 @@ from collections import Counter
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.copter_params import value_refusal
+from flightsim.message_spec import Spec, spec_of
 from flightsim.mission_protocol import (
     Item,
     MissionProtocol,
@@ -72,7 +73,7 @@ class MavlinkVehicle:
         self.mission = MissionProtocol(
             self.mav, self.vehicle.origin, ap.load_mission, self._home, self._flying_mission
         )
-        self.telemetry = Telemetry(world, index, self.mav, self.mission, epoch_us)
+        self.telemetry = Telemetry(world, index, self.mission, epoch_us)
         self.intervals_s = dict(DEFAULT_INTERVALS_S)  # changed before due() or by _set_interval
         self._next_due_s: dict[int, float] = {}
         self._soonest_due_s = 0.0  # the earliest of _next_due_s: no stream is due before it
@@ -162,9 +163,11 @@ class MavlinkVehicle:
             if not 0 <= seq < self.mission.count:
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
             ap.mission.set_current(seq)
-            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), self.telemetry.mission_current()]
+            current = self.build(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
+            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *current]
         if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), self.telemetry.autopilot_version()]
+            version = self.build(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *version]
         if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             msg_id, interval_us = int(p[0]) if math.isfinite(p[0]) else -1, p[1]
             if msg_id not in BUILT or not math.isfinite(interval_us):
@@ -371,7 +374,7 @@ class MavlinkVehicle:
     def _mission_set_current(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         if 0 <= msg.seq < self.mission.count:
             self.vehicle.autopilot.mission.set_current(msg.seq)
-        return [self.telemetry.mission_current()]
+        return self.build(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
 
     def _flying_mission(self) -> bool:
         ap = self.vehicle.autopilot
@@ -440,24 +443,28 @@ class MavlinkVehicle:
 
     # --- outgoing ------------------------------------------------------------------------------
 
-    def due(self, now_s: float) -> list[mavlink.MAVLink_message]:
+    def due(self, now_s: float) -> list[Spec]:
         """The stream messages due at ``now_s`` (simulated), and what the autopilot and the
-        mission protocol have to say: texts, items reached, requests sent again."""
+        mission protocol have to say: texts, items reached, requests sent again. Each is a
+        spec (message_spec.py): the streams are built as such, the rest converted."""
         ap = self.vehicle.autopilot
-        out = self.mission.due(now_s)
+        said = self.mission.due(now_s)
         for severity, text in ap.messages + self.mission.texts:
-            out.append(self._statustext(severity, text))
+            said.append(self._statustext(severity, text))
         ap.messages.clear()
         self.mission.texts.clear()
         for seq in ap.mission.reached:
-            out.append(self.mav.mission_item_reached_encode(seq))
+            said.append(self.mav.mission_item_reached_encode(seq))
         ap.mission.reached.clear()
+        out = [spec_of(msg) for msg in said]
         if now_s + 1e-9 >= self._soonest_due_s:
-            next_due_s = self._next_due_s
+            next_due_s, spec = self._next_due_s, self.telemetry.spec
             for msg_id, interval in self.intervals_s.items():
                 if now_s + 1e-9 >= next_due_s.get(msg_id, 0.0):
                     next_due_s[msg_id] = now_s + interval
-                    out += self.build(msg_id)
+                    built = spec(msg_id)
+                    if built is not None:
+                        out.append(built)
             self._soonest_due_s = min(
                 (next_due_s.get(msg_id, 0.0) for msg_id in self.intervals_s), default=math.inf
             )

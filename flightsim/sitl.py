@@ -20,6 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from flightsim.clock import RealTime
 from flightsim.contacts import Event
 from flightsim.mavlink_vehicle import MavlinkVehicle
+from flightsim.message_spec import message_of
 from flightsim.world import World
 from mav_common.errors import UserError
 from mav_common.protocol import pack_frame
@@ -250,7 +251,7 @@ class Sitl:
                 self.on_event(event)
             reported = len(world.events)
             for ep in self.endpoints:
-                ep.broadcast(ep.face.due(world.time_s))
+                ep.broadcast([message_of(spec) for spec in ep.face.due(world.time_s)])
             polls_since_io += 1
             deadline = self.clock.wall_deadline(world.time_s)
             if polls_since_io < polls_per_io_behind and time.monotonic() >= deadline:

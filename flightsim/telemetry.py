@@ -9,6 +9,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.airframe import G_MPS2
 from flightsim.autopilot import Guided
+from flightsim.message_spec import Spec, message_of
 from flightsim.mission_protocol import MissionProtocol
 from flightsim.world import Vehicle, World
 from mav_common.protocol import GPS_FIX_3D, Mode
@@ -124,34 +125,32 @@ def _int16(value: float) -> int:
 
 
 class Telemetry:
-    """Builds vehicle ``index``'s messages on ``mav``; ``epoch_us`` is the Unix time (µs) at
-    simulated time 0, for SYSTEM_TIME."""
+    """Builds vehicle ``index``'s messages, each as the arguments of its pymavlink encoder
+    (see message_spec.py); ``epoch_us`` is the Unix time (µs) at simulated time 0, for
+    SYSTEM_TIME."""
 
-    def __init__(
-        self,
-        world: World,
-        index: int,
-        mav: mavlink.MAVLink,
-        mission: MissionProtocol,
-        epoch_us: int,
-    ) -> None:
+    def __init__(self, world: World, index: int, mission: MissionProtocol, epoch_us: int) -> None:
         self.world = world
         self.vehicle: Vehicle = world.vehicles[index]
         self.sysid = index + 1
-        self.mav = mav
         self.mission = mission
         self.epoch_us = epoch_us
 
+    def spec(self, msg_id: int) -> Spec | None:
+        """One message by id, as its encoder's arguments; None if it cannot be sent (yet)."""
+        builder = _BUILDERS.get(msg_id)
+        args = None if builder is None else builder(self)
+        return None if args is None else (msg_id, args)
+
     def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:
         """One message by id; empty if it cannot be sent (yet)."""
-        builder = _BUILDERS.get(msg_id)
-        msg = None if builder is None else builder(self)
-        return [] if msg is None else [msg]
+        spec = self.spec(msg_id)
+        return [] if spec is None else [message_of(spec)]
 
     def _time_boot_ms(self) -> int:
         return int(self.world.time_s * 1000.0)
 
-    def heartbeat(self) -> mavlink.MAVLink_message:
+    def heartbeat(self) -> tuple:
         ap = self.vehicle.autopilot
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
@@ -163,7 +162,7 @@ class Telemetry:
         )
         if ap.battery_low is not None:
             status = mavlink.MAV_STATE_CRITICAL
-        return self.mav.heartbeat_encode(
+        return (
             mavlink.MAV_TYPE_QUADROTOR,
             mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
             base,
@@ -171,7 +170,7 @@ class Telemetry:
             status,
         )
 
-    def sys_status(self) -> mavlink.MAVLink_message:
+    def sys_status(self) -> tuple:
         """ArduCopter's sensor bits; the pre-arm check healthy only when arming would pass
         (or the vehicle is armed), as ArduPilot sets it."""
         ap = self.vehicle.autopilot
@@ -187,7 +186,7 @@ class Telemetry:
             health &= ~mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
         if not ap.armed and ap.prearm_failure() is not None:
             health &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
-        return self.mav.sys_status_encode(
+        return (
             SENSORS,
             enabled,
             health,
@@ -215,7 +214,7 @@ class Telemetry:
         used = self.vehicle.battery.consumed_mah / capacity
         return max(0, min(100, round(100.0 * (1.0 - used))))
 
-    def battery_status(self) -> mavlink.MAVLink_message:
+    def battery_status(self) -> tuple:
         """The pack as ArduPilot's analog monitor reports it: the pack voltage in the first
         cell field (no cell monitor), no temperature."""
         ap, pack = self.vehicle.autopilot, self.vehicle.battery
@@ -224,7 +223,7 @@ class Telemetry:
         state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
         if ap.battery_low is not None:
             state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
-        return self.mav.battery_status_encode(
+        return (
             0,
             mavlink.MAV_BATTERY_FUNCTION_UNKNOWN,
             mavlink.MAV_BATTERY_TYPE_UNKNOWN,
@@ -241,18 +240,14 @@ class Telemetry:
             0,
         )
 
-    def ekf_status_report(self) -> mavlink.MAVLink_message:
+    def ekf_status_report(self) -> tuple:
         fix = self.vehicle.gps_sample.fix_type >= GPS_FIX_3D
-        return self.mav.ekf_status_report_encode(
-            EKF_GOOD if fix else EKF_NO_GPS, 0.02, 0.02, 0.02, 0.02, 0.0, 0.0
-        )
+        return (EKF_GOOD if fix else EKF_NO_GPS, 0.02, 0.02, 0.02, 0.02, 0.0, 0.0)
 
-    def system_time(self) -> mavlink.MAVLink_message:
-        return self.mav.system_time_encode(
-            self.epoch_us + int(self.world.time_s * 1e6), self._time_boot_ms()
-        )
+    def system_time(self) -> tuple:
+        return (self.epoch_us + int(self.world.time_s * 1e6), self._time_boot_ms())
 
-    def mission_current(self) -> mavlink.MAVLink_message:
+    def mission_current(self) -> tuple:
         ap = self.vehicle.autopilot
         auto = ap.mission
         if not auto.has_items():
@@ -266,11 +261,9 @@ class Telemetry:
         else:
             state = mavlink.MISSION_STATE_NOT_STARTED
         total = max(self.mission.count - 1, 0)
-        return self.mav.mission_current_encode(
-            auto.current, total, state, int(ap.mode == Mode.AUTO)
-        )
+        return (auto.current, total, state, int(ap.mode == Mode.AUTO))
 
-    def extended_sys_state(self) -> mavlink.MAVLink_message:
+    def extended_sys_state(self) -> tuple:
         ap = self.vehicle.autopilot
         if ap.landed:
             landed = mavlink.MAV_LANDED_STATE_ON_GROUND
@@ -282,20 +275,31 @@ class Telemetry:
             landed = mavlink.MAV_LANDED_STATE_TAKEOFF
         else:
             landed = mavlink.MAV_LANDED_STATE_IN_AIR
-        return self.mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
+        return (mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
 
-    def autopilot_version(self) -> mavlink.MAVLink_message:
+    def autopilot_version(self) -> tuple:
         major, minor, patch = COPTER_VERSION
         version = major << 24 | minor << 16 | patch << 8 | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
-        return self.mav.autopilot_version_encode(
-            CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid, [0] * 18
+        return (
+            CAPABILITIES,
+            version,
+            0,
+            0,
+            0,
+            [0] * 8,
+            [0] * 8,
+            [0] * 8,
+            0,
+            0,
+            self.sysid,
+            [0] * 18,
         )
 
-    def gps_raw_int(self) -> mavlink.MAVLink_message:
+    def gps_raw_int(self) -> tuple:
         g = self.vehicle.gps_sample
         vn, ve, _ = g.vel_ned_mps
         cog = math.degrees(math.atan2(ve, vn)) % 360.0
-        return self.mav.gps_raw_int_encode(
+        return (
             int(g.time_s * 1e6),
             g.fix_type,
             int(round(g.lat_deg * 1e7)),
@@ -308,11 +312,11 @@ class Telemetry:
             g.satellites,
         )
 
-    def global_position_int(self) -> mavlink.MAVLink_message:
+    def global_position_int(self) -> tuple:
         s = self.world.states[self.vehicle.index]
         lat, lon, alt = self.vehicle.origin.to_geodetic(*s.pos_ned_m)
         vn, ve, vd = s.vel_ned_mps
-        return self.mav.global_position_int_encode(
+        return (
             self._time_boot_ms(),
             int(round(lat * 1e7)),
             int(round(lon * 1e7)),
@@ -324,17 +328,13 @@ class Telemetry:
             int(math.degrees(s.yaw_rad) % 360.0 * 100),
         )
 
-    def local_position_ned(self) -> mavlink.MAVLink_message:
+    def local_position_ned(self) -> tuple:
         s = self.world.states[self.vehicle.index]
-        return self.mav.local_position_ned_encode(
-            self._time_boot_ms(), *s.pos_ned_m, *s.vel_ned_mps
-        )
+        return (self._time_boot_ms(), *s.pos_ned_m, *s.vel_ned_mps)
 
-    def attitude(self) -> mavlink.MAVLink_message:
+    def attitude(self) -> tuple:
         a = self.vehicle.attitude
-        return self.mav.attitude_encode(
-            self._time_boot_ms(), a.roll_rad, a.pitch_rad, a.yaw_rad, *a.rates_frd_rps
-        )
+        return (self._time_boot_ms(), a.roll_rad, a.pitch_rad, a.yaw_rad, *a.rates_frd_rps)
 
     def _imu_scaled(self) -> tuple[list[int], list[int]]:
         """mG and mrad/s, saturated at the int16 fields' range (a tumbling airframe on the
@@ -350,27 +350,27 @@ class Telemetry:
         gyro_mrad = [_int16(wx * 1000), _int16(wy * 1000), _int16(wz * 1000)]
         return accel_mg, gyro_mrad
 
-    def raw_imu(self) -> mavlink.MAVLink_message:
+    def raw_imu(self) -> tuple:
         accel, gyro = self._imu_scaled()
-        return self.mav.raw_imu_encode(int(self.world.time_s * 1e6), *accel, *gyro, 0, 0, 0)
+        return (int(self.world.time_s * 1e6), *accel, *gyro, 0, 0, 0)
 
-    def scaled_imu(self) -> mavlink.MAVLink_message:
+    def scaled_imu(self) -> tuple:
         accel, gyro = self._imu_scaled()
-        return self.mav.scaled_imu_encode(self._time_boot_ms(), *accel, *gyro, 0, 0, 0)
+        return (self._time_boot_ms(), *accel, *gyro, 0, 0, 0)
 
-    def vfr_hud(self) -> mavlink.MAVLink_message:
+    def vfr_hud(self) -> tuple:
         s = self.world.states[self.vehicle.index]
         speed = math.hypot(s.vel_ned_mps[0], s.vel_ned_mps[1])
         heading = int(math.degrees(s.yaw_rad) % 360.0)
         throttle = int(self.vehicle.autopilot.throttle * 100)
         alt = self.vehicle.origin.alt_m - s.pos_ned_m[2]
-        return self.mav.vfr_hud_encode(speed, speed, heading, throttle, alt, -s.vel_ned_mps[2])
+        return (speed, speed, heading, throttle, alt, -s.vel_ned_mps[2])
 
-    def home_position(self) -> mavlink.MAVLink_message | None:
+    def home_position(self) -> tuple | None:
         if self.vehicle.gps_sample.fix_type < GPS_FIX_3D:
             return None  # no home before the first 3D fix
         o = self.vehicle.origin
-        return self.mav.home_position_encode(
+        return (
             int(round(o.lat_deg * 1e7)),
             int(round(o.lon_deg * 1e7)),
             int(round(o.alt_m * 1000)),
@@ -383,11 +383,11 @@ class Telemetry:
             0.0,
         )
 
-    def simstate(self) -> mavlink.MAVLink_message:
+    def simstate(self) -> tuple:
         s = self.vehicle.airframe.state()
         lat, lon, _ = self.vehicle.origin.to_geodetic(*s.pos_ned_m)
         f = s.specific_force_frd_mps2
-        return self.mav.simstate_encode(
+        return (
             s.roll_rad,
             s.pitch_rad,
             s.yaw_rad,

@@ -13,6 +13,7 @@ from collections import Counter
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.mavlink_vehicle import MavlinkVehicle
+from flightsim.message_spec import message_of
 from flightsim.world import World
 from mav_common.protocol import pack_frame
 
@@ -45,8 +46,9 @@ class SimBus:
         out, self._replies = self._replies, []
         self.world.run(wait_s)
         for face in self.faces:
-            for msg in face.due(self.world.time_s):
-                out += [(face.sysid, m) for m in self._roundtrip(pack_frame(face.mav, msg))]
+            for spec in face.due(self.world.time_s):
+                frame = pack_frame(face.mav, message_of(spec))
+                out += [(face.sysid, m) for m in self._roundtrip(frame)]
         return out
 
     def send(self, sysid: int, msg: mavlink.MAVLink_message) -> None:

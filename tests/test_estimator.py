@@ -239,5 +239,6 @@ def test_an_imu_beyond_the_int16_fields_saturates_instead_of_failing() -> None:
     face = MavlinkVehicle(world, 0)
     world.run(0.1)
     world.vehicles[0].imu_sample = ImuSample(world.time_s, (400.0, -400.0, 0.0), (50.0, 0.0, 0.0))
-    (imu,) = mavlink.MAVLink(None).parse_buffer(pack_frame(face.mav, face.telemetry.scaled_imu()))
+    (msg,) = face.build(mavlink.MAVLINK_MSG_ID_SCALED_IMU)
+    (imu,) = mavlink.MAVLink(None).parse_buffer(pack_frame(face.mav, msg))
     assert (imu.xacc, imu.yacc, imu.xgyro) == (32767, -32767, 32767)

@@ -1,0 +1,44 @@
+"""Messages as specs (id and encoder arguments): the form the SITL hands its link process."""
+
+from __future__ import annotations
+
+import marshal
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from flightsim.copter_params import load_parm
+from flightsim.mavlink_vehicle import MavlinkVehicle
+from flightsim.message_spec import message_of, spec_of
+from flightsim.telemetry import BUILT
+from flightsim.world import World
+from flightsim.world_config import load_world
+
+
+@pytest.fixture(scope="module")
+def face() -> MavlinkVehicle:
+    world = World(load_world(), load_parm(), seed=0)
+    world.run(world.config.gps.fix_delay_s + 1.0)  # after the fix, so every message builds
+    return MavlinkVehicle(world, 0)
+
+
+def _frame(msg: mavlink.MAVLink_message) -> bytes:
+    return msg.pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1))
+
+
+@pytest.mark.parametrize("msg_id", sorted(BUILT))
+def test_every_telemetry_message_crosses_as_a_spec_and_packs_the_same(face, msg_id) -> None:
+    spec = face.telemetry.spec(msg_id)
+    msg = message_of(marshal.loads(marshal.dumps(spec)))
+    assert msg.get_msgId() == msg_id
+    assert _frame(message_of(spec_of(msg))) == _frame(msg)
+
+
+def test_replies_with_strings_pack_the_same_after_the_round_trip(face) -> None:
+    for msg in (
+        face._statustext(mavlink.MAV_SEVERITY_WARNING, "Battery low"),
+        face._param_value(0),
+    ):
+        again = message_of(marshal.loads(marshal.dumps(spec_of(msg))))
+        assert _frame(again) == _frame(msg)
+        assert again.to_dict() == msg.to_dict()

@@ -16,8 +16,9 @@ least of three runs each): whole, JSBSim's two ``run()`` calls alone, and the Py
 them alone (JSBSim's state held still). That bounds what a speed-up of either side can reach.
 ``live``, without a profiler, runs ``flightsim sitl``'s loop in this process, at a speed-up
 no machine keeps, with both vehicles streaming the master's 50 Hz IMU and attitude (to their
-UDP ports; no TCP client), and times each part per simulated second against the physics
-alone. It needs the SITL's ports free.
+UDP ports; no TCP client), and times each part of this process per simulated second against
+the physics alone, and the link process's CPU (which packs and sends) beside it. It needs
+the SITL's ports free.
 """
 
 from __future__ import annotations
@@ -90,6 +91,8 @@ def split(steps: int) -> None:
 
 
 def live(sim_seconds: float) -> None:
+    import resource
+
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     from flightsim.copter_params import load_parm
@@ -98,54 +101,66 @@ def live(sim_seconds: float) -> None:
     from flightsim.world_config import load_world
     from mav_common.protocol import command_long
 
-    totals_s = dict.fromkeys(("build", "pack", "broadcast", "send"), 0.0)
-    calls = dict.fromkeys(totals_s, 0)
+    totals_s = dict.fromkeys(("specs", "hand over"), 0.0)
+    specs = [0]
 
     def timed(part: str, call: Callable) -> Callable:
         def timed_call(*args: object) -> object:
             start = time.perf_counter()
             out = call(*args)
             totals_s[part] += time.perf_counter() - start
-            calls[part] += 1
             return out
 
         return timed_call
+
+    def counted(due: Callable) -> Callable:
+        def counted_due(now_s: float) -> list:
+            out = due(now_s)
+            specs[0] += len(out)
+            return out
+
+        return counted_due
+
+    def link_cpu_s() -> float:
+        """CPU of the link processes that have ended."""
+        usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return usage.ru_utime + usage.ru_stime
 
     alone = World(load_world(), load_parm())
     start = time.perf_counter()
     alone.run(sim_seconds)
     alone_s = time.perf_counter() - start
     alone.close()
+    Sitl(World(load_world(), load_parm()), speedup=1e9).close()
+    start_up_s = link_cpu_s()  # a link process's start and stop, without a flight
     sitl = Sitl(World(load_world(), load_parm()), speedup=1e9)
     try:
-        for ep in sitl.endpoints:
+        for face in sitl.faces:
             for msg_id in (mavlink.MAVLINK_MSG_ID_SCALED_IMU, mavlink.MAVLINK_MSG_ID_ATTITUDE):
                 request = command_long(
-                    ep.face.sysid, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 20_000
+                    face.sysid, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 20_000
                 )
-                ep.face.handle(request)
-            ep.face.due = timed("build", ep.face.due)
-            ep.pack = timed("pack", ep.pack)
-            ep.broadcast = timed("broadcast", ep.broadcast)
-            ep.flush = timed("send", ep.flush)
+                face.handle(request)
+            face.due = timed("specs", counted(face.due))
+        sitl.link.send = timed("hand over", sitl.link.send)
         start = time.perf_counter()
         sitl.run(sim_seconds)
         whole_s = time.perf_counter() - start
     finally:
         sitl.close()
+    link_s = link_cpu_s() - 2 * start_up_s
     parts_s = {
-        "building the streams": totals_s["build"],
-        "packing them": totals_s["pack"],
-        "queueing them": totals_s["broadcast"] - totals_s["pack"],
-        "sending (UDP)": totals_s["send"],
+        "the streams' specs": totals_s["specs"],
+        "handing them over": totals_s["hand over"],
     }
     parts_s["physics and the loop"] = whole_s - sum(parts_s.values())
     ms = 1e3 / sim_seconds
-    print(f"the live loop, ms per simulated second ({calls['pack'] / sim_seconds:.0f} messages):")
+    print(f"the live loop, ms per simulated second ({specs[0] / sim_seconds:.0f} messages):")
     for part, part_s in parts_s.items():
         print(f"  {part:22s} {part_s * ms:6.2f}")
     print(f"  {'whole':22s} {whole_s * ms:6.2f}  ({sim_seconds / whole_s:.0f}x real time)")
     print(f"  {'the physics alone':22s} {alone_s * ms:6.2f}  ({sim_seconds / alone_s:.0f}x)")
+    print(f"  {'the link process, CPU':22s} {link_s * ms:6.2f}  (packing and sending)")
     print(_which_kernel())
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from flightsim import kernel, pattern
 from flightsim.contacts import Event
 from flightsim.copter_params import DEFAULT_PARM, load_parm
+from flightsim.link import tcp_port, udp_port
 from flightsim.radio import Faults, Outage, RadioChannel
 from flightsim.sitl import Sitl
 from flightsim.world import World
@@ -168,10 +169,10 @@ def _sitl(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     try:
-        for ep in sim.endpoints:
+        for i, face in enumerate(sim.faces):
             print(
-                f"vehicle {ep.face.sysid}: connect to tcp:127.0.0.1:{ep.tcp_port} "
-                f"(also sending to udp:127.0.0.1:{ep.udp_port})",
+                f"vehicle {face.sysid}: connect to tcp:127.0.0.1:{tcp_port(i)} "
+                f"(also sending to udp:127.0.0.1:{udp_port(i)})",
                 flush=True,
             )
         print(f"running at {args.speedup:g}x real time; Ctrl-C stops", flush=True)

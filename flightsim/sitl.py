@@ -117,11 +117,12 @@ class Sitl:
             detail = ", ".join(f"{k} {n}" for k, n in sorted(counter.items()))
             return f"{total}" + (f" ({detail})" if detail else "")
 
-        errors = self.link_errors or [Counter() for _ in self.faces]
+        sent = [counts(c) for c in self.link_errors] if self.link_errors else None
         return [
             f"vehicle {face.sysid}: dropped {counts(face.dropped)}; "
-            f"refused {counts(face.refused)}; send errors {counts(sent)}"
-            for face, sent in zip(self.faces, errors, strict=True)
+            f"refused {counts(face.refused)}; "
+            f"send errors {sent[i] if sent else 'unknown (the link process had ended)'}"
+            for i, face in enumerate(self.faces)
         ]
 
     def close(self) -> None:

@@ -55,6 +55,7 @@ def _cases() -> list[tuple[str, Callable[[list[str]], int], list[str]]]:
         ("sitl: zero speed-up", f, ["sitl", "--speedup", "0"]),
         ("sitl: malformed home", f, ["sitl", "--home", "north"]),
         ("sitl: truncated world", f, ["sitl", "--world", "{d}/truncated.toml"]),
+        ("sitl: a tlog folder that is a file", f, ["sitl", "--tlog", "{d}/text"]),
         ("bench: NaN seconds", f, ["bench", "--sim-seconds", "nan"]),
         ("bench: huge seconds", f, ["bench", "--sim-seconds", "1e300"]),
         ("bench: text parameters", f, ["bench", "--params", "{d}/garbage"]),

@@ -2,7 +2,7 @@
 or a companion computer.
 
 ``MavlinkVehicle`` turns incoming pymavlink messages into autopilot calls and replies, and
-produces the telemetry streams at their rates. It knows nothing of sockets (see sitl.py). The
+produces the telemetry streams at their rates. It knows nothing of sockets (see link.py). The
 mission protocol is mission_protocol.py's; README.md's table lists what is supported.
 """
 

@@ -51,7 +51,10 @@ MAX_OUTBOX_BYTES = 256 * 1024  # frames queued for a client that does not read, 
 # Frames sent in one UDP datagram, at most: whole frames within an Ethernet MTU, as
 # ArduPilot packs its UDP telemetry.
 UDP_DATAGRAM_BYTES = 1400
-IDLE_POLL_S = 0.001  # wall time between looks at the socket pair while there is nothing to do
+# Wall time between looks at the socket pair while there is nothing to do: what the world
+# hands over then waits at most this long (20 ms of simulated time at 20x). A millisecond is
+# epoll's resolution; finer polling costs an idle SITL a seventh of a core.
+IDLE_POLL_S = 0.001
 # Clients' frames the physics process has not taken yet, at most: beyond, the link stops
 # reading its clients until it does, so a flood backs up into the flooding client's socket.
 MAX_UNTAKEN_BYTES = 256 * 1024

@@ -1,7 +1,7 @@
 """A MAVLink message as its id and the arguments of pymavlink's encoder for it.
 
-The SITL builds its streams in this form and hands every message to its link process so
-(see link.py): a pymavlink message object does not cross a process boundary cheaply, and
+The SITL builds its streams in this form and hands every message to its link process in
+it (see link.py): a pymavlink message object does not cross a process boundary cheaply, and
 building the object is then the link's work, not the physics process's. ``message_of``
 makes the message, with the encoder's defaults for the arguments a spec leaves out.
 """

@@ -79,6 +79,21 @@ def _parser() -> argparse.ArgumentParser:
         metavar="LAT,LON,ALT,HDG",
         help="home (deg, deg, m AMSL) and the pair's heading (deg); default: world.toml",
     )
+    sitl.add_argument(
+        "-I",
+        "--instance",
+        type=whole(0, 400),
+        default=0,
+        metavar="N",
+        help="move every port by 10 N, as ArduPilot SITL's -I (vehicle i: TCP 5760+10(N+i), "
+        "UDP 14550+10(N+i)); default 0",
+    )
+    sitl.add_argument(
+        "--no-client-pacing",
+        action="store_true",
+        help="never wait for the clients that answer TIMESYNC (by default the world runs at "
+        "most 0.3 s of simulated time ahead of them)",
+    )
     sitl.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
     sitl.add_argument("--truth-log", type=Path, default=None, metavar="FILE", help="truth CSV")
     radio = sub.add_parser(
@@ -164,15 +179,23 @@ def _sitl(args: argparse.Namespace) -> int:
         heading_deg=heading,
         truth_log=args.truth_log,
     )
-    sim = Sitl(world, args.speedup, args.tlog, on_event=lambda e: print(_describe(e), flush=True))
+    sim = Sitl(
+        world,
+        args.speedup,
+        args.tlog,
+        on_event=lambda e: print(_describe(e), flush=True),
+        instance=args.instance,
+        pace=not args.no_client_pacing,
+        report=lambda line: print(line, flush=True),
+    )
     stop = lambda *_: sim.stop()  # noqa: E731
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     try:
         for i, face in enumerate(sim.faces):
             print(
-                f"vehicle {face.sysid}: connect to tcp:127.0.0.1:{tcp_port(i)} "
-                f"(also sending to udp:127.0.0.1:{udp_port(i)})",
+                f"vehicle {face.sysid}: connect to tcp:127.0.0.1:{tcp_port(i, args.instance)} "
+                f"(also sending to udp:127.0.0.1:{udp_port(i, args.instance)})",
                 flush=True,
             )
         print(f"running at {args.speedup:g}x real time; Ctrl-C stops", flush=True)

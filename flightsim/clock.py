@@ -25,7 +25,7 @@ class RealTime:
         if not speedup > 0.0:
             raise ValueError("speedup must be positive")
         self.speedup = speedup
-        self._start_wall_s = time.monotonic()
+        self._start_wall_s = self._created_wall_s = time.monotonic()
 
     def wait(self, sim_time_s: float) -> None:
         delay = self.wall_deadline(sim_time_s) - time.monotonic()
@@ -35,3 +35,11 @@ class RealTime:
     def wall_deadline(self, sim_time_s: float) -> float:
         """The monotonic wall time at which ``sim_time_s`` is due."""
         return self._start_wall_s + sim_time_s / self.speedup
+
+    def slip(self, sim_time_s: float) -> None:
+        """If ``sim_time_s`` is overdue, make it due now: the time behind is not caught up."""
+        self._start_wall_s = max(self._start_wall_s, time.monotonic() - sim_time_s / self.speedup)
+
+    def elapsed_s(self) -> float:
+        """Wall time since the clock started."""
+        return time.monotonic() - self._created_wall_s

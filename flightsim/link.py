@@ -4,15 +4,16 @@
 it, so that building, packing and sending the frames (pymavlink's work, about 4 µs a
 message) runs on another core instead of in the physics' way.
 
-Vehicle i (from 0) has sysid i+1, serves MAVLink 2 on TCP 127.0.0.1:5760+10i to any number
-of clients, and sends its streams to UDP 127.0.0.1:14550+10i as well, as ArduPilot SITL.
+Vehicle i (from 0) of instance N has sysid i+1, serves MAVLink 2 on TCP 127.0.0.1:5760+10(N+i)
+to any number of clients, and sends its streams to UDP 127.0.0.1:14550+10(N+i) as well, as
+ArduPilot SITL's instances (``-I N``) do.
 
 The physics process (sitl.py, through ``LinkProcess``) hands over messages as specs
 (message_spec.py), in the order it made them, each with the simulated time it was made at
 and whom it is for: every TCP client and the UDP port (a stream), or one client (a reply).
 The link packs each with its vehicle's sequence number, writes the tlog and sends it. What
-a client sends, it hands back frame by frame. The two speak marshal records over a Unix
-socket pair.
+a client sends, it hands back frame by frame, and it says when a client has gone. The two
+speak marshal records over a Unix socket pair.
 
 The link never blocks on the physics process. While idle it looks at the socket pair every
 IDLE_POLL_S of wall time rather than waiting on it, so that the physics process's sends
@@ -31,6 +32,7 @@ import struct
 import subprocess
 import sys
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from select import select
@@ -58,6 +60,10 @@ IDLE_POLL_S = 0.001
 # Clients' frames the physics process has not taken yet, at most: beyond, the link stops
 # reading its clients until it does, so a flood backs up into the flooding client's socket.
 MAX_UNTAKEN_BYTES = 256 * 1024
+# Wall time the physics process gives the link process to start (its imports, on a busy
+# machine), and to flush its logs and stop and exit, before it is killed.
+START_TIMEOUT_S = 60.0
+STOP_TIMEOUT_S = 10.0
 
 _LENGTH = struct.Struct("<I")
 
@@ -68,12 +74,13 @@ Outgoing = tuple[float, int, int, int, tuple]
 Heard = tuple[bytes, str | None]
 
 
-def tcp_port(index: int) -> int:
-    return TCP_BASE_PORT + PORT_STRIDE * index
+def tcp_port(index: int, instance: int = 0) -> int:
+    """Vehicle ``index``'s TCP port in SITL instance ``instance``."""
+    return TCP_BASE_PORT + PORT_STRIDE * (instance + index)
 
 
-def udp_port(index: int) -> int:
-    return UDP_BASE_PORT + PORT_STRIDE * index
+def udp_port(index: int, instance: int = 0) -> int:
+    return UDP_BASE_PORT + PORT_STRIDE * (instance + index)
 
 
 def _record(obj: object) -> bytes:
@@ -124,21 +131,29 @@ class Endpoint:
     numbers and its tlog."""
 
     def __init__(
-        self, index: int, tlog: TlogWriter | None, selector: selectors.BaseSelector
+        self,
+        index: int,
+        instance: int,
+        tlog: TlogWriter | None,
+        selector: selectors.BaseSelector,
+        on_gone: Callable[[int, int], None],
     ) -> None:
         self.index = index
         self.mav = mavlink.MAVLink(None, srcSystem=index + 1, srcComponent=AUTOPILOT_COMPID)
         self.selector = selector
         self.tlog = tlog
+        self.on_gone = on_gone  # (vehicle index, client id) of a client that has gone
+        self.udp_address = ("127.0.0.1", udp_port(index, instance))
+        port = tcp_port(index, instance)
         self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
-            self.server.bind(("127.0.0.1", tcp_port(index)))
+            self.server.bind(("127.0.0.1", port))
         except OSError as exc:
             self.server.close()
             raise UserError(
-                f"cannot listen on TCP 127.0.0.1:{tcp_port(index)} ({exc.strerror}); "
-                "is another SITL running?"
+                f"cannot listen on TCP 127.0.0.1:{port} ({exc.strerror}); "
+                "is another SITL running? (--instance N moves every port by 10 N)"
             ) from None
         self.server.listen(8)
         self.server.setblocking(False)
@@ -186,6 +201,7 @@ class Endpoint:
         client = self.clients.pop(client_id)
         self.selector.unregister(client.sock)
         client.sock.close()
+        self.on_gone(self.index, client_id)
 
     def send(self, msg_id: int, args: tuple, client_id: int) -> None:
         """Pack one message and queue it for ``client_id``, or as a stream. A client too slow
@@ -230,7 +246,7 @@ class Endpoint:
 
     def _send_udp(self, datagram: bytearray) -> None:
         try:
-            self.udp.sendto(datagram, ("127.0.0.1", udp_port(self.index)))
+            self.udp.sendto(datagram, self.udp_address)
         except OSError:
             self.errors["udp send failed"] += 1
 
@@ -248,7 +264,12 @@ class Link:
     """The link process's work, on its end of the socket pair (``channel``)."""
 
     def __init__(
-        self, channel: socket.socket, vehicles: int, tlog_dir: Path | None, epoch_us: int
+        self,
+        channel: socket.socket,
+        vehicles: int,
+        instance: int,
+        tlog_dir: Path | None,
+        epoch_us: int,
     ) -> None:
         self.channel = channel
         self.epoch_us = epoch_us
@@ -265,10 +286,13 @@ class Link:
                     if tlog_dir
                     else None
                 )
-                self.endpoints.append(Endpoint(i, tlog, self.selector))
+                self.endpoints.append(Endpoint(i, instance, tlog, self.selector, self._gone))
         except BaseException:
             self.close()
             raise
+
+    def _gone(self, vehicle: int, client_id: int) -> None:
+        self._untaken += _record(("gone", vehicle, client_id))
 
     def _tlog_clock(self) -> int:
         """Tlog stamps on the simulated clock, from the wall time at start, so that a log
@@ -357,13 +381,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--channel-fd", type=int, required=True, help="its socket-pair end")
     parser.add_argument("--vehicles", type=int, required=True)
+    parser.add_argument("--instance", type=int, required=True, help="ports moved by 10 N")
     parser.add_argument("--epoch-us", type=int, required=True, help="Unix time at sim time 0")
     parser.add_argument("--tlog", type=Path, default=None, metavar="DIR")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the physics process decides when to stop
     channel = socket.socket(fileno=args.channel_fd)
     try:
-        link = Link(channel, args.vehicles, args.tlog, args.epoch_us)
+        link = Link(channel, args.vehicles, args.instance, args.tlog, args.epoch_us)
     except UserError as exc:
         channel.sendall(_record(("error", str(exc))))
         return 1
@@ -386,10 +411,13 @@ class LinkProcess:
     """Starts the link process for ``vehicles`` vehicles and speaks to it; UserError if it
     cannot serve them (a port in use) or once it has ended."""
 
-    def __init__(self, vehicles: int, tlog_dir: Path | None, epoch_us: int) -> None:
+    def __init__(
+        self, vehicles: int, tlog_dir: Path | None, epoch_us: int, instance: int = 0
+    ) -> None:
         ours, theirs = socket.socketpair()
         command = [sys.executable, "-m", "flightsim.link", "--channel-fd", str(theirs.fileno())]
-        command += ["--vehicles", str(vehicles), "--epoch-us", str(epoch_us)]
+        command += ["--vehicles", str(vehicles), "--instance", str(instance)]
+        command += ["--epoch-us", str(epoch_us)]
         if tlog_dir is not None:
             command += ["--tlog", str(tlog_dir)]
         # Its own session: a Ctrl-C at the terminal reaches the physics process only, which
@@ -400,13 +428,18 @@ class LinkProcess:
         self._records = _Records()
         self._inbox: deque = deque()
         try:
-            first = self._next(None)
+            first = self._next(START_TIMEOUT_S)
         except UserError:
             self._close()
             raise
-        if first[0] != "ready":
+        if first is None or first[0] != "ready":
+            self.proc.kill()
             self._close()
-            raise UserError(first[1])
+            raise UserError(
+                first[1]
+                if first is not None
+                else f"the SITL's link process did not start within {START_TIMEOUT_S:g} s"
+            )
 
     def send(self, outgoing: list[Outgoing]) -> None:
         """Hand over messages to pack and send, in order."""
@@ -415,31 +448,34 @@ class LinkProcess:
         except OSError:
             raise UserError(self._ended()) from None
 
-    def receive(self, timeout_s: float) -> tuple[int, int, list[Heard]] | None:
-        """What one client sent, as (vehicle index, client id, what it heard), waiting at most
-        ``timeout_s`` of wall time; None if nothing came."""
+    def receive(self, timeout_s: float) -> tuple | None:
+        """What one client did, waiting at most ``timeout_s`` of wall time; None if nothing
+        came. Either ``("heard", vehicle index, client id, [Heard, ...])`` or ``("gone",
+        vehicle index, client id)``."""
         rec = self._next(timeout_s)
-        if rec is None:
-            return None
-        if rec[0] != "heard":
+        if rec is not None and rec[0] not in ("heard", "gone"):
             raise UserError(f"the SITL's link process said {rec[0]!r} unasked")
-        return rec[1], rec[2], rec[3]
+        return rec
 
     def stop(self) -> list[dict[str, int]] | None:
-        """Stop the link process; its send errors per vehicle, or None if it had ended."""
+        """Stop the link process; its send errors per vehicle, or None if it had ended or
+        did not answer within STOP_TIMEOUT_S (it is killed then)."""
+        errors = None
         try:
             self._sock.sendall(_record(("stop",)))
-            while (rec := self._next(None))[0] != "stopped":
-                pass  # frames heard after the last turn: the flight is over
-            errors = rec[1]
+            # Frames heard after the last turn are passed over: the flight is over.
+            while (rec := self._next(STOP_TIMEOUT_S)) is not None and rec[0] != "stopped":
+                pass
+            if rec is not None:
+                errors = rec[1]
         except (OSError, UserError):
-            errors = None
+            pass
         self._close()
         return errors
 
-    def _next(self, timeout_s: float | None) -> tuple | None:
-        """The next record, waiting at most ``timeout_s`` (None: until one comes); None if
-        none came in time. UserError once the link process has ended."""
+    def _next(self, timeout_s: float) -> tuple | None:
+        """The next record, waiting at most ``timeout_s``; None if none came in time.
+        UserError once the link process has ended."""
         while not self._inbox:
             if not select([self._sock], [], [], timeout_s)[0]:
                 return None
@@ -453,15 +489,23 @@ class LinkProcess:
         return self._inbox.popleft()
 
     def _ended(self) -> str:
-        code = self.proc.wait()
+        code = self._wait()
         return (
             f"the SITL's link process (its sockets and tlogs) ended with exit code {code}; "
             "the vehicles cannot be served without it"
         )
 
+    def _wait(self) -> int:
+        """The link process's exit code, killing it if it has not exited in STOP_TIMEOUT_S."""
+        try:
+            return self.proc.wait(STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            return self.proc.wait()
+
     def _close(self) -> None:
         self._sock.close()
-        self.proc.wait()
+        self._wait()
 
 
 if __name__ == "__main__":

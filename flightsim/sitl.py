@@ -2,8 +2,10 @@
 
 The world runs here at real time times ``speedup``, with each vehicle's MAVLink face
 (mavlink_vehicle.py); the sockets, sequence numbers and tlogs are the link process's
-(link.py), which packs and sends what this process hands it. Vehicle i (from 0) has sysid
-i+1 and serves TCP 127.0.0.1:5760+10i, sending its streams to UDP 127.0.0.1:14550+10i too.
+(link.py), which packs and sends what this process hands it. Vehicle i (from 0) of instance
+N has sysid i+1 and serves TCP 127.0.0.1:5760+10(N+i), sending its streams to UDP
+127.0.0.1:14550+10(N+i) too. The world waits for the clients that keep pace with it
+(pacing.py), and does not catch up the time it waited.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from flightsim.contacts import Event
 from flightsim.link import ALL_CLIENTS, LinkProcess, Outgoing, robust_parser
 from flightsim.mavlink_vehicle import MavlinkVehicle
 from flightsim.message_spec import spec_of
+from flightsim.pacing import Pacing
 from flightsim.world import World
 
 POLL_EVERY_S = 0.01  # simulated time between stream checks and turns for the clients
@@ -27,11 +30,13 @@ POLL_EVERY_S = 0.01  # simulated time between stream checks and turns for the cl
 # the streams' messages wait meanwhile (their contents and stamps are unchanged), so that a
 # high speed-up is not spent on system calls.
 BEHIND_IO_EVERY_S = 0.05
+HOLD_POLL_S = 0.002  # wall time between looks at the clients while waiting for one
 
 
 class Sitl:
     """Runs ``world`` at ``speedup`` times real time and serves every vehicle through the
-    link process; UserError if that cannot start (a port in use)."""
+    link process on the ports of ``instance``; UserError if that cannot start (a port in use).
+    With ``pace``, the world waits for the clients that keep pace with it."""
 
     def __init__(
         self,
@@ -39,20 +44,27 @@ class Sitl:
         speedup: float,
         tlog_dir: Path | None = None,
         on_event: Callable[[Event], None] = lambda event: None,
+        instance: int = 0,
+        pace: bool = True,
+        report: Callable[[str], None] = lambda line: None,
     ) -> None:
         self.world = world
         self.on_event = on_event
+        self.report = report
+        self.speedup = speedup
         epoch_us = int(time.time() * 1e6)
-        self.clock = RealTime(speedup)
         self.faces = [MavlinkVehicle(world, i, epoch_us) for i in range(len(world.vehicles))]
         self._decoders = [robust_parser() for _ in self.faces]  # a client's frames, whole
         self._outgoing: list[Outgoing] = []  # made, not yet handed to the link
         self.link_errors: list[Counter[str]] | None = None  # the link's, once it has stopped
+        self.pacing = Pacing() if pace else None
         try:
-            self.link = LinkProcess(len(self.faces), tlog_dir, epoch_us)
+            self.link = LinkProcess(len(self.faces), tlog_dir, epoch_us, instance)
         except BaseException:
             world.close()
             raise
+        # From here: the world's time 0 is now, with its links ready.
+        self.clock = RealTime(speedup)
         self.stopping = False
 
     def _hand_over(self) -> None:
@@ -63,20 +75,54 @@ class Sitl:
     def _serve(self, timeout_s: float) -> None:
         """Waiting at most ``timeout_s``, act on what one client sent, and hand over the
         replies at once (after the streams made before them)."""
-        heard = self.link.receive(max(timeout_s, 0.0))
-        if heard is None:
+        record = self.link.receive(max(timeout_s, 0.0))
+        if record is None:
             return
-        vehicle, client_id, frames = heard
+        vehicle, client_id = record[1], record[2]
+        if record[0] == "gone":
+            if self.pacing is not None:
+                self.pacing.gone((vehicle, client_id))
+            return
         face, decoder, now = self.faces[vehicle], self._decoders[vehicle], self.world.time_s
-        for data, reason in frames:
+        for data, reason in record[3]:
             if reason is None:
                 messages = decoder.parse_buffer(data) or []
             else:
                 messages = [mavlink.MAVLink_bad_data(data, reason)]
             for msg in messages:
+                if self.pacing is not None and msg.get_type() == "TIMESYNC" and msg.tc1 != 0:
+                    if self.pacing.answered((vehicle, client_id), msg.ts1, time.monotonic()):
+                        self.report(
+                            f"vehicle {face.sysid}: client {client_id} answers TIMESYNC: "
+                            "the world keeps pace with it"
+                        )
+                    continue
                 for reply in face.handle(msg):
                     self._outgoing.append((now, vehicle, client_id, *spec_of(reply)))
         self._hand_over()
+
+    def _keep_pace(self) -> None:
+        """Wait while a client that keeps pace is more than pacing.LAG_S behind the world;
+        the wall time waited is slipped, not caught up afterwards."""
+        pacing, now = self.pacing, self.world.time_s
+        ts1_ns = pacing.request(now)
+        if ts1_ns is not None:
+            for i, face in enumerate(self.faces):
+                request = face.mav.timesync_encode(0, ts1_ns)
+                self._outgoing.append((now, i, ALL_CLIENTS, *spec_of(request)))
+        wall = time.monotonic()
+        for vehicle, client_id in pacing.stalled(wall):
+            self.report(
+                f"vehicle {vehicle + 1}: client {client_id} stopped answering TIMESYNC: "
+                "no longer waited for"
+            )
+        if pacing.waiting_for(now, wall) is None:
+            return
+        self._hand_over()
+        while not self.stopping and pacing.waiting_for(now, time.monotonic()) is not None:
+            self._serve(HOLD_POLL_S)
+        pacing.held_wall_s += time.monotonic() - wall
+        self.clock.slip(now)
 
     def run(self, until_s: float | None = None) -> None:
         """Fly until ``until_s`` (simulated) or until ``stop()``."""
@@ -86,6 +132,8 @@ class Sitl:
         polls_since_io = 0
         reported = len(world.events)
         while not self.stopping and (until_s is None or world.time_s < until_s):
+            if self.pacing is not None:
+                self._keep_pace()
             for _ in range(steps_per_poll):
                 world.step()
             for event in world.events[reported:]:
@@ -110,7 +158,8 @@ class Sitl:
         self.stopping = True
 
     def summary(self) -> list[str]:
-        """One line per vehicle: what it dropped and what its autopilot refused."""
+        """One line per vehicle: what it dropped and what its autopilot refused; then the
+        pace the world kept."""
 
         def counts(counter: Counter[str]) -> str:
             total = sum(counter.values())
@@ -118,12 +167,21 @@ class Sitl:
             return f"{total}" + (f" ({detail})" if detail else "")
 
         sent = [counts(c) for c in self.link_errors] if self.link_errors else None
-        return [
+        lines = [
             f"vehicle {face.sysid}: dropped {counts(face.dropped)}; "
             f"refused {counts(face.refused)}; "
             f"send errors {sent[i] if sent else 'unknown (the link process had ended)'}"
             for i, face in enumerate(self.faces)
         ]
+        wall_s = self.clock.elapsed_s()
+        pace = f"{self.world.time_s / wall_s:.1f}x" if wall_s > 0 else "unknown"
+        held = "" if self.pacing is None else f", {self.pacing.held_wall_s:.1f} s of it waiting "
+        held += "for its clients" if held else ""
+        lines.append(
+            f"pace: {self.world.time_s:.1f} s simulated in {wall_s:.1f} s of wall time{held}: "
+            f"{pace} (asked {self.speedup:g}x)"
+        )
+        return lines
 
     def close(self) -> None:
         """Stop the link (its tlogs flushed) and close the world."""

@@ -7,6 +7,7 @@ the simulator, the master and the slave agree with each other and with ArduPilot
 from __future__ import annotations
 
 import enum
+import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -78,3 +79,13 @@ def command_long(
     return mavlink.MAVLink_command_long_message(
         sysid, AUTOPILOT_COMPID, command, min(confirmation, 255), *padded
     )
+
+
+def timesync_answer(msg: mavlink.MAVLink_message) -> mavlink.MAVLink_timesync_message | None:
+    """A companion's answer to its autopilot's TIMESYNC request (tc1 = 0): tc1 its own clock
+    in ns, ts1 echoed. Answering tells the autopilot that everything it sent before the
+    request has been read; a SITL waits for the clients that answer (flightsim/pacing.py).
+    None for anything else."""
+    if msg.get_type() != "TIMESYNC" or msg.tc1 != 0:
+        return None
+    return mavlink.MAVLink_timesync_message(time.monotonic_ns(), msg.ts1)

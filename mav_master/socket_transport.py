@@ -14,6 +14,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.cpu import CpuAccount
+from mav_common.protocol import timesync_answer
 from mav_common.radio import refusal
 from mav_common.tlog import TlogWriter
 from mav_master.pair_link import MissionError
@@ -55,6 +56,9 @@ class SocketTransport:
                 while (msg := self.own.recv_msg()) is not None:
                     self._log("autopilot", msg)
                     self._own_heard_wall = time.monotonic()
+                    answer = timesync_answer(msg)
+                    if answer is not None:
+                        self.send(self.master_sysid, answer)
                     out.append((self.master_sysid, msg))
             with self.cpu.part("parse radio"):
                 while (msg := self.radio.recv_msg()) is not None:

@@ -18,7 +18,14 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.cpu import CpuAccount
-from mav_common.protocol import AUTOPILOT_COMPID, IGNORE_ACC, IGNORE_POS, Mode, set_mode
+from mav_common.protocol import (
+    AUTOPILOT_COMPID,
+    IGNORE_ACC,
+    IGNORE_POS,
+    Mode,
+    set_mode,
+    timesync_answer,
+)
 from mav_common.radio import refusal, signed_forward
 from mav_common.tlog import TlogWriter
 from mav_slave.config import LimitsConfig, SlaveConfig
@@ -127,6 +134,11 @@ class Relay:
                     self.stats.first_time_s = self.time_s
             if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID:
                 self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            answer = timesync_answer(msg)
+            if answer is not None:  # the autopilot's question to this link: not for the radio
+                self.autopilot.mav.send(answer)
+                self._log("autopilot", bytes(answer.get_msgbuf()))
+                return
         # Up the radio link, as the autopilot sent it, signed for the radio link.
         with self.stats.cpu.part("telemetry forwarding"):
             up = signed_forward(self.radio.mav, msg)

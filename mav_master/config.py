@@ -48,6 +48,8 @@ class MissionConfig:
     takeoff_radio_lost_s: float
     ready_timeout_s: float
     ready_pos_sigma_m: float
+    lost_pos_sigma_m: float
+    max_link_lag_s: float
     max_flight_s: float
     max_goal_distance_m: float
     max_goal_alt_m: float
@@ -59,6 +61,14 @@ class MissionConfig:
             "mission.takeoff_alt_m must be positive and at most max_goal_alt_m",
         )
         require(self.takeoff_tolerance_m > 0.0, "mission.takeoff_tolerance_m must be positive")
+        require(
+            self.lost_pos_sigma_m > self.ready_pos_sigma_m,
+            "mission.lost_pos_sigma_m must be above ready_pos_sigma_m",
+        )
+        require(
+            0.0 < self.max_link_lag_s < self.stale_s,
+            "mission.max_link_lag_s must be positive and below stale_s",
+        )
 
     def goal_ned_m(self, goal: tuple[float, ...] | None = None) -> tuple[float, float, float]:
         """The goal (N, E[, ALT] metres from home; default: this file's) as NED, checked

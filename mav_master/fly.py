@@ -3,9 +3,10 @@ in training.
 
 Wait for both drones to be healthy, take both off together, fly one decision period at a time
 (the setpoints re-sent between decisions), hold at the goal, land both. Commands are re-sent
-until answered. If drone 2 goes unheard (the radio link), hold both until it is heard again,
-then carry on; if it stays unheard past ``radio_lost_land_s``, if the own autopilot goes
-unheard, or if anything is refused, hold both in BRAKE, then land them.
+until answered, and are safe to repeat. If drone 2 goes unheard (the radio link), hold both
+until it is heard again, then carry on. If it stays unheard past ``radio_lost_land_s``, if
+the own autopilot goes unheard, if either estimate is lost, or if anything is refused, the
+mission aborts and the pair comes down together (``Mission._abort``).
 ``mav-master fly`` runs ``Mission.fly`` over sockets; ``MasterSlaveCarry-v0`` runs
 ``prepare``, ``take_off`` and ``fly_period`` over the in-process ``SimBus``.
 """
@@ -24,6 +25,7 @@ from mav_master.actions import HOLD, WheelSpeeds, setpoints, wheel_speeds
 from mav_master.config import MasterConfig
 from mav_master.estimator import (
     FAST_STREAMS,
+    MAX_IMU_GAP_S,
     DroneEstimator,
     PairObservation,
     formation_heading,
@@ -31,10 +33,13 @@ from mav_master.estimator import (
 from mav_master.pair_link import MissionError, PairLink
 from mav_master.policies import Policy, Situation
 
-ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort
+ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort in flight
 LAND_TIMEOUT_S = 120.0
 TAKEOFF_TIMEOUT_S = 60.0
-CLIMBING_MPS = 0.2  # a drone rising faster than this has taken off
+LAG_PROBES = 4  # TIMESYNC answers read before the take-off, to judge the master's lag by
+# EXTENDED_SYS_STATE's rate: its landed state tells a refused repeat of a take-off or a
+# landing from a refusal (pair_link.py), and drone 2's take-off leads drone 1's by as long.
+LANDED_STATE_INTERVAL_US = 1e5
 GOAL = "goal"  # what fly_period returns when the pair reached the goal
 
 
@@ -82,6 +87,11 @@ class FlightLog:
             ),
             "cpu": cpu.as_dict(span_s),
             "radio_dropped": dict(link.transport.dropped),
+            # Each command asked for, and how many times it was sent: re-sends are the rest.
+            "commands": dict(link.commands),
+            "command_sends": dict(link.sends),
+            "resends": sum(link.sends.values()) - sum(link.commands.values()),
+            "lag_max_s": max((lag for _, lag in link.lags_s), default=None),
             "goal_s": self.goal_s,
             "flight_time_s": (
                 None
@@ -107,6 +117,8 @@ class Mission:
         self.log = FlightLog()
         self.both = (link.master_sysid, link.slave_sysid)
         self._observation = PairObservation(config.state.frame)
+        self.phase = "ground"  # ground, take-off, flight: how an abort brings the pair down
+        self._next_land_s = 0.0  # when an abort tells an unheard drone 2 to land again
 
     def fly(self, policy: Policy) -> FlightLog:
         """The whole mission; a MissionError on the way aborts it to a hold and a landing."""
@@ -133,6 +145,13 @@ class Mission:
         link.wait_until(lambda: len(link.homes) == 2, cfg.mission.ready_timeout_s, "both homes")
         for msg_id in FAST_STREAMS:
             link.command(self.both, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+        link.command(
+            self.both,
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+            LANDED_STATE_INTERVAL_US,
+        )
+        probes = len(link.lags_s)
         link.start_estimators()
         sigma = cfg.mission.ready_pos_sigma_m
 
@@ -146,25 +165,34 @@ class Mission:
             )
 
         link.wait_until(healthy, cfg.mission.ready_timeout_s, "a converged estimate")
+        link.wait_until(
+            lambda: len(link.lags_s) >= probes + LAG_PROBES,
+            cfg.mission.ready_timeout_s,
+            f"{LAG_PROBES} TIMESYNC answers from drone {link.master_sysid}",
+        )
+        worst_s = max(lag for _, lag in link.lags_s[probes:])
+        if worst_s > cfg.mission.max_link_lag_s:
+            raise MissionError(
+                f"this master reads drone {link.master_sysid}'s autopilot up to {worst_s:.1f} s "
+                "of its clock late (TIMESYNC), more than mission.max_link_lag_s "
+                f"({cfg.mission.max_link_lag_s:g} s): the mission's waits cannot hold at this "
+                "speed-up; not taking off (run the SITL slower, or let it pace its clients)"
+            )
 
     def take_off(self) -> None:
         """GUIDED, arm and take off both together; wait until both are up."""
         link, mission = self.link, self.config.mission
         alt = mission.takeoff_alt_m
         self._say("take-off", f"GUIDED, arm and take off both to {alt:g} m")
+        self.phase = "take-off"
         link.command(self.both, mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED))
         link.command(self.both, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         # Drone 2 first, over the radio link, then the own drone at once over its wire: on a
         # lossy link the other order can leave drone 1 climbing alone while drone 2's command
         # is re-sent, and the tethers snatch the object off. This way drone 2 leads by at
-        # most a re-send and its ACK's latency.
+        # most its ACK's latency (a re-send, and then its next landed state, if that is lost).
         for sysid in (link.slave_sysid, link.master_sysid):
-            link.command(
-                (sysid,),
-                mavlink.MAV_CMD_NAV_TAKEOFF,
-                *(0, 0, 0, 0, 0, 0, alt),
-                done_already=lambda s: -link.estimators[s].vel_ned_mps[2] > CLIMBING_MPS,
-            )
+            link.command((sysid,), mavlink.MAV_CMD_NAV_TAKEOFF, *(0, 0, 0, 0, 0, 0, alt))
         self.log.takeoff_s = link.time_s
 
         def up() -> bool:
@@ -181,6 +209,7 @@ class Mission:
             )
 
         link.wait_until(up, TAKEOFF_TIMEOUT_S, f"both at {alt:g} m")
+        self.phase = "flight"
 
     def observation(self) -> np.ndarray:
         """The paper's 14-D input for the next decision."""
@@ -252,25 +281,71 @@ class Mission:
         self._say("landed", "both landed and disarmed")
 
     def _abort(self) -> None:
-        """Hold both in BRAKE, then land, and wait until both are heard disarmed (a drone 2
-        cut off lands by its relay's failsafe and is heard once its link is back); best
-        effort, each step on its own."""
-        link = self.link
+        """Bring the pair down together, and wait until both are heard disarmed; best effort.
+
+        Grounded or taking off, both land at once. In flight, both hold in BRAKE for
+        ABORT_HOLD_S, then land. Drone 2 unheard (the radio link) is landed by its relay's
+        failsafe ``radio_lost_land_s`` after it last heard the master: the own drone holds
+        (in a take-off, climbing on to drone 2's height) until then, or until drone 2 is
+        heard again, and lands with it. A mode change is commanded and acknowledged like any
+        command, and sent all the same to a drone 2 that cannot be heard.
+        """
+        link, slave = self.link, self.link.slave_sysid
         try:
-            for mode in (Mode.BRAKE, Mode.LAND):
-                for sysid in self.both:
-                    link.send(sysid, set_mode(sysid, mode))
-                link.sleep(ABORT_HOLD_S)
-            self._say("abort", "abort: both drones told to land")
+            land_at_s = link.time_s
+            if self.phase == "flight":
+                self._mode_both(Mode.BRAKE)
+                land_at_s += ABORT_HOLD_S
+            unheard = slave in link.stale()
+            if unheard:
+                since_s = link.last_seen_s.get(slave, link.time_s)
+                land_at_s = max(land_at_s, since_s + self.config.mission.radio_lost_land_s)
+                self._say(
+                    "abort",
+                    f"abort: drone {slave} unheard since t = {since_s:.1f} s: holding until "
+                    f"t = {land_at_s:.1f} s, when its relay lands it",
+                )
             link.wait_until(
-                lambda: not any(link.armed.get(s, True) for s in self.both),
-                LAND_TIMEOUT_S,
-                "both disarmed",
+                lambda: link.time_s >= land_at_s or (unheard and slave not in link.stale()),
+                land_at_s - link.time_s,
+                "the time to land",
             )
+            self._mode_both(Mode.LAND)
+            self._say("abort", "abort: both drones told to land")
+            link.wait_until(self._both_down, LAND_TIMEOUT_S, "both disarmed")
         except MissionError as exc:
-            self._say("abort", f"abort: could not finish the hold and landing ({exc})")
+            self._say("abort", f"abort: could not finish the landing ({exc})")
             return
-        self._say("abort", "abort: both landed and disarmed")
+        if slave in link.stale():
+            self._say(
+                "abort",
+                f"abort: drone {link.master_sysid} landed and disarmed, drone {slave} "
+                "unheard (its relay lands it)",
+            )
+        else:
+            self._say("abort", "abort: both landed and disarmed")
+
+    def _mode_both(self, mode: Mode) -> None:
+        """Both drones into ``mode`` at once: acknowledged by each that is heard, and sent
+        anyway to a drone 2 unheard. A refusal or silence is reported, and the abort goes on."""
+        link, slave = self.link, self.link.slave_sysid
+        heard = tuple(s for s in self.both if s not in link.stale())
+        if slave not in heard:
+            link.send(slave, set_mode(slave, mode))
+        try:
+            link.command(heard, mavlink.MAV_CMD_DO_SET_MODE, *mode_params(mode))
+        except MissionError as exc:
+            self._say("abort", f"abort: {exc}")
+
+    def _both_down(self) -> bool:
+        """The own drone disarmed, and drone 2 disarmed or unheard; drone 2 unheard is told
+        to land again every second meanwhile, in case the link works its way."""
+        link, slave = self.link, self.link.slave_sysid
+        if slave in link.stale() and link.time_s >= self._next_land_s:
+            link.send(slave, set_mode(slave, Mode.LAND))
+            self._next_land_s = link.time_s + 1.0
+        own_down = not link.armed.get(link.master_sysid, True)
+        return own_down and (slave in link.stale() or not link.armed.get(slave, True))
 
     # --- helpers ----------------------------------------------------------------------------
 
@@ -289,7 +364,7 @@ class Mission:
     def _check_links(self) -> None:
         """The own autopilot unheard ends the mission; drone 2 unheard (the radio link) is
         ridden out; drone 2 heard holding in BRAKE (its relay's failsafe, after frames lost
-        in a row) is put back in GUIDED."""
+        in a row) is put back in GUIDED; an estimate lost ends the mission."""
         link = self.link
         self._require_own_link()
         if link.stale():
@@ -300,6 +375,25 @@ class Mission:
                 (link.slave_sysid,), mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED)
             )
             link.modes.pop(link.slave_sysid)  # until its next heartbeat says
+        self._require_estimates()
+
+    def _require_estimates(self) -> None:
+        """Each drone's estimate must be fed by its IMU (none for MAX_IMU_GAP_S of the drone's
+        own clock: lost) and within ``lost_pos_sigma_m`` (coasting without GPS grows it)."""
+        link, limit_m = self.link, self.config.mission.lost_pos_sigma_m
+        for sysid in self.both:
+            estimator = link.estimators[sysid]
+            last_imu_s = estimator.last_imu_s
+            if last_imu_s is None or link.clocks_s[sysid] - last_imu_s > MAX_IMU_GAP_S:
+                raise MissionError(
+                    f"the estimate of drone {sysid} is lost: no {estimator.imu_type} since "
+                    f"t = {last_imu_s or 0.0:.1f} s of its clock"
+                )
+            if estimator.pos_sigma_m > limit_m:
+                raise MissionError(
+                    f"the estimate of drone {sysid} is lost: its position's 1-sigma is "
+                    f"{estimator.pos_sigma_m:.1f} m, over mission.lost_pos_sigma_m ({limit_m:g} m)"
+                )
 
     def _require_own_link(self) -> None:
         if self.link.master_sysid in self.link.stale():

@@ -9,6 +9,7 @@ is the in-process ``SimBus``. The mission above it is the same for both.
 from __future__ import annotations
 
 import math
+import time
 from collections import Counter
 from collections.abc import Callable
 from typing import Protocol
@@ -24,7 +25,15 @@ from mav_master.estimator import FAST_STREAMS, DroneEstimator
 
 POLL_S = 0.02  # the longest wait for input: wall time live, simulated time in-process
 ACK_TIMEOUT_S = 5.0  # simulated seconds for every addressed drone to acknowledge a command
-ACK_RETRY_S = 0.25  # an unanswered command is sent again this often (simulated), until then
+# An unanswered command is sent again after this much simulated time, and each further time
+# after twice as long as the last: a handful of sends within ACK_TIMEOUT_S, however far
+# behind a busy machine lets the acknowledgements fall.
+ACK_RETRY_S = 0.25
+CLOCK_WALL_TIMEOUT_S = 30.0  # wall seconds for the own autopilot's first timestamp
+LAG_PROBE_EVERY_S = 0.5  # simulated time between TIMESYNC requests to the own autopilot
+_ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+_UP = (mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR)
+_COMING_DOWN = (mavlink.MAV_LANDED_STATE_LANDING, mavlink.MAV_LANDED_STATE_ON_GROUND)
 
 
 class MissionError(UserError):
@@ -54,15 +63,28 @@ class PairLink:
         self.time_s = 0.0
         self.first_time_s: float | None = None  # the clock's first reading
         self.clock_known = False
-        self.last_seen_s: dict[int, float] = {}
+        self.last_seen_s: dict[int, float] = {}  # by sysid, on the master's clock
+        self.clocks_s: dict[int, float] = {}  # each drone's own clock, as last heard
         self.homes: dict[int, tuple[float, float, float]] = {}
         self.gps_fix: dict[int, int] = {}
         self.armed: dict[int, bool] = {}
         self.modes: dict[int, int] = {}  # each drone's Copter mode, from its heartbeat
+        self.landed_states: dict[int, int] = {}  # MAV_LANDED_STATE, from EXTENDED_SYS_STATE
         self.estimators: dict[int, DroneEstimator] = {}
         self.origin: GeoOrigin | None = None
-        self._acks: dict[tuple[int, int], int] = {}
+        # Per (sysid, command): the results of its acknowledgements since it was last sent
+        # afresh, each with the serial number of the message that carried it.
+        self._acks: dict[tuple[int, int], list[tuple[int, int]]] = {}
+        self._serial = 0  # counts the messages handled
+        self._report_serial: dict[tuple[int, str], int] = {}  # (sysid, kind): the newest
         self._next_heartbeat_s = 0.0
+        self._next_probe_s = 0.0
+        # How late the master reads its own autopilot, in simulated seconds, by TIMESYNC: the
+        # autopilot's clock when it answered a request, less the clock the master had read
+        # when it sent it. One entry per answer.
+        self.lags_s: list[tuple[float, float]] = []  # (time_s of the answer, lag_s)
+        self.commands: Counter[str] = Counter()  # COMMAND_LONGs asked for, by command
+        self.sends: Counter[str] = Counter()  # COMMAND_LONGs sent, by command, re-sends too
 
     # --- reading ----------------------------------------------------------------------------
 
@@ -71,6 +93,11 @@ class PairLink:
             received = self.transport.receive(wait_s)
         for link_sysid, msg in received:
             self._handle(msg, link_sysid)
+        if self.clock_known and self.time_s >= self._next_probe_s:
+            self._next_probe_s = self.time_s + LAG_PROBE_EVERY_S
+            self.send(
+                self.master_sysid, mavlink.MAVLink_timesync_message(0, round(self.time_s * 1e9))
+            )
         if self.time_s >= self._next_heartbeat_s:
             self._next_heartbeat_s = self.time_s + 1.0 / self.config.link.heartbeat_hz
             self.send(
@@ -93,16 +120,25 @@ class PairLink:
         if msg.get_srcComponent() != AUTOPILOT_COMPID:
             return
         kind = msg.get_type()
-        if sysid == self.master_sysid and hasattr(msg, "time_boot_ms"):
-            self.time_s = msg.time_boot_ms / 1000.0
-            if not self.clock_known:
-                self.first_time_s, self.clock_known = self.time_s, True
+        if hasattr(msg, "time_boot_ms"):
+            self.clocks_s[sysid] = msg.time_boot_ms / 1000.0
+            if sysid == self.master_sysid:
+                self.time_s = self.clocks_s[sysid]
+                if not self.clock_known:
+                    self.first_time_s, self.clock_known = self.time_s, True
         self.last_seen_s[sysid] = self.time_s
+        self._serial += 1
         if kind == "COMMAND_ACK":
-            self._acks[(sysid, msg.command)] = msg.result
+            self._acks.setdefault((sysid, msg.command), []).append((msg.result, self._serial))
         elif kind == "HEARTBEAT":
             self.armed[sysid] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             self.modes[sysid] = msg.custom_mode
+            self._report_serial[(sysid, kind)] = self._serial
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed_states[sysid] = msg.landed_state
+            self._report_serial[(sysid, kind)] = self._serial
+        elif kind == "TIMESYNC" and msg.tc1 != 0 and sysid == self.master_sysid:
+            self.lags_s.append((self.time_s, max(0.0, (msg.tc1 - msg.ts1) / 1e9)))
         elif kind == "HOME_POSITION":
             self.homes[sysid] = home_of(msg)
         elif kind == "GPS_RAW_INT":
@@ -126,13 +162,20 @@ class PairLink:
 
     def wait_until(self, done: Callable[[], bool], timeout_s: float, what: str) -> None:
         """Poll until ``done()``; raise MissionError after ``timeout_s`` of simulated time."""
-        while not self.clock_known:  # the clock is the own autopilot's, once it has spoken
+        # The clock is the own autopilot's, once it has spoken: until then, a wall-time limit.
+        give_up_wall_s = time.monotonic() + CLOCK_WALL_TIMEOUT_S
+        while not self.clock_known:
+            if time.monotonic() > give_up_wall_s:
+                raise MissionError(
+                    f"no timestamped message from drone {self.master_sysid}'s autopilot within "
+                    f"{CLOCK_WALL_TIMEOUT_S:g} s of wall time, waiting for {what}"
+                )
             self.poll()
         start = self.time_s
         while not done():
-            self.poll()
             if self.time_s - start > timeout_s:
                 raise MissionError(f"timed out after {timeout_s:g} s (sim) waiting for {what}")
+            self.poll()
 
     def sleep(self, seconds: float) -> None:
         """Keep polling for ``seconds`` of simulated time."""
@@ -154,43 +197,79 @@ class PairLink:
         with self.cpu.part("sign and send"):
             self.transport.send(sysid, msg)
 
-    def command(
-        self,
-        sysids: tuple[int, ...],
-        command: int,
-        *params: float,
-        done_already: Callable[[int], bool] = lambda sysid: False,
-    ) -> None:
-        """COMMAND_LONG to each drone at once; wait for every ACK and require ACCEPTED.
+    def command(self, sysids: tuple[int, ...], command: int, *params: float) -> None:
+        """COMMAND_LONG to each drone at once; return once each has done it.
 
-        A drone that has not answered is sent the command again every ACK_RETRY_S, so that a
-        lossy link costs time, not the mission. Since the first ACCEPTED may be the one lost,
-        a refusal of a re-sent command counts as done when ``done_already(sysid)`` says the
-        first one took effect (a take-off that is already climbing, say)."""
+        Safe to repeat: a drone that has not answered is sent the command again after
+        ACK_RETRY_S, then after twice as long each time (``confirmation`` counting the
+        sends), so that a lossy link or a busy machine costs time, not the mission. An
+        ACCEPTED of any send stands. A refusal stands only when the drone's next report
+        (HEARTBEAT; EXTENDED_SYS_STATE for a take-off or a landing) does not show what the
+        command asks for: the refusal of a repeat whose first send took effect (already
+        armed, in the mode, flying) is success. MissionError on a refusal that stands, or
+        when a drone has not answered within ACK_TIMEOUT_S."""
         for sysid in sysids:
             self._acks.pop((sysid, command), None)
+        name = mavlink.enums["MAV_CMD"][command].name
+        self.commands[name] += 1
+        effect = _EFFECTS.get(command)
         sent = 0
         next_send_s = -math.inf
+        refused: dict[int, int] = {}
+
+        def settled(sysid: int) -> bool:
+            results = self._acks.get((sysid, command))
+            if not results:
+                return False
+            if any(result == _ACCEPTED for result, _ in results):
+                return True
+            result, serial = results[0]
+            if effect is None:
+                refused[sysid] = result
+                return True
+            kind, shows = effect
+            if self._report_serial.get((sysid, kind), -1) < serial:
+                return False  # its next report says whether the command took effect
+            if not shows(self, sysid, params):
+                refused[sysid] = result
+            return True
 
         def answered() -> bool:
             nonlocal sent, next_send_s
-            waiting = [s for s in sysids if (s, command) not in self._acks]
-            if waiting and self.time_s >= next_send_s:
-                for sysid in waiting:
+            unanswered = [s for s in sysids if not self._acks.get((s, command))]
+            if unanswered and self.time_s >= next_send_s:
+                for sysid in unanswered:
                     self.send(sysid, command_long(sysid, command, *params, confirmation=sent))
+                next_send_s = self.time_s + ACK_RETRY_S * 2**sent
                 sent += 1
-                next_send_s = self.time_s + ACK_RETRY_S
-            return not waiting
+            return all(settled(s) for s in sysids)
 
-        name = mavlink.enums["MAV_CMD"][command].name
-        self.wait_until(answered, ACK_TIMEOUT_S, f"{name} acknowledged")
-        refused = {
-            s: self._acks[(s, command)]
-            for s in sysids
-            if self._acks[(s, command)] != 0 and not (sent > 1 and done_already(s))
-        }
+        who = ", ".join(f"drone {s}" for s in sysids)
+        try:
+            self.wait_until(answered, ACK_TIMEOUT_S, f"{name} acknowledged by {who}")
+        finally:
+            self.sends[name] += sent
         if refused:
             results = ", ".join(
                 f"drone {s}: {mavlink.enums['MAV_RESULT'][r].name}" for s, r in refused.items()
             )
             raise MissionError(f"{name} refused ({results})")
+
+
+# What a command brings about, as the drone reports it: the report's kind, and whether the
+# newest one shows it (the link, the drone's sysid, the command's params).
+_EFFECTS: dict[int, tuple[str, Callable[[PairLink, int, tuple[float, ...]], bool]]] = {
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM: (
+        "HEARTBEAT",
+        lambda link, s, p: link.armed.get(s) == bool(p[0]),
+    ),
+    mavlink.MAV_CMD_DO_SET_MODE: ("HEARTBEAT", lambda link, s, p: link.modes.get(s) == p[1]),
+    mavlink.MAV_CMD_NAV_TAKEOFF: (
+        "EXTENDED_SYS_STATE",
+        lambda link, s, p: link.landed_states.get(s) in _UP,
+    ),
+    mavlink.MAV_CMD_NAV_LAND: (
+        "EXTENDED_SYS_STATE",
+        lambda link, s, p: link.landed_states.get(s) in _COMING_DOWN,
+    ),
+}

@@ -94,6 +94,12 @@ def _parser() -> argparse.ArgumentParser:
         help="never wait for the clients that answer TIMESYNC (by default the world runs at "
         "most 0.3 s of simulated time ahead of them)",
     )
+    sitl.add_argument(
+        "--wait",
+        action="store_true",
+        help="hold simulated time at 0 until every vehicle has a TCP client, as ArduPilot SITL "
+        "waits on SERIAL0 (at most 10 min)",
+    )
     sitl.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
     sitl.add_argument("--truth-log", type=Path, default=None, metavar="FILE", help="truth CSV")
     radio = sub.add_parser(
@@ -198,7 +204,10 @@ def _sitl(args: argparse.Namespace) -> int:
                 f"(also sending to udp:127.0.0.1:{udp_port(i, args.instance)})",
                 flush=True,
             )
-        print(f"running at {args.speedup:g}x real time; Ctrl-C stops", flush=True)
+        when = " once every vehicle has a TCP client" if args.wait else ""
+        print(f"running at {args.speedup:g}x real time{when}; Ctrl-C stops", flush=True)
+        if args.wait:
+            sim.wait_for_clients()
         sim.run()
     finally:
         sim.close()

@@ -67,6 +67,7 @@ class CopterParams:
     RTL_LOIT_TIME: float
     RTL_ALT_FINAL: float
     AUTO_OPTIONS: float
+    FLTMODE_GCSBLOCK: float
     BATT_CAPACITY: float
     BATT_ARM_VOLT: float
     BATT_LOW_VOLT: float

@@ -12,7 +12,7 @@ The physics process (sitl.py, through ``LinkProcess``) hands over messages as sp
 (message_spec.py), in the order it made them, each with the simulated time it was made at
 and whom it is for: every TCP client and the UDP port (a stream), or one client (a reply).
 The link packs each with its vehicle's sequence number, writes the tlog and sends it. What
-a client sends, it hands back frame by frame, and it says when a client has gone. The two
+a client sends, it hands back frame by frame, and it says when a client joins or goes. The two
 speak marshal records over a Unix socket pair.
 
 The link never blocks on the physics process. While idle it looks at the socket pair every
@@ -136,13 +136,14 @@ class Endpoint:
         instance: int,
         tlog: TlogWriter | None,
         selector: selectors.BaseSelector,
-        on_gone: Callable[[int, int], None],
+        on_client: Callable[[str, int, int], None],
     ) -> None:
         self.index = index
         self.mav = mavlink.MAVLink(None, srcSystem=index + 1, srcComponent=AUTOPILOT_COMPID)
         self.selector = selector
         self.tlog = tlog
-        self.on_gone = on_gone  # (vehicle index, client id) of a client that has gone
+        # ("joined" or "gone", vehicle index, client id) as a client comes and goes
+        self.on_client = on_client
         self.udp_address = ("127.0.0.1", udp_port(index, instance))
         port = tcp_port(index, instance)
         self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -173,6 +174,7 @@ class Endpoint:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.clients[client_id] = _Client(sock)
         self.selector.register(sock, selectors.EVENT_READ, (self, client_id))
+        self.on_client("joined", self.index, client_id)
 
     def read(self, client_id: int) -> list[Heard]:
         """One read of the client's socket, as frames (tlogged) and data that is none."""
@@ -201,7 +203,7 @@ class Endpoint:
         client = self.clients.pop(client_id)
         self.selector.unregister(client.sock)
         client.sock.close()
-        self.on_gone(self.index, client_id)
+        self.on_client("gone", self.index, client_id)
 
     def send(self, msg_id: int, args: tuple, client_id: int) -> None:
         """Pack one message and queue it for ``client_id``, or as a stream. A client too slow
@@ -286,13 +288,13 @@ class Link:
                     if tlog_dir
                     else None
                 )
-                self.endpoints.append(Endpoint(i, instance, tlog, self.selector, self._gone))
+                self.endpoints.append(Endpoint(i, instance, tlog, self.selector, self._client))
         except BaseException:
             self.close()
             raise
 
-    def _gone(self, vehicle: int, client_id: int) -> None:
-        self._untaken += _record(("gone", vehicle, client_id))
+    def _client(self, kind: str, vehicle: int, client_id: int) -> None:
+        self._untaken += _record((kind, vehicle, client_id))
 
     def _tlog_clock(self) -> int:
         """Tlog stamps on the simulated clock, from the wall time at start, so that a log
@@ -450,10 +452,10 @@ class LinkProcess:
 
     def receive(self, timeout_s: float) -> tuple | None:
         """What one client did, waiting at most ``timeout_s`` of wall time; None if nothing
-        came. Either ``("heard", vehicle index, client id, [Heard, ...])`` or ``("gone",
-        vehicle index, client id)``."""
+        came. Either ``("heard", vehicle index, client id, [Heard, ...])``, or ``("joined",
+        ...)`` or ``("gone", ...)`` with the vehicle index and client id."""
         rec = self._next(timeout_s)
-        if rec is not None and rec[0] not in ("heard", "gone"):
+        if rec is not None and rec[0] not in ("heard", "joined", "gone"):
             raise UserError(f"the SITL's link process said {rec[0]!r} unasked")
         return rec
 

@@ -56,6 +56,9 @@ MISSION_HANDLED = (
     "MISSION_ACK",
 )
 
+# FLTMODE_GCSBLOCK's bit for each mode it can block (ArduCopter's numbering of its bitmask).
+GCS_BLOCK_BITS = {Mode.STABILIZE: 0, Mode.AUTO: 3, Mode.GUIDED: 4, Mode.LOITER: 5, Mode.BRAKE: 12}
+
 # SET_POSITION_TARGET_LOCAL_NED frames ArduCopter accepts in GUIDED.
 _LOCAL_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
 
@@ -218,7 +221,7 @@ class MavlinkVehicle:
         if not ap.armed or ap.landed:
             return self._result(cmd, "Reposition needs the vehicle flying (take off first)")
         if ap.mode != Mode.GUIDED:
-            reason = ap.set_mode(Mode.GUIDED)
+            reason = self._gcs_set_mode(Mode.GUIDED)
             if reason is not None:
                 return self._result(cmd, reason)
         return self._result(cmd, ap.set_position_target(target, None))
@@ -244,7 +247,15 @@ class MavlinkVehicle:
             mode = Mode(int(custom_mode))
         except ValueError:
             return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-        return self._result(cmd, self.vehicle.autopilot.set_mode(mode))
+        return self._result(cmd, self._gcs_set_mode(mode))
+
+    def _gcs_set_mode(self, mode: Mode) -> str | None:
+        """A mode change asked over MAVLink: refused, as ArduCopter refuses it, for a mode
+        whose FLTMODE_GCSBLOCK bit is set."""
+        bit = GCS_BLOCK_BITS.get(mode)
+        if bit is not None and int(self.vehicle.params.FLTMODE_GCSBLOCK) >> bit & 1:
+            return f"Mode change to {mode.name} denied, GCS entry disabled (FLTMODE_GCSBLOCK)"
+        return self.vehicle.autopilot.set_mode(mode)
 
     def _set_mode_message(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         return self._set_mode(mavlink.MAV_CMD_DO_SET_MODE, msg.base_mode, msg.custom_mode)

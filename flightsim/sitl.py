@@ -24,6 +24,7 @@ from flightsim.mavlink_vehicle import MavlinkVehicle
 from flightsim.message_spec import spec_of
 from flightsim.pacing import Pacing
 from flightsim.world import World
+from mav_common.errors import UserError
 
 POLL_EVERY_S = 0.01  # simulated time between stream checks and turns for the clients
 # Simulated time between hand-overs to the link while the world runs behind the wall clock:
@@ -31,6 +32,7 @@ POLL_EVERY_S = 0.01  # simulated time between stream checks and turns for the cl
 # high speed-up is not spent on system calls.
 BEHIND_IO_EVERY_S = 0.05
 HOLD_POLL_S = 0.002  # wall time between looks at the clients while waiting for one
+WAIT_FOR_CLIENTS_S = 600.0  # wall time ``wait`` gives every vehicle to get a client
 
 
 class Sitl:
@@ -58,6 +60,7 @@ class Sitl:
         self._outgoing: list[Outgoing] = []  # made, not yet handed to the link
         self.link_errors: list[Counter[str]] | None = None  # the link's, once it has stopped
         self.pacing = Pacing() if pace else None
+        self.clients: list[set[int]] = [set() for _ in self.faces]  # each vehicle's TCP clients
         try:
             self.link = LinkProcess(len(self.faces), tlog_dir, epoch_us, instance)
         except BaseException:
@@ -79,7 +82,11 @@ class Sitl:
         if record is None:
             return
         vehicle, client_id = record[1], record[2]
+        if record[0] == "joined":
+            self.clients[vehicle].add(client_id)
+            return
         if record[0] == "gone":
+            self.clients[vehicle].discard(client_id)
             if self.pacing is not None:
                 self.pacing.gone((vehicle, client_id))
             return
@@ -123,6 +130,21 @@ class Sitl:
             self._serve(HOLD_POLL_S)
         pacing.held_wall_s += time.monotonic() - wall
         self.clock.slip(now)
+
+    def wait_for_clients(self) -> None:
+        """Hold the world at its start until every vehicle has a TCP client, as ArduPilot
+        SITL waits on SERIAL0, so that a flight's simulated time does not depend on how long
+        its companions take to start; UserError after WAIT_FOR_CLIENTS_S."""
+        give_up_s = time.monotonic() + WAIT_FOR_CLIENTS_S
+        while not self.stopping and not all(self.clients):
+            if time.monotonic() > give_up_s:
+                waiting = [f.sysid for f, c in zip(self.faces, self.clients, strict=True) if not c]
+                raise UserError(
+                    f"no client connected to vehicle {', '.join(map(str, waiting))} within "
+                    f"{WAIT_FOR_CLIENTS_S:g} s of wall time (--wait)"
+                )
+            self._serve(0.05)
+        self.clock.slip(0.0)
 
     def run(self, until_s: float | None = None) -> None:
         """Fly until ``until_s`` (simulated) or until ``stop()``."""

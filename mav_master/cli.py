@@ -153,6 +153,15 @@ def _parser() -> argparse.ArgumentParser:
     ses.add_argument("--goal", type=_goal, default=None, help="N,E metres from home")
     ses.add_argument("--policy", default=DEFAULT, help="'default', 'scripted' or a file")
     ses.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
+    ses.add_argument(
+        "-I",
+        "--instance",
+        type=whole(0, 400),
+        default=0,
+        metavar="N",
+        help="move every port by 10 N (the SITL's -I, the radio link's 14700): sessions side by "
+        "side; default 0",
+    )
     radio = ses.add_argument_group("the radio link between the companions, made faulty (seeded)")
     add_radio_faults(radio, "radio-")
     ses.add_argument("--out", type=Path, default=None, help="run folder (default runs/session-*)")
@@ -448,7 +457,7 @@ def _cpu_line(account: dict[str, object]) -> str:
 
 def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     from flightsim.world_config import load_world, with_wind
-    from mav_master.session import run_session
+    from mav_master.session import Ports, run_session
 
     # A bad goal, policy, radio fault or wind stops here, before any process starts.
     n, e, d = config.mission.goal_ned_m(args.goal)
@@ -457,12 +466,16 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     faults = radio_fault_argv(args, "radio-")
     with_wind(load_world(), args.wind)
     out = args.out or Path("runs") / time.strftime("session-%Y%m%d-%H%M%S")
+    ports = Ports(args.instance)
     print(f"session in {out}: SITL at {args.speedup:g}x, goal {goal[0]:g} N, {goal[1]:g} E")
-    print("watch live: mavproxy.py --master udpin:0.0.0.0:14550 (drone 1), 14560 (drone 2)")
+    print(
+        f"watch live: mavproxy.py --master udpin:0.0.0.0:{ports.gcs_udp(0)} (drone 1), "
+        f"{ports.gcs_udp(1)} (drone 2)"
+    )
     signal.signal(signal.SIGTERM, _interrupt)  # stop the children as on Ctrl-C
     summary = run_session(
         out, args.speedup, goal, args.policy, lambda line: print(line, flush=True), args.wind,
-        faults,
+        faults, ports,
     )  # fmt: skip
     print("summary:")
     for key, value in summary.items():

@@ -286,9 +286,10 @@ class Mission:
         Grounded or taking off, both land at once. In flight, both hold in BRAKE for
         ABORT_HOLD_S, then land. Drone 2 unheard (the radio link) is landed by its relay's
         failsafe ``radio_lost_land_s`` after it last heard the master: the own drone holds
-        (in a take-off, climbing on to drone 2's height) until then, or until drone 2 is
-        heard again, and lands with it. A mode change is commanded and acknowledged like any
-        command, and sent all the same to a drone 2 that cannot be heard.
+        (in BRAKE in flight; in a take-off, climbing on to drone 2's height) until then, or
+        until drone 2 is heard again, and lands with it. A mode change is commanded and
+        acknowledged like any command, and sent all the same to a drone 2 that cannot be
+        heard.
         """
         link, slave = self.link, self.link.slave_sysid
         try:
@@ -299,7 +300,7 @@ class Mission:
             unheard = slave in link.stale()
             if unheard:
                 since_s = link.last_seen_s.get(slave, link.time_s)
-                land_at_s = max(land_at_s, since_s + self.config.mission.radio_lost_land_s)
+                land_at_s = max(link.time_s, since_s + self.config.mission.radio_lost_land_s)
                 self._say(
                     "abort",
                     f"abort: drone {slave} unheard since t = {since_s:.1f} s: holding until "

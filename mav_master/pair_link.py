@@ -25,10 +25,10 @@ from mav_master.estimator import FAST_STREAMS, DroneEstimator
 
 POLL_S = 0.02  # the longest wait for input: wall time live, simulated time in-process
 ACK_TIMEOUT_S = 5.0  # simulated seconds for every addressed drone to acknowledge a command
-# An unanswered command is sent again after this much simulated time, and each further time
-# after twice as long as the last: a handful of sends within ACK_TIMEOUT_S, however far
-# behind a busy machine lets the acknowledgements fall.
-ACK_RETRY_S = 0.25
+# An unanswered command is sent again after this much simulated time (beyond a round trip
+# through both companions at 20x on a busy machine), and each further time after twice as
+# long as the last: four sends within ACK_TIMEOUT_S, however late the answers come.
+ACK_RETRY_S = 0.5
 CLOCK_WALL_TIMEOUT_S = 30.0  # wall seconds for the own autopilot's first timestamp
 LAG_PROBE_EVERY_S = 0.5  # simulated time between TIMESYNC requests to the own autopilot
 _ACCEPTED = mavlink.MAV_RESULT_ACCEPTED

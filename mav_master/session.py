@@ -22,11 +22,36 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from flightsim.link import tcp_port, udp_port
 from flightsim.plot import plot_tracks, read_truth, truth_tracks
 from mav_common.errors import UserError
 
 STOP_WAIT_S = 20.0  # wall seconds a child gets to stop after SIGINT before it is killed
-RADIO_PORT = 14701  # the faulty radio channel's master side, when there is one
+RADIO_PORT = 14700  # the slave listens for the master here (mav-slave --listen)
+CHANNEL_PORT = 14701  # the faulty radio channel's master side, when there is one
+
+
+@dataclass(frozen=True)
+class Ports:
+    """Every port of a session, moved by 10 N in instance N, as the SITL's ``--instance``
+    moves its own: sessions side by side do not meet."""
+
+    instance: int = 0
+
+    def autopilot(self, index: int) -> str:
+        """Drone ``index``'s (from 0) autopilot, as a companion connects to it."""
+        return f"tcp:127.0.0.1:{tcp_port(index, self.instance)}"
+
+    def gcs_udp(self, index: int) -> int:
+        return udp_port(index, self.instance)
+
+    @property
+    def radio(self) -> int:
+        return RADIO_PORT + 10 * self.instance
+
+    @property
+    def channel(self) -> int:
+        return CHANNEL_PORT + 10 * self.instance
 
 
 @dataclass
@@ -121,9 +146,10 @@ def run_session(
     report: Callable[[str], None] = print,
     wind_ne_mps: tuple[float, float] | None = None,
     radio_faults: list[str] | None = None,
+    ports: Ports = Ports(),
 ) -> dict[str, object]:
     """Fly the three processes (and, with ``radio_faults``, ``flightsim radio``'s arguments,
-    the faulty radio channel between the companions) into ``out_dir``."""
+    the faulty radio channel between the companions) into ``out_dir``, on ``ports``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     key = out_dir / "radio.key"
     _write_key(key)
@@ -142,18 +168,29 @@ def run_session(
 
         sitl_args = ["sitl", "--speedup", f"{speedup:g}", "--tlog", str(tlogs)]
         sitl_args += ["--truth-log", str(out_dir / "truth.csv")]
+        sitl_args += ["--instance", str(ports.instance), "--wait"]
         if wind_ne_mps is not None:
             sitl_args += ["--wind", ",".join(f"{w:g}" for w in wind_ne_mps)]
         sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running at")
         slave_args = ["--key-file", str(key), "--tlog", str(tlogs)]
         slave_args += ["--stats", str(out_dir / "slave.json")]
+        slave_args += [
+            "--autopilot",
+            ports.autopilot(1),
+            "--listen",
+            f"udpin:0.0.0.0:{ports.radio}",
+        ]
         slave = launch("mav-slave", "mav_slave.cli", slave_args, "slave.log", "mav-slave: relaying")
         master_args = ["fly", "--policy", policy, "--goal", goal_arg, "--key-file", str(key)]
+        master_args += ["--autopilot", ports.autopilot(0)]
+        radio_port = ports.radio
         if radio_faults:
-            radio_args = ["radio", "--speedup", f"{speedup:g}", "--listen", str(RADIO_PORT)]
+            radio_args = ["radio", "--speedup", f"{speedup:g}", "--listen", str(ports.channel)]
+            radio_args += ["--to", str(ports.radio)]
             radio_args += [*radio_faults, "--stats", str(out_dir / "radio.json")]
             launch("flightsim radio", "flightsim.cli", radio_args, "radio.log", "radio: relaying")
-            master_args += ["--slave", f"udpout:127.0.0.1:{RADIO_PORT}"]
+            radio_port = ports.channel
+        master_args += ["--slave", f"udpout:127.0.0.1:{radio_port}"]
         master_args += ["--progress", "json"]
         master_args += ["--tlog", str(tlogs), "--stats", str(out_dir / "master.json")]
         master = launch("mav-master fly", "mav_master.cli", master_args, "master.log", None)

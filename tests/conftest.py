@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from mav_client import SimLink
 
 from flightsim import pattern
 from flightsim.copter_params import CopterParams, load_parm
@@ -13,6 +14,12 @@ from flightsim.world_config import WorldConfig, load_world
 from mav_master.learner_config import DEFAULT_LEARNER
 
 HOVER_ALT_M = 5.0
+
+
+@pytest.fixture(autouse=True)
+def _clients_end_with_their_test():
+    yield
+    SimLink.close_all()
 
 
 @pytest.fixture

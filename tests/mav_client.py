@@ -2,6 +2,9 @@
 
 Simulated time is read from the time_boot_ms of the messages the vehicle sends, so a timeout
 means the same at any speed-up. A wall-clock backstop only guards against a stalled process.
+Like the companions, a client answers the vehicle's TIMESYNC requests as it reads, so that
+the SITL does not run away from a test that a busy machine slows down; each read on one client
+reads the others' queues too, so that a test waiting on one vehicle holds none of them back.
 """
 
 from __future__ import annotations
@@ -9,7 +12,11 @@ from __future__ import annotations
 import math
 import time
 
+from processes import INSTANCE
 from pymavlink import mavutil
+
+from flightsim.link import tcp_port
+from mav_common.protocol import timesync_answer
 
 WALL_BACKSTOP_S = 60.0
 
@@ -19,26 +26,48 @@ class WaitTimeoutError(AssertionError):
 
 
 class SimLink:
-    def __init__(self, port: int, sysid: int) -> None:
+    """Vehicle ``sysid`` of this test process's SITL; ``pace=False`` leaves its TIMESYNC
+    requests unanswered (a client the SITL does not wait for: one read through ``conn``)."""
+
+    _open: list[SimLink] = []  # every client open in this process, read together
+
+    def __init__(self, sysid: int, pace: bool = True) -> None:
         self.sysid = sysid
+        self.pace = pace
+        port = tcp_port(sysid - 1, INSTANCE)
         self.conn = mavutil.mavlink_connection(
             f"tcp:127.0.0.1:{port}", source_system=255, source_component=190, autoreconnect=False
         )
         self.sim_time_s = 0.0
         self.clock_at: float | None = None  # None until a timestamped message arrives
         self.last: dict[str, object] = {}
+        SimLink._open.append(self)
 
     def close(self) -> None:
-        self.conn.close()
+        if self in SimLink._open:
+            SimLink._open.remove(self)
+            self.conn.close()
+
+    @classmethod
+    def close_all(cls) -> None:
+        """Close every client still open: a test's clients end with it."""
+        for link in list(cls._open):
+            link.close()
 
     def recv(self, wall_timeout_s: float = 5.0):
         msg = self.conn.recv_match(blocking=True, timeout=wall_timeout_s)
         if msg is None:
             raise WaitTimeoutError(f"vehicle {self.sysid} sent nothing for {wall_timeout_s} s")
         self._note(msg)
+        for other in SimLink._open:
+            if other is not self and other.pace:
+                other.drain()
         return msg
 
     def _note(self, msg) -> None:
+        answer = timesync_answer(msg) if self.pace else None
+        if answer is not None:
+            self.conn.mav.send(answer)
         if msg.get_srcSystem() == self.sysid:
             boot_ms = getattr(msg, "time_boot_ms", None)
             if boot_ms is not None:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from mav_client import SimLink
+from processes import PORTS
 from processes import sitl as start_sitl
 
 from flightsim.copter_params import load_parm
@@ -29,7 +30,7 @@ class MavProxy:
             [
                 MAVPROXY,
                 "--master",
-                "tcp:127.0.0.1:5760",
+                PORTS.autopilot(0),
                 "--state-basedir",
                 str(workdir),
                 "--default-modules",
@@ -80,7 +81,7 @@ def _flying(tmp_path: Path, *sitl_args: str, speedup: float, modules: str):
     watcher = None
     try:
         mavproxy.expect(f"Received {len(load_parm().names())} parameters")
-        watcher = SimLink(5760, 1)
+        watcher = SimLink(1, pace=False)  # read now and then, as MAVProxy works
         watcher.wait_gps_fix()
         yield mavproxy, watcher
     finally:

@@ -10,12 +10,15 @@ import time
 
 import pytest
 from mav_client import SimLink, WaitTimeoutError
+from processes import INSTANCE
 from processes import sitl as start_sitl
 
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk.plugins.action.action import Action  # noqa: E402
 from mavsdk.plugins.mission.mission import Mission, MissionItem, MissionPlan  # noqa: E402
 from mavsdk.plugins.telemetry.telemetry import Telemetry  # noqa: E402
+
+from flightsim.link import tcp_port  # noqa: E402
 
 ALT_M = 10.0
 GOTO_NE_M = (20.0, 0.0)
@@ -29,7 +32,7 @@ class Clock:
     """Waits on the vehicle's simulated clock, read from a pymavlink client beside MAVSDK."""
 
     def __init__(self) -> None:
-        self.link = SimLink(5760, 1)
+        self.link = SimLink(1)
         self.link.wait_message("HEARTBEAT", 5.0)
 
     def wait(self, done, timeout_s: float, what: str) -> float:
@@ -73,7 +76,8 @@ def test_mavsdk_goes_to_a_place_flies_a_mission_in_auto_returns_and_lands(tmp_pa
         sdk = mavsdk.Mavsdk(
             mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
         )
-        assert sdk.add_any_connection("tcpout://127.0.0.1:5760") == mavsdk.ConnectionResult.SUCCESS
+        address = f"tcpout://127.0.0.1:{tcp_port(0, INSTANCE)}"
+        assert sdk.add_any_connection(address) == mavsdk.ConnectionResult.SUCCESS
         system = sdk.first_autopilot(10.0)
         assert system is not None and system.autopilot_type() == mavsdk.Autopilot.ARDUPILOT
         telemetry, action, mission = Telemetry(system), Action(system), Mission(system)

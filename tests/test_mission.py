@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 from mav_client import SimLink
-from processes import make_key, master_fly, sitl, slave
+from processes import PORTS, make_key, master_fly, sitl, slave
 from pymavlink import mavutil
 
 from mav_common.geo import GeoOrigin
@@ -114,14 +114,14 @@ def _velocity(mav, sysid: int = 2) -> None:
 
 def test_a_forged_or_unsigned_command_does_not_move_drone_2(stack) -> None:
     workdir, key, _, relay = stack
-    drone2 = SimLink(5770, 2)
+    drone2 = SimLink(2)
     drone2.take_off(5.0)
     drone2.wait_altitude(4.7, 5.3, 20.0)
     assert drone2.command(ML.MAV_CMD_DO_SET_MODE, 1, 4) == ML.MAV_RESULT_ACCEPTED
     right_key = load_key(key)
 
     def radio(sysid: int, compid: int, key_bytes: bytes | None):
-        link = open_link("udpout:127.0.0.1:14700", sysid, compid, "forger")
+        link = open_link(f"udpout:127.0.0.1:{PORTS.radio}", sysid, compid, "forger")
         if key_bytes is not None:
             link.setup_signing(key_bytes, sign_outgoing=True)
         return link
@@ -176,7 +176,7 @@ def test_killing_the_master_makes_the_slave_hold_then_land(stack) -> None:
     workdir, key, _, relay = stack
     master = master_fly(workdir, key, "--goal", "30,0")
     master.wait_for("t = ", 120.0)  # the first decision: both airborne
-    watcher = SimLink(5770, 2)
+    watcher = SimLink(2)
     master.proc.send_signal(signal.SIGKILL)
     master.wait(10)
     watcher.drain()
@@ -201,7 +201,7 @@ def test_stale_telemetry_from_the_slave_aborts_to_a_hold_then_a_landing(stack) -
     assert master.wait(120) == 3
     assert "drone 2 unheard since" in master.text
     assert "abort: radio link to drone 2 lost: unheard for more than 8 s" in master.text
-    watcher = SimLink(5760, 1)
+    watcher = SimLink(1)
     watcher.wait_armed(False, 60.0)
     watcher.close()
     sim.stop()
@@ -252,7 +252,7 @@ def test_forged_telemetry_up_the_radio_link_is_refused_and_the_mission_delivers(
     master = master_fly(workdir, key, "--goal", f"{GOAL[0]},{GOAL[1]}")
     master.wait_for("waiting for both drones", 60.0)
     port = _radio_port(master)
-    spy = SimLink(5770, 2)
+    spy = SimLink(2)
     forger = mavutil.mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
     out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     home = None

@@ -1,5 +1,9 @@
 """``flightsim radio``'s channel over real UDP sockets: seeded loss, latency and outages, in
-both directions, with the frames' bytes untouched."""
+both directions, with the frames' bytes untouched.
+
+Nothing here waits for quiet on the wall clock: a test reads until the frames it expects have
+come, and tells "nothing else came" by a frame sent after the others, since the channel keeps
+each direction in order; what the channel has done so far, it says in its stats."""
 
 from __future__ import annotations
 
@@ -35,14 +39,37 @@ class Ends:
         self.slave.close()
 
 
-def _received(sock: socket.socket, quiet_s: float = 0.3) -> list[bytes]:
-    out = []
-    sock.settimeout(quiet_s)
-    while True:
+WALL_BACKSTOP_S = 30.0  # only a channel that has stopped forwarding takes this long
+
+
+def _read(sock: socket.socket, count: int) -> list[bytes]:
+    """The next ``count`` frames to arrive on ``sock``."""
+    sock.settimeout(WALL_BACKSTOP_S)
+    return [sock.recvfrom(65535)[0] for _ in range(count)]
+
+
+def _until_marker(send, sock: socket.socket) -> list[bytes]:
+    """Send markers (``send(frame)``) until one comes through ``sock``: the frames that came
+    before it, which are all that will come of those sent before it."""
+    sock.settimeout(0.05)
+    got: list[bytes] = []
+    for k in range(int(WALL_BACKSTOP_S / 0.05)):
+        send(b"marker %d" % k)
         try:
-            out.append(sock.recvfrom(65535)[0])
+            while not (frame := sock.recvfrom(65535)[0]).startswith(b"marker"):
+                got.append(frame)
+            return got
         except TimeoutError:
-            return out
+            continue
+    raise AssertionError("no marker came through the channel")
+
+
+def _until(done, what: str) -> None:
+    """Wait for the channel (a thread here) to have done something, by its own stats."""
+    end = time.monotonic() + WALL_BACKSTOP_S
+    while not done():
+        assert time.monotonic() < end, f"the channel never {what}"
+        time.sleep(0.001)
 
 
 def _telemetry(boot_ms: int) -> bytes:
@@ -68,9 +95,10 @@ def test_a_clean_channel_passes_every_frame_both_ways_unchanged(ends_factory) ->
     frames = [bytes([i]) * 40 for i in range(50)]
     for f in frames:
         ends.master.send(f)
-    assert _received(ends.slave) == frames
-    ends.slave.sendto(b"reply", ends.channel.slave_side.getsockname())
-    assert _received(ends.master) == [b"reply"]
+    assert _until_marker(ends.master.send, ends.slave) == frames
+    slave_port = ends.channel.slave_side.getsockname()
+    ends.slave.sendto(b"reply", slave_port)
+    assert _until_marker(lambda f: ends.slave.sendto(f, slave_port), ends.master) == [b"reply"]
 
 
 def test_loss_is_seeded_and_near_its_probability(ends_factory) -> None:
@@ -79,21 +107,20 @@ def test_loss_is_seeded_and_near_its_probability(ends_factory) -> None:
         ends = ends_factory(Faults(loss=0.2), seed=seed)
         for i in range(200):  # fewer than a socket's buffer holds unread
             ends.master.send(i.to_bytes(2, "big"))
-            if i % 25 == 0:
-                time.sleep(0.005)  # paced, so that the channel's own socket keeps up
-        counts.append(_received(ends.slave))
+        counts.append(_until_marker(ends.master.send, ends.slave))
     assert counts[0] == counts[1] and counts[0] != counts[2]
     assert 130 < len(counts[0]) < 190  # 160 expected
 
 
 def test_latency_runs_on_simulated_time(ends_factory) -> None:
-    """200 ms of latency at a speed-up of 4 holds each frame 50 ms of wall time."""
+    """200 ms of latency at a speed-up of 4 holds each frame at least 50 ms of wall time, and
+    the channel says it delayed it by 200 ms of simulated time."""
     ends = ends_factory(Faults(latency_ms=200.0), speedup=4.0)
     sent = time.monotonic()
     ends.master.send(b"x")
-    ends.slave.settimeout(2.0)
-    ends.slave.recvfrom(100)
-    assert 0.045 < time.monotonic() - sent < 0.5
+    assert _read(ends.slave, 1) == [b"x"]
+    assert time.monotonic() - sent >= 0.05
+    assert ends.channel.stats.as_dict()["mean_delay_ms"] == {"down": 200.0}
 
 
 def test_an_outage_cuts_both_ways_from_its_start_on_simulated_time(ends_factory) -> None:
@@ -101,18 +128,22 @@ def test_an_outage_cuts_both_ways_from_its_start_on_simulated_time(ends_factory)
     arrives, none from then until 12 s, and all again after."""
     ends = ends_factory(Faults(outages=(Outage(10.0, 2.0),)))
     slave_port = ends.channel.slave_side.getsockname()
+    stats = ends.channel.stats
     ends.master.send(b"hello")  # the channel learns the master's address
-    assert _received(ends.slave) == [b"hello"]
-    ends.slave.sendto(_telemetry(9_000), slave_port)
-    assert len(_received(ends.master)) == 1
+    assert _read(ends.slave, 1) == [b"hello"]
+    before = _telemetry(9_000)
+    ends.slave.sendto(before, slave_port)
+    assert _read(ends.master, 1) == [before]
     ends.slave.sendto(_telemetry(10_500), slave_port)  # in the outage: lost, clock moves on
+    _until(lambda: stats.in_outage["up"] == 1, "lost the frame stamped 10.5 s")
     ends.master.send(b"during")
-    assert _received(ends.master) == [] and _received(ends.slave) == []
-    ends.slave.sendto(_telemetry(12_100), slave_port)
+    _until(lambda: stats.in_outage["down"] == 1, "lost the frame sent in the outage")
+    after = _telemetry(12_100)
+    ends.slave.sendto(after, slave_port)
+    assert _read(ends.master, 1) == [after]  # the first up since 9 s: 10.5 s was lost
     ends.master.send(b"after")
-    assert _received(ends.slave) == [b"after"] and len(_received(ends.master)) == 1
-    stats = ends.channel.stats.as_dict()
-    assert stats["lost_in_outages"] == {"up": 1, "down": 1}
+    assert _read(ends.slave, 1) == [b"after"]  # the first down since "hello"
+    assert stats.as_dict()["lost_in_outages"] == {"up": 1, "down": 1}
 
 
 def test_jitter_delays_frames_but_keeps_their_order(ends_factory) -> None:
@@ -123,4 +154,4 @@ def test_jitter_delays_frames_but_keeps_their_order(ends_factory) -> None:
     for f in frames:
         ends.master.send(f)
         time.sleep(0.0005)
-    assert _received(ends.slave) == frames
+    assert _read(ends.slave, len(frames)) == frames

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import signal
@@ -12,7 +11,10 @@ import sys
 import time
 
 import pytest
+from processes import INSTANCE
+from truth import came_down_together
 
+from flightsim.link import tcp_port
 from mav_master.config import load_master
 from mav_master.policies import load_policy
 from mav_master.replay import replay
@@ -46,6 +48,7 @@ def test_the_main_job_delivers_and_leaves_a_complete_run_folder(
     away behind the pair's start heading (north)."""
     out = tmp_path / "run"
     args = [sys.executable, "-m", "mav_master.cli", "session", "--out", str(out)]
+    args += ["--instance", str(INSTANCE)]
     if goal is not None:
         args.append(f"--goal={goal[0]:g},{goal[1]:g}")
     done = subprocess.run(args, capture_output=True, text=True, timeout=300)
@@ -61,7 +64,7 @@ def test_the_main_job_delivers_and_leaves_a_complete_run_folder(
         assert (out / "tlogs" / f"{name}.tlog").stat().st_size > 1000
     assert (out / "truth.csv").exists() and (out / "tracks.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "radio.key").stat().st_mode & 0o777 == 0o600
-    assert _port_free(5760) and _port_free(5770)
+    assert _port_free(tcp_port(0, INSTANCE)) and _port_free(tcp_port(1, INSTANCE))
     policy = load_policy("default", "goal-heading")
     # Replay re-derives the shipped policy's decisions from the master's own two logs, from
     # where the master's estimators started: all of them in 13 sessions measured, where from
@@ -89,6 +92,8 @@ def test_when_one_process_dies_the_session_stops_the_others(tmp_path) -> None:
             "30,0",
             "--out",
             str(tmp_path / "run"),
+            "--instance",
+            str(INSTANCE),
         ],
     )
     session.wait_for("[flying     ]", 120.0)
@@ -101,11 +106,12 @@ def test_when_one_process_dies_the_session_stops_the_others(tmp_path) -> None:
     while time.monotonic() < deadline and _children(str(tmp_path)):
         time.sleep(0.2)
     assert _children(str(tmp_path)) == [], "a child outlived the session"
-    assert _port_free(5760) and _port_free(5770)
+    assert _port_free(tcp_port(0, INSTANCE)) and _port_free(tcp_port(1, INSTANCE))
 
 
 def _session(out, *extra: str) -> subprocess.CompletedProcess:
     args = [sys.executable, "-m", "mav_master.cli", "session", "--policy", "scripted"]
+    args += ["--instance", str(INSTANCE)]
     return subprocess.run(
         [*args, "--out", str(out), *extra], capture_output=True, text=True, timeout=400
     )
@@ -140,7 +146,5 @@ def test_an_outage_past_the_land_timeout_lands_both_and_names_it(tmp_path) -> No
     summary = json.loads((out / "summary.json").read_text())
     assert summary["outcome"] == "aborted" and summary["exit_codes"]["mav-master fly"] == 3
     assert "radio link to drone 2 lost: unheard for more than 8 s" in done.stdout
-    with open(out / "truth.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    assert rows[-1]["v1_armed"] == "0" and rows[-1]["v2_armed"] == "0"
-    assert "dropped" not in {r["payload_state"] for r in rows}
+    came_down_together(out / "truth.csv")
+    assert summary["object_state"] == "set down"

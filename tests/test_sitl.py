@@ -8,6 +8,7 @@ import math
 import os
 import signal
 import socket
+import statistics
 import struct
 import subprocess
 import sys
@@ -16,12 +17,13 @@ from pathlib import Path
 
 import pytest
 from mav_client import SimLink, take_off_together
-from processes import READY_S
+from processes import INSTANCE, PORTS, READY_S
 from processes import sitl as start_sitl
 from pymavlink import mavutil
 
 from flightsim.copter_params import load_parm
-from flightsim.link import PORT_STRIDE, UDP_BASE_PORT, UDP_DATAGRAM_BYTES
+from flightsim.link import UDP_DATAGRAM_BYTES, tcp_port
+from flightsim.world_config import DEFAULT_WORLD
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
 from mav_master.session import Child
 
@@ -38,10 +40,24 @@ def sitl(tmp_path):
 
 @pytest.fixture
 def links(sitl):
-    pair = [SimLink(5760, 1), SimLink(5770, 2)]
+    pair = [SimLink(1), SimLink(2)]
     yield pair
     for link in pair:
         link.close()
+
+
+@pytest.fixture
+def link1(sitl):
+    link = SimLink(1)
+    yield link
+    link.close()
+
+
+@pytest.fixture
+def link2(sitl):
+    link = SimLink(2)
+    yield link
+    link.close()
 
 
 def _truth(path) -> list[dict[str, str]]:
@@ -51,21 +67,41 @@ def _truth(path) -> list[dict[str, str]]:
 
 def test_banner_says_where_to_connect(sitl) -> None:
     text = sitl.text
-    assert "tcp:127.0.0.1:5760" in text and "udp:127.0.0.1:14550" in text
-    assert "tcp:127.0.0.1:5770" in text and "udp:127.0.0.1:14560" in text
+    for i in (0, 1):
+        assert f"{PORTS.autopilot(i)} (also sending to udp:127.0.0.1:{PORTS.gcs_udp(i)})" in text
 
 
-def test_heartbeat_is_an_arducopter_on_the_ground(links) -> None:
+def test_an_instance_moves_every_port_by_ten(tmp_path) -> None:
+    """--instance N serves vehicle i on TCP 5760+10(N+i) and UDP 14550+10(N+i), as ArduPilot's
+    -I: a second SITL on the next free instance runs beside the first."""
+    first = start_sitl(tmp_path / "first")
+    try:
+        other = INSTANCE + 2
+        second = Child.start(
+            "flightsim sitl", "flightsim.cli", ["sitl", "--speedup", "20", "--instance", str(other)]
+        )
+        second.wait_for("running at", READY_S)
+        assert f"tcp:127.0.0.1:{tcp_port(1, other)}" in second.text
+        conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{tcp_port(1, other)}")
+        assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=10).get_srcSystem() == 2
+        conn.close()
+        assert second.stop() == 0, second.text
+    finally:
+        first.stop()
+
+
+def test_heartbeat_is_an_arducopter_on_the_ground(sitl) -> None:
     """pymavlink sees a Copter: its mode mapping, mode names and arming helpers work."""
-    conn = links[0].conn
+    link1 = SimLink(1, pace=False)  # read through pymavlink's own helpers too
+    conn = link1.conn
     hb = conn.wait_heartbeat(timeout=5)
     assert hb.type == ML.MAV_TYPE_QUADROTOR and hb.autopilot == ML.MAV_AUTOPILOT_ARDUPILOTMEGA
     assert conn.mode_mapping()["GUIDED"] == 4
     assert conn.flightmode == "STABILIZE"
     assert not conn.motors_armed()
-    links[0].wait_gps_fix()
+    link1.wait_gps_fix()
     conn.set_mode("GUIDED")
-    links[0].wait_message("HEARTBEAT", 5, lambda m: m.custom_mode == 4)
+    link1.wait_message("HEARTBEAT", 5, lambda m: m.custom_mode == 4)
     conn.arducopter_arm()
     conn.motors_armed_wait()
     assert conn.motors_armed()
@@ -100,9 +136,9 @@ def test_both_take_off_with_the_object_fly_guided_velocity_and_land(sitl, links,
     assert carried and all(r["payload_state"] == "attached" for r in carried), out
 
 
-def test_guid_timeout_stops_the_vehicle_on_sim_time(links) -> None:
+def test_guid_timeout_stops_the_vehicle_on_sim_time(link1) -> None:
     """Velocity targets that stop arriving are replaced by a stop after GUID_TIMEOUT."""
-    link = links[0]
+    link = link1
     link.take_off(5.0)
     link.wait_altitude(4.7, 5.3, 20.0)
     for _ in range(12):
@@ -122,8 +158,9 @@ def test_guid_timeout_stops_the_vehicle_on_sim_time(links) -> None:
     assert link.sim_time_s > last_sent + timeout_s
 
 
-def test_parameter_round_trip(links) -> None:
+def test_parameter_round_trip(sitl) -> None:
     """PARAM_REQUEST_LIST, PARAM_REQUEST_READ by name and index, PARAM_SET -> PARAM_VALUE."""
+    links = [SimLink(1), SimLink(2)]
     link = links[1]
     names = load_parm().names()
     link.drain()  # at the present, so that the reply's timeout runs from now
@@ -153,9 +190,22 @@ def test_parameter_round_trip(links) -> None:
     assert links[0].wait_message("PARAM_VALUE", 5.0, fresh=False).param_value == 500.0
 
 
-def test_command_acks(links) -> None:
+def test_command_acks(tmp_path) -> None:
     """Each command gets the COMMAND_ACK result ArduCopter would give."""
-    link = links[0]
+    # A GPS fix a minute after power-on: the arming before it is asked while this test's
+    # client keeps the world's pace, however late a busy machine lets it connect.
+    world = tmp_path / "world.toml"
+    world.write_text(DEFAULT_WORLD.read_text().replace("fix_delay_s = 3.0", "fix_delay_s = 60.0"))
+    sim = start_sitl(tmp_path, "--world", str(world))
+    link = SimLink(1)
+    try:
+        _command_acks(link)
+    finally:
+        link.close()
+        sim.stop()
+
+
+def _command_acks(link: SimLink) -> None:
     # Arming before the GPS fix fails, with a PreArm STATUSTEXT.
     assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ML.MAV_RESULT_FAILED
     assert link.last["STATUSTEXT"].text.startswith("PreArm:")  # sent just before the ACK
@@ -165,7 +215,7 @@ def test_command_acks(links) -> None:
     assert link.command(ML.MAV_CMD_REQUEST_MESSAGE, ML.MAVLINK_MSG_ID_HOME_POSITION) == (
         ML.MAV_RESULT_TEMPORARILY_REJECTED
     )
-    link.wait_gps_fix()
+    link.wait_gps_fix(70.0)
     assert link.command(ML.MAV_CMD_REQUEST_MESSAGE, ML.MAVLINK_MSG_ID_HOME_POSITION) == ACCEPTED
     assert link.wait_message("HOME_POSITION", 2.0, fresh=False).latitude != 0
     # Take-off outside GUIDED fails; calibration while armed is temporarily rejected.
@@ -189,9 +239,9 @@ def _frame(mav, msg) -> bytes:
     return msg.pack(mav)
 
 
-def test_bad_input_is_dropped_and_the_vehicle_keeps_flying(sitl, links) -> None:
+def test_bad_input_is_dropped_and_the_vehicle_keeps_flying(sitl, link1) -> None:
     """Garbage, bad CRCs, unknown ids, other sysids and absurd setpoints change nothing."""
-    link, other = links
+    link, other = link1, SimLink(2)
     link.take_off(5.0)
     link.wait_altitude(4.7, 5.3, 20.0)
     sender = mavutil.mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
@@ -254,40 +304,44 @@ def test_bad_input_is_dropped_and_the_vehicle_keeps_flying(sitl, links) -> None:
     assert "Targets need GUIDED mode" in summary
 
 
-def test_a_flood_does_not_starve_the_physics(links) -> None:
-    """One client flooding garbage slows the simulated clock by less than half."""
-    link, other = links
+def test_a_flood_does_not_starve_the_physics(sitl) -> None:
+    """One client flooding garbage slows the simulated clock by less than half: the median
+    pace of four flooded spells against four calm ones, alternating in one run, so that a
+    machine busy with something else slows both alike."""
+    other = SimLink(2, pace=False)  # a watcher the SITL does not wait for: its own pace
     other.recv()
+    flood = socket.create_connection(("127.0.0.1", tcp_port(1, INSTANCE)))
+    flood.setblocking(False)
+    blob = b"\xfd\x09\x00\x00\x00garbage" * 4000
 
-    def sim_rate(seconds: float) -> float:
+    def sim_rate(flooding: bool, seconds: float = 0.5) -> float:
+        other.drain()
         t0, w0 = other.sim_time_s, time.monotonic()
         while time.monotonic() < w0 + seconds:
+            if flooding:
+                with contextlib.suppress(BlockingIOError):
+                    flood.send(blob)
             other.recv()
         return (other.sim_time_s - t0) / (time.monotonic() - w0)
 
-    calm = sim_rate(1.0)
-    flood = socket.create_connection(("127.0.0.1", 5770))
-    flood.setblocking(False)
-    blob = b"\xfd\x09\x00\x00\x00garbage" * 4000
-    end = time.monotonic() + 1.5
-    t0, w0 = other.sim_time_s, time.monotonic()
-    while time.monotonic() < end:
-        with contextlib.suppress(BlockingIOError):
-            flood.send(blob)
-        other.recv()
-    flooded = (other.sim_time_s - t0) / (time.monotonic() - w0)
+    rates = {False: [], True: []}
+    for _ in range(4):
+        for flooding in (False, True):
+            rates[flooding].append(sim_rate(flooding))
     flood.close()
+    other.close()
+    calm, flooded = statistics.median(rates[False]), statistics.median(rates[True])
     assert flooded > 0.5 * calm, f"sim rate {flooded:.1f}x under flood vs {calm:.1f}x calm"
 
 
 def test_clients_come_and_go(sitl) -> None:
     """Several clients at once; one leaving and coming back does not disturb the others."""
-    a, b = SimLink(5760, 1), SimLink(5760, 1)
+    a, b = SimLink(1), SimLink(1)
     a.wait_message("HEARTBEAT", 3.0)
     b.wait_message("HEARTBEAT", 3.0)
     a.close()
     b.wait_message("HEARTBEAT", 3.0)
-    again = SimLink(5760, 1)
+    again = SimLink(1)
     again.wait_message("HEARTBEAT", 3.0)
     assert b.conn.mav.total_receive_errors == 0
     again.close()
@@ -302,9 +356,10 @@ def _link_pid(sitl: Child) -> int:
 
 
 def test_a_second_sitl_on_the_same_ports_says_so_in_a_sentence(sitl, tmp_path) -> None:
-    second = Child.start("flightsim sitl", "flightsim.cli", ["sitl", "--speedup", "20"])
+    args = ["sitl", "--speedup", "20", "--instance", str(INSTANCE)]
+    second = Child.start("flightsim sitl", "flightsim.cli", args)
     assert second.wait(READY_S) != 0
-    assert "cannot listen on TCP 127.0.0.1:5760" in second.text
+    assert f"cannot listen on TCP 127.0.0.1:{tcp_port(0, INSTANCE)}" in second.text
     assert "is another SITL running?" in second.text and "Traceback" not in second.text
 
 
@@ -341,7 +396,7 @@ def test_a_ground_station_on_udp_gets_whole_frames_and_every_stream(sitl) -> Non
     poll's frames share datagrams, as ArduPilot's do), none larger than UDP_DATAGRAM_BYTES,
     and the default streams all arrive, each in order of its sender's sequence numbers."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", UDP_BASE_PORT + PORT_STRIDE))
+    sock.bind(("127.0.0.1", PORTS.gcs_udp(1)))
     sock.settimeout(5.0)
     parser = ML.MAVLink(None)
     frames_per_datagram, kinds, seqs = [], set(), []
@@ -375,12 +430,12 @@ def test_a_sitl_behind_the_wall_clock_still_sends_every_frame_whole_and_in_order
     proc = start_sitl(tmp_path, speedup=1000.0)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        link = SimLink(5770, 2)
+        link = SimLink(2)
         assert link.command(ML.MAV_CMD_SET_MESSAGE_INTERVAL, ML.MAVLINK_MSG_ID_ATTITUDE, 1e4) == (
             ACCEPTED
         )
         link.close()  # from here on, only the streams take sequence numbers
-        sock.bind(("127.0.0.1", UDP_BASE_PORT + PORT_STRIDE))
+        sock.bind(("127.0.0.1", PORTS.gcs_udp(1)))
         sock.settimeout(5.0)
         parser = ML.MAVLink(None)
         datagrams = []  # per datagram: its sequence numbers, and its ATTITUDEs' stamps (ms)
@@ -406,11 +461,11 @@ def test_a_sitl_behind_the_wall_clock_still_sends_every_frame_whole_and_in_order
     assert max(len(stamps) for _, stamps in datagrams) >= 3
 
 
-def test_sigterm_stops_cleanly_and_the_tlog_opens_in_mavlogdump(sitl, links, tmp_path) -> None:
+def test_sigterm_stops_cleanly_and_the_tlog_opens_in_mavlogdump(sitl, link1, tmp_path) -> None:
     """SIGTERM flushes the logs; mavlogdump.py reads the tlog, with messages in and out."""
-    links[0].wait_gps_fix()
-    assert links[0].set_mode("GUIDED") == ACCEPTED
-    links[0].wait_message("HEARTBEAT", 3.0, lambda m: m.custom_mode == 4)
+    link1.wait_gps_fix()
+    assert link1.set_mode("GUIDED") == ACCEPTED
+    link1.wait_message("HEARTBEAT", 3.0, lambda m: m.custom_mode == 4)
     code, out = sitl.stop(signal.SIGTERM), sitl.text
     assert code == 0 and "Traceback" not in out
     assert "logs flushed" in out
@@ -435,9 +490,9 @@ def test_sigterm_stops_cleanly_and_the_tlog_opens_in_mavlogdump(sitl, links, tmp
     assert len(_truth(tmp_path / "truth.csv")) > 10
 
 
-def test_position_targets_in_local_and_body_offset_frames(links) -> None:
+def test_position_targets_in_local_and_body_offset_frames(link2) -> None:
     """Position targets are honoured in LOCAL_NED and BODY_OFFSET_NED."""
-    link = links[1]
+    link = link2
     link.take_off(5.0)
     link.wait_altitude(4.7, 5.3, 20.0)
     start = link.wait_message("LOCAL_POSITION_NED", 1.0)

@@ -45,7 +45,7 @@ def sitl(tmp_path):
 
 @pytest.fixture
 def link(sitl):
-    client = SimLink(5760, 1)
+    client = SimLink(1)
     client.wait_gps_fix()
     yield client
     client.close()

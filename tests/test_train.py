@@ -38,6 +38,14 @@ def _log(out: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
+def _complete_rows(log: Path) -> int:
+    """Rows of a log that another process may be appending to: whole lines only."""
+    try:
+        return max(log.read_text().count("\n") - 1, 0)
+    except FileNotFoundError:
+        return 0
+
+
 def _weights(out: Path) -> list[torch.Tensor]:
     state = torch.load(out / "policy.pt", weights_only=False)
     return [t for agent in state["agents"] for t in agent["online"].values()]
@@ -149,21 +157,22 @@ def test_per_step_updates_learn_inside_an_episode_in_one_process(
 def test_a_run_killed_and_resumed_ends_where_an_uninterrupted_one_does(
     tiny_config, tmp_path
 ) -> None:
+    episodes = 12  # long enough that the kill lands well before the end, however busy
     whole = tmp_path / "whole"
-    _train(tiny_config, whole, 6)
+    _train(tiny_config, whole, episodes)
     killed = tmp_path / "killed"
     args = [sys.executable, "-m", "mav_master.cli", "train", "--config", str(tiny_config)]
-    args += ["--episodes", "6", "--seed", "7", "--out", str(killed)]
+    args += ["--episodes", str(episodes), "--seed", "7", "--out", str(killed)]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # wait for the checkpoint after episode 2, then one more
-        if (killed / "log.csv").exists() and len(_log(killed)) >= 3:
+    while time.monotonic() < deadline:  # the checkpoint after episode 2, then one more row
+        if _complete_rows(killed / "log.csv") >= 3:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert len(_log(killed)) < 6, "the run finished before it could be killed"
-    _train(tiny_config, killed, 6, "--resume")
+    assert 3 <= _complete_rows(killed / "log.csv") < episodes, "not killed mid-run"
+    _train(tiny_config, killed, episodes, "--resume")
     assert _log(killed) == _log(whole)
     for x, y in zip(_weights(killed), _weights(whole), strict=True):
         assert torch.equal(x, y)

@@ -21,9 +21,10 @@ kernel: $(STAMP)
 demo: kernel
 	$(VENV)/bin/mav-master session --out runs/session
 
+# Two workers, as CI's two cores: each flies on SITL ports of its own (tests/processes.py).
 test: kernel
 	$(VENV)/bin/ruff check .
-	$(PYTHON) -m pytest
+	$(PYTHON) -m pytest -n 2 --dist loadgroup
 
 bench: kernel
 	$(VENV)/bin/flightsim bench --sim-seconds 120

@@ -36,9 +36,11 @@ class RealTime:
         """The monotonic wall time at which ``sim_time_s`` is due."""
         return self._start_wall_s + sim_time_s / self.speedup
 
-    def slip(self, sim_time_s: float) -> None:
-        """If ``sim_time_s`` is overdue, make it due now: the time behind is not caught up."""
-        self._start_wall_s = max(self._start_wall_s, time.monotonic() - sim_time_s / self.speedup)
+    def slip(self, sim_time_s: float, keep_s: float = 0.0) -> None:
+        """If ``sim_time_s`` is overdue by more than ``keep_s`` of simulated time, make it
+        overdue by ``keep_s``: the time behind beyond that is not caught up."""
+        latest = time.monotonic() - (sim_time_s + keep_s) / self.speedup
+        self._start_wall_s = max(self._start_wall_s, latest)
 
     def elapsed_s(self) -> float:
         """Wall time since the clock started."""

@@ -105,14 +105,20 @@ class RadioChannel:
             if self._queue:
                 timeout = max(0.0, min(timeout, self._queue[0][0] - time.monotonic()))
             for key, _ in self.selector.select(timeout):
-                self._receive(key.fileobj, key.data)
+                while self._receive(key.fileobj, key.data):
+                    pass
             self._release()
 
-    def _receive(self, sock: socket.socket, way: str) -> None:
+    def _receive(self, sock: socket.socket, way: str) -> bool:
+        """Take one datagram waiting on ``sock``; False when none is. Each turn reads a
+        socket dry, so that a busy machine loses no frame to a full socket buffer unseen:
+        only the channel's own faults lose frames, and they are counted."""
         try:
-            data, addr = sock.recvfrom(MAX_DATAGRAM)
+            data, addr = sock.recvfrom(MAX_DATAGRAM, socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            return False
         except OSError:
-            return  # nobody listening yet on the far side: as a radio, nothing is owed
+            return False  # nobody listening yet on the far side: as a radio, nothing is owed
         if way == "down":
             self.master_addr = addr
         else:
@@ -120,10 +126,10 @@ class RadioChannel:
         f = self.faults
         if any(o.covers(self.sim_time_s) for o in f.outages):
             self.stats.in_outage[way] += 1
-            return
+            return True
         if self.rng.random() < f.loss:
             self.stats.lost[way] += 1
-            return
+            return True
         delay_ms = f.latency_ms + self.rng.uniform(-f.jitter_ms, f.jitter_ms)
         self.stats.delayed[way] += 1
         self.stats.delay_ms_sum[way] += delay_ms
@@ -131,6 +137,7 @@ class RadioChannel:
         due = max(time.monotonic() + delay_ms / 1000.0 / self.speedup, self._last_due[way])
         self._last_due[way] = due
         heapq.heappush(self._queue, (due, self._order, way, data))
+        return True
 
     def _read_clock(self, data: bytes) -> None:
         for msg in self._clock.parse_buffer(data) or []:

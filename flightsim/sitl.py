@@ -31,6 +31,10 @@ POLL_EVERY_S = 0.01  # simulated time between stream checks and turns for the cl
 # the streams' messages wait meanwhile (their contents and stamps are unchanged), so that a
 # high speed-up is not spent on system calls.
 BEHIND_IO_EVERY_S = 0.05
+# Simulated time the world catches up at most when it has fallen behind the wall clock (a
+# busy machine): beyond, the time is slipped, as ArduPilot SITL's, not run through in a burst
+# that its companions could not follow.
+CATCH_UP_S = 0.5
 HOLD_POLL_S = 0.002  # wall time between looks at the clients while waiting for one
 WAIT_FOR_CLIENTS_S = 600.0  # wall time ``wait`` gives every vehicle to get a client
 
@@ -166,8 +170,10 @@ class Sitl:
                 self._outgoing += [(now, i, ALL_CLIENTS, *spec) for spec in face.due(now)]
             polls_since_io += 1
             deadline = self.clock.wall_deadline(now)
-            if polls_since_io < polls_per_io_behind and time.monotonic() >= deadline:
-                continue  # behind the wall clock: catch up before the next system calls
+            if time.monotonic() >= deadline:  # behind the wall clock
+                self.clock.slip(now, CATCH_UP_S)
+                if polls_since_io < polls_per_io_behind:
+                    continue  # catch up before the next system calls
             polls_since_io = 0
             self._hand_over()
             # One client's turn even when running behind; more only while ahead of the

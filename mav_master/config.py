@@ -66,8 +66,8 @@ class MissionConfig:
             "mission.lost_pos_sigma_m must be above ready_pos_sigma_m",
         )
         require(
-            0.0 < self.max_link_lag_s < self.stale_s,
-            "mission.max_link_lag_s must be positive and below stale_s",
+            0.0 < self.max_link_lag_s < 2.0 * self.stale_s,
+            "mission.max_link_lag_s (a round trip) must be positive and below twice stale_s",
         )
 
     def goal_ned_m(self, goal: tuple[float, ...] | None = None) -> tuple[float, float, float]:

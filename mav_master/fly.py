@@ -36,7 +36,9 @@ from mav_master.policies import Policy, Situation
 ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort in flight
 LAND_TIMEOUT_S = 120.0
 TAKEOFF_TIMEOUT_S = 60.0
-LAG_PROBES = 4  # TIMESYNC answers read before the take-off, to judge the master's lag by
+# Simulated time the master watches how late it reads its autopilot (TIMESYNC), before its
+# first command and again with the fast streams on, before it takes off.
+PACE_WINDOW_S = 4.0
 # EXTENDED_SYS_STATE's rate: its landed state tells a refused repeat of a take-off or a
 # landing from a refusal (pair_link.py), and drone 2's take-off leads drone 1's by as long.
 LANDED_STATE_INTERVAL_US = 1e5
@@ -91,7 +93,10 @@ class FlightLog:
             "commands": dict(link.commands),
             "command_sends": dict(link.sends),
             "resends": sum(link.sends.values()) - sum(link.commands.values()),
-            "lag_max_s": max((lag for _, lag in link.lags_s), default=None),
+            "lag_max_s": {
+                str(s): max((lag for _, sysid, lag in link.lags_s if sysid == s), default=None)
+                for s in (link.master_sysid, link.slave_sysid)
+            },
             "goal_s": self.goal_s,
             "flight_time_s": (
                 None
@@ -138,11 +143,15 @@ class Mission:
     # --- phases -----------------------------------------------------------------------------
 
     def prepare(self) -> None:
-        """Both homes, the estimator's fast streams, a 3D fix and a converged estimate."""
+        """Both homes, the estimator's fast streams, a 3D fix and a converged estimate; and
+        a master that reads its autopilot in time, before any command and again with the
+        fast streams on."""
         link, cfg = self.link, self.config
         self._say("waiting", "waiting for both drones: GPS fix, home, estimator")
         interval_us = 1e6 / cfg.estimator.imu_rate_hz
         link.wait_until(lambda: len(link.homes) == 2, cfg.mission.ready_timeout_s, "both homes")
+        self._require_pace(link.first_time_s, wait=False)
+        fast_since_s = link.time_s
         for msg_id in FAST_STREAMS:
             link.command(self.both, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
         link.command(
@@ -151,7 +160,6 @@ class Mission:
             mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
             LANDED_STATE_INTERVAL_US,
         )
-        probes = len(link.lags_s)
         link.start_estimators()
         sigma = cfg.mission.ready_pos_sigma_m
 
@@ -165,19 +173,29 @@ class Mission:
             )
 
         link.wait_until(healthy, cfg.mission.ready_timeout_s, "a converged estimate")
-        link.wait_until(
-            lambda: len(link.lags_s) >= probes + LAG_PROBES,
-            cfg.mission.ready_timeout_s,
-            f"{LAG_PROBES} TIMESYNC answers from drone {link.master_sysid}",
-        )
-        worst_s = max(lag for _, lag in link.lags_s[probes:])
-        if worst_s > cfg.mission.max_link_lag_s:
-            raise MissionError(
-                f"this master reads drone {link.master_sysid}'s autopilot up to {worst_s:.1f} s "
-                "of its clock late (TIMESYNC), more than mission.max_link_lag_s "
-                f"({cfg.mission.max_link_lag_s:g} s): the mission's waits cannot hold at this "
-                "speed-up; not taking off (run the SITL slower, or let it pace its clients)"
+        self._require_pace(fast_since_s)
+
+    def _require_pace(self, since_s: float, wait: bool = True) -> None:
+        """How late this master hears each drone since ``since_s``, by TIMESYNC (watched for
+        PACE_WINDOW_S, unless not to ``wait``): beyond ``max_link_lag_s``, the mission's
+        waits cannot hold, and it says so in a sentence instead of failing in the air."""
+        link, limit_s = self.link, self.config.mission.max_link_lag_s
+        if wait:
+            link.wait_until(
+                lambda: link.time_s >= since_s + PACE_WINDOW_S,
+                PACE_WINDOW_S + self.config.mission.ready_timeout_s,
+                f"{PACE_WINDOW_S:g} s of TIMESYNC answers",
             )
+        for sysid in self.both:
+            worst_s = link.lag_s(sysid, since_s)
+            if worst_s > limit_s:
+                raise MissionError(
+                    f"this master hears drone {sysid} up to {worst_s:.1f} s of its clock late "
+                    f"(TIMESYNC, both ways), more than mission.max_link_lag_s ({limit_s:g} s): "
+                    f"its {self.config.mission.stale_s:g} s waits cannot hold; not taking off "
+                    "(a radio link this slow, or a SITL faster than this machine lets the "
+                    "companions read: run it slower, or let it pace its clients)"
+                )
 
     def take_off(self) -> None:
         """GUIDED, arm and take off both together; wait until both are up."""
@@ -283,7 +301,8 @@ class Mission:
     def _abort(self) -> None:
         """Bring the pair down together, and wait until both are heard disarmed; best effort.
 
-        Grounded or taking off, both land at once. In flight, both hold in BRAKE for
+        Before the take-off nothing is armed, and nothing is sent. Taking off (arming
+        included), both land at once. In flight, both hold in BRAKE for
         ABORT_HOLD_S, then land. Drone 2 unheard (the radio link) is landed by its relay's
         failsafe ``radio_lost_land_s`` after it last heard the master: the own drone holds
         (in BRAKE in flight; in a take-off, climbing on to drone 2's height) until then, or
@@ -292,6 +311,9 @@ class Mission:
         heard.
         """
         link, slave = self.link, self.link.slave_sysid
+        if self.phase == "ground":
+            self._say("abort", "abort: before the take-off; both stay on the ground")
+            return
         try:
             land_at_s = link.time_s
             if self.phase == "flight":

@@ -25,12 +25,12 @@ from mav_master.estimator import FAST_STREAMS, DroneEstimator
 
 POLL_S = 0.02  # the longest wait for input: wall time live, simulated time in-process
 ACK_TIMEOUT_S = 5.0  # simulated seconds for every addressed drone to acknowledge a command
-# An unanswered command is sent again after this much simulated time (beyond a round trip
-# through both companions at 20x on a busy machine), and each further time after twice as
-# long as the last: four sends within ACK_TIMEOUT_S, however late the answers come.
-ACK_RETRY_S = 0.5
+# An unanswered command is sent again after this much simulated time, and each further time
+# after twice as long as the last: five sends within ACK_TIMEOUT_S, however late a busy
+# machine or a lossy link lets the answers come.
+ACK_RETRY_S = 0.25
 CLOCK_WALL_TIMEOUT_S = 30.0  # wall seconds for the own autopilot's first timestamp
-LAG_PROBE_EVERY_S = 0.5  # simulated time between TIMESYNC requests to the own autopilot
+LAG_PROBE_EVERY_S = 0.5  # simulated time between TIMESYNC requests to each autopilot
 _ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 _UP = (mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR)
 _COMING_DOWN = (mavlink.MAV_LANDED_STATE_LANDING, mavlink.MAV_LANDED_STATE_ON_GROUND)
@@ -79,10 +79,12 @@ class PairLink:
         self._report_serial: dict[tuple[int, str], int] = {}  # (sysid, kind): the newest
         self._next_heartbeat_s = 0.0
         self._next_probe_s = 0.0
-        # How late the master reads its own autopilot, in simulated seconds, by TIMESYNC: the
-        # autopilot's clock when it answered a request, less the clock the master had read
-        # when it sent it. One entry per answer.
-        self.lags_s: list[tuple[float, float]] = []  # (time_s of the answer, lag_s)
+        # How late the master hears each drone, in simulated seconds, by TIMESYNC: the drone's
+        # clock when it answered a request, less the drone's clock as the master had heard
+        # it when it sent the request; for drone 2 that is the whole way through the radio
+        # link and the slave, both ways. One entry per answer: (time_s, sysid, lag_s).
+        self.lags_s: list[tuple[float, int, float]] = []
+        self._probes: set[tuple[int, int]] = set()  # (sysid, ts1 in ns) of requests sent
         self.commands: Counter[str] = Counter()  # COMMAND_LONGs asked for, by command
         self.sends: Counter[str] = Counter()  # COMMAND_LONGs sent, by command, re-sends too
 
@@ -95,9 +97,10 @@ class PairLink:
             self._handle(msg, link_sysid)
         if self.clock_known and self.time_s >= self._next_probe_s:
             self._next_probe_s = self.time_s + LAG_PROBE_EVERY_S
-            self.send(
-                self.master_sysid, mavlink.MAVLink_timesync_message(0, round(self.time_s * 1e9))
-            )
+            for sysid, clock_s in self.clocks_s.items():
+                ts1_ns = round(clock_s * 1e9)
+                self._probes.add((sysid, ts1_ns))
+                self.send(sysid, mavlink.MAVLink_timesync_message(0, ts1_ns))
         if self.time_s >= self._next_heartbeat_s:
             self._next_heartbeat_s = self.time_s + 1.0 / self.config.link.heartbeat_hz
             self.send(
@@ -137,8 +140,10 @@ class PairLink:
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_states[sysid] = msg.landed_state
             self._report_serial[(sysid, kind)] = self._serial
-        elif kind == "TIMESYNC" and msg.tc1 != 0 and sysid == self.master_sysid:
-            self.lags_s.append((self.time_s, max(0.0, (msg.tc1 - msg.ts1) / 1e9)))
+        elif kind == "TIMESYNC" and msg.tc1 != 0:
+            if (sysid, msg.ts1) in self._probes:  # an answer to one of ours
+                self._probes.discard((sysid, msg.ts1))
+                self.lags_s.append((self.time_s, sysid, max(0.0, (msg.tc1 - msg.ts1) / 1e9)))
         elif kind == "HOME_POSITION":
             self.homes[sysid] = home_of(msg)
         elif kind == "GPS_RAW_INT":
@@ -147,6 +152,14 @@ class PairLink:
         if estimator is not None:
             with self.cpu.part(f"ekf drone {sysid}"):
                 estimator.feed(msg)
+
+    def lag_s(self, sysid: int, since_s: float) -> float:
+        """How late the master has heard drone ``sysid`` since ``since_s`` (the master's
+        clock), by the TIMESYNC answers that came. A request unanswered is not counted: on
+        a lossy link it is as likely lost as late."""
+        return max(
+            (lag for t_s, s, lag in self.lags_s if s == sysid and t_s >= since_s), default=0.0
+        )
 
     def start_estimators(self) -> None:
         """Home is the midpoint of the two drones' homes; both estimators work from it, on the
@@ -202,47 +215,55 @@ class PairLink:
 
         Safe to repeat: a drone that has not answered is sent the command again after
         ACK_RETRY_S, then after twice as long each time (``confirmation`` counting the
-        sends), so that a lossy link or a busy machine costs time, not the mission. An
-        ACCEPTED of any send stands. A refusal stands only when the drone's next report
-        (HEARTBEAT; EXTENDED_SYS_STATE for a take-off or a landing) does not show what the
-        command asks for: the refusal of a repeat whose first send took effect (already
-        armed, in the mode, flying) is success. MissionError on a refusal that stands, or
-        when a drone has not answered within ACK_TIMEOUT_S."""
+        sends), so that a lossy link or a busy machine costs time, not the mission. A drone
+        has done it on an ACCEPTED of any send, or as soon as a report of its own sent after
+        the command (HEARTBEAT; EXTENDED_SYS_STATE for a take-off or a landing) shows what
+        the command asks for, whether or not an acknowledgement got through. A refusal
+        stands only when the drone's next report does not show it: the refusal of a repeat
+        whose first send took effect (already armed, in the mode, flying) is success.
+        MissionError on a refusal that stands, or when a drone has not done it within
+        ACK_TIMEOUT_S."""
         for sysid in sysids:
             self._acks.pop((sysid, command), None)
         name = mavlink.enums["MAV_CMD"][command].name
         self.commands[name] += 1
         effect = _EFFECTS.get(command)
+        first_serial = self._serial  # reports after it were sent after the command
         sent = 0
         next_send_s = -math.inf
+        done: set[int] = set()
         refused: dict[int, int] = {}
 
-        def settled(sysid: int) -> bool:
-            results = self._acks.get((sysid, command))
-            if not results:
-                return False
+        def settle(sysid: int) -> None:
+            results = self._acks.get((sysid, command), [])
             if any(result == _ACCEPTED for result, _ in results):
-                return True
-            result, serial = results[0]
-            if effect is None:
-                refused[sysid] = result
-                return True
-            kind, shows = effect
-            if self._report_serial.get((sysid, kind), -1) < serial:
-                return False  # its next report says whether the command took effect
-            if not shows(self, sysid, params):
-                refused[sysid] = result
-            return True
+                done.add(sysid)
+                return
+            if effect is not None:
+                kind, shows = effect
+                reported = self._report_serial.get((sysid, kind), -1)
+                if reported > first_serial and shows(self, sysid, params):
+                    done.add(sysid)
+                    return
+                if results and reported > results[0][1]:  # its report after the refusal
+                    refused[sysid] = results[0][0]
+            elif results:
+                refused[sysid] = results[0][0]
 
         def answered() -> bool:
             nonlocal sent, next_send_s
-            unanswered = [s for s in sysids if not self._acks.get((s, command))]
+            for sysid in sysids:
+                if sysid not in done and sysid not in refused:
+                    settle(sysid)
+            unanswered = [
+                s for s in sysids if s not in done and not self._acks.get((s, command))
+            ]
             if unanswered and self.time_s >= next_send_s:
                 for sysid in unanswered:
                     self.send(sysid, command_long(sysid, command, *params, confirmation=sent))
                 next_send_s = self.time_s + ACK_RETRY_S * 2**sent
                 sent += 1
-            return all(settled(s) for s in sysids)
+            return len(done) + len(refused) == len(sysids)
 
         who = ", ".join(f"drone {s}" for s in sysids)
         try:

@@ -202,6 +202,8 @@ def check(msg: mavlink.MAVLink_message, config: SlaveConfig) -> str | None:
     kind = msg.get_type()
     if kind == "HEARTBEAT":
         return None
+    if kind == "TIMESYNC":  # the master asking the autopilot for its time (it has no target)
+        return None if msg.tc1 == 0 else "not on the allow-list"
     if getattr(msg, "target_system", None) != link.sysid:
         return "not for this drone"
     if kind == "COMMAND_LONG":

@@ -16,6 +16,12 @@ from mav_master.learner_config import DEFAULT_LEARNER
 HOVER_ALT_M = 5.0
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The slow flights first, so that two workers finish together instead of one starting
+    the longest last."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 @pytest.fixture(autouse=True)
 def _clients_end_with_their_test():
     yield

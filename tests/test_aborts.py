@@ -15,7 +15,7 @@ import pytest
 from mav_client import SimLink
 from processes import PORTS, READY_S, make_key, master_fly, sitl, slave
 from pymavlink import mavutil
-from truth import came_down_together
+from truth import came_down_together, rows
 
 from mav_master.session import Child
 
@@ -109,10 +109,10 @@ def test_an_estimate_lost_in_flight_brakes_then_lands_both(stack) -> None:
     _truth_once_both_disarmed(workdir, sim)
 
 
-def _radio(workdir: Path) -> Child:
-    """``flightsim radio`` between the companions, passing everything: the test stops it."""
+def _radio(*faults: str) -> Child:
+    """``flightsim radio`` between the companions, with ``faults``: the test stops it."""
     args = ["radio", "--speedup", "20", "--listen", str(PORTS.channel), "--to", str(PORTS.radio)]
-    child = Child.start("flightsim radio", "flightsim.cli", args)
+    child = Child.start("flightsim radio", "flightsim.cli", [*args, *faults])
     child.wait_for("radio: relaying", READY_S)
     return child
 
@@ -121,7 +121,7 @@ def test_the_radio_lost_in_the_take_off_holds_drone_1_until_drone_2_lands(stack)
     """The radio channel stops as drone 2 climbs (by its own altitude): the master aborts,
     drone 1 climbs on, holds until drone 2's relay lands it, and lands with it."""
     workdir, key, sim = stack
-    channel = _radio(workdir)
+    channel = _radio()
     try:
         master = master_fly(
             workdir, key, "--goal", GOAL, "--slave", f"udpout:127.0.0.1:{PORTS.channel}"
@@ -140,3 +140,24 @@ def _aborted_radio(master: Child, why: str) -> None:
     assert f"abort: {why}" in master.text, master.text
     assert "holding until" in master.text and "when its relay lands it" in master.text
     assert "drone 2 unheard (its relay lands it)" in master.text, master.text
+
+
+def test_a_link_too_slow_for_the_waits_is_refused_before_the_take_off(stack) -> None:
+    """A radio link with 2 s of latency each way: the master hears drone 2 4 s late, which its
+    2 s waits cannot hold. It measures that by TIMESYNC while it gets ready, says so in one
+    sentence, and takes nothing off the ground."""
+    workdir, key, sim = stack
+    channel = _radio("--latency-ms", "2000")
+    try:
+        slave_link = f"udpout:127.0.0.1:{PORTS.channel}"
+        master = master_fly(workdir, key, "--goal", GOAL, "--slave", slave_link)
+        assert master.wait(240) == 3, master.text
+        assert "this master hears drone 2 up to" in master.text, master.text
+        assert "its 2 s waits cannot hold; not taking off" in master.text
+        assert "abort: before the take-off; both stay on the ground" in master.text
+        assert "Traceback" not in master.text
+    finally:
+        channel.stop()
+    assert sim.stop() == 0
+    log = rows(workdir / "truth.csv")
+    assert {r["v1_armed"] for r in log} == {"0"} and {r["v2_armed"] for r in log} == {"0"}

@@ -170,6 +170,7 @@ def ray_head(tmp_path) -> tuple[str, dict[str, str]]:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one Ray at a time on the machine
 def test_compare_runs_on_a_ray_cluster(tiny_config, tmp_path, ray_head) -> None:
     """`mav-master compare --ray ADDRESS` as a user runs it against a cluster: each run a Ray
     task there, the SB3 baseline and oracle-free independent agents among them."""
@@ -190,6 +191,7 @@ def test_compare_runs_on_a_ray_cluster(tiny_config, tmp_path, ray_head) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")
 def test_ray_local_gives_the_summary_the_process_pool_gives(tiny_config, tmp_path) -> None:
     variants = "master,independent-own"
     pool = _compare(tiny_config, tmp_path / "a", tmp_path / "wa", variants)

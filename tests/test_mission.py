@@ -6,6 +6,7 @@ import csv
 import json
 import math
 import os
+import re
 import signal
 import socket
 import time
@@ -193,24 +194,33 @@ def test_killing_the_master_makes_the_slave_hold_then_land(stack) -> None:
 @pytest.mark.slow
 def test_stale_telemetry_from_the_slave_aborts_to_a_hold_then_a_landing(stack) -> None:
     """Killing the slave silences drone 2: the master holds both through what may be an
-    outage, then gives up on it, lands its own drone and exits 3."""
+    outage, then gives up on it when drone 2's relay would land it, lands its own drone
+    then, and exits 3."""
     workdir, key, sim, relay = stack
     master = master_fly(workdir, key, "--goal", "30,0")
     master.wait_for("t = ", 120.0)
     relay.proc.send_signal(signal.SIGKILL)
     assert master.wait(120) == 3
-    assert "drone 2 unheard since" in master.text
+    since = re.search(r"drone 2 unheard since t = ([0-9.]+) s", master.text)
+    assert since is not None, master.text
     assert "abort: radio link to drone 2 lost: unheard for more than 8 s" in master.text
     watcher = SimLink(1)
     watcher.wait_armed(False, 60.0)
     watcher.close()
     sim.stop()
     log = mavutil.mavlink_connection(str(workdir / "tlogs" / "vehicle1.tlog"))
-    modes = []
-    while (msg := log.recv_match(type="HEARTBEAT")) is not None:
-        if msg.get_srcSystem() == 1 and (not modes or modes[-1] != msg.custom_mode):
+    modes, land_s = [], None
+    while (msg := log.recv_match(type=["HEARTBEAT", "ATTITUDE"])) is not None:
+        if msg.get_srcSystem() != 1:
+            continue
+        if msg.get_type() == "ATTITUDE":
+            now_s = msg.time_boot_ms / 1000.0
+        elif not modes or modes[-1] != msg.custom_mode:
             modes.append(msg.custom_mode)
-    assert modes[-3:] == [4, 17, 9], f"drone 1 went through modes {modes}, not BRAKE then LAND"
+            land_s = now_s if msg.custom_mode == 9 else land_s
+    assert modes[-1] == 9 and 4 in modes, f"drone 1 went through modes {modes}"
+    radio_lost_land_s = load_master().mission.radio_lost_land_s
+    assert land_s >= float(since[1]) + radio_lost_land_s - 1.0, (since[1], land_s)
 
 
 def _udp_ports_of(pid: int) -> list[int]:

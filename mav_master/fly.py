@@ -36,9 +36,9 @@ from mav_master.policies import Policy, Situation
 ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort in flight
 LAND_TIMEOUT_S = 120.0
 TAKEOFF_TIMEOUT_S = 60.0
-# Simulated time the master watches how late it reads its autopilot (TIMESYNC), before its
-# first command and again with the fast streams on, before it takes off.
-PACE_WINDOW_S = 4.0
+# TIMESYNC answers from each drone, with the fast streams on, that the master judges its
+# lag by before the take-off (they come every 0.5 s, while the estimate converges).
+PACE_ANSWERS = 3
 # EXTENDED_SYS_STATE's rate: its landed state tells a refused repeat of a take-off or a
 # landing from a refusal (pair_link.py), and drone 2's take-off leads drone 1's by as long.
 LANDED_STATE_INTERVAL_US = 1e5
@@ -150,7 +150,7 @@ class Mission:
         self._say("waiting", "waiting for both drones: GPS fix, home, estimator")
         interval_us = 1e6 / cfg.estimator.imu_rate_hz
         link.wait_until(lambda: len(link.homes) == 2, cfg.mission.ready_timeout_s, "both homes")
-        self._require_pace(link.first_time_s, wait=False)
+        self._require_pace(link.first_time_s, answers=0)
         fast_since_s = link.time_s
         for msg_id in FAST_STREAMS:
             link.command(self.both, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
@@ -175,19 +175,19 @@ class Mission:
         link.wait_until(healthy, cfg.mission.ready_timeout_s, "a converged estimate")
         self._require_pace(fast_since_s)
 
-    def _require_pace(self, since_s: float, wait: bool = True) -> None:
-        """How late this master hears each drone since ``since_s``, by TIMESYNC (watched for
-        PACE_WINDOW_S, unless not to ``wait``): beyond ``max_link_lag_s``, the mission's
-        waits cannot hold, and it says so in a sentence instead of failing in the air."""
+    def _require_pace(self, since_s: float, answers: int = PACE_ANSWERS) -> None:
+        """How late this master hears each drone, by the TIMESYNC answers since ``since_s``
+        (at least ``answers`` from each, waited for): beyond ``max_link_lag_s``, the
+        mission's waits cannot hold, and it says so in a sentence instead of failing in the
+        air."""
         link, limit_s = self.link, self.config.mission.max_link_lag_s
-        if wait:
-            link.wait_until(
-                lambda: link.time_s >= since_s + PACE_WINDOW_S,
-                PACE_WINDOW_S + self.config.mission.ready_timeout_s,
-                f"{PACE_WINDOW_S:g} s of TIMESYNC answers",
-            )
+        link.wait_until(
+            lambda: all(len(link.lags_since(s, since_s)) >= answers for s in self.both),
+            self.config.mission.ready_timeout_s,
+            f"{answers} TIMESYNC answers from each drone",
+        )
         for sysid in self.both:
-            worst_s = link.lag_s(sysid, since_s)
+            worst_s = max(link.lags_since(sysid, since_s), default=0.0)
             if worst_s > limit_s:
                 raise MissionError(
                     f"this master hears drone {sysid} up to {worst_s:.1f} s of its clock late "

@@ -153,13 +153,11 @@ class PairLink:
             with self.cpu.part(f"ekf drone {sysid}"):
                 estimator.feed(msg)
 
-    def lag_s(self, sysid: int, since_s: float) -> float:
+    def lags_since(self, sysid: int, since_s: float) -> list[float]:
         """How late the master has heard drone ``sysid`` since ``since_s`` (the master's
-        clock), by the TIMESYNC answers that came. A request unanswered is not counted: on
-        a lossy link it is as likely lost as late."""
-        return max(
-            (lag for t_s, s, lag in self.lags_s if s == sysid and t_s >= since_s), default=0.0
-        )
+        clock), by each TIMESYNC answer that came. A request unanswered is not counted: on a
+        lossy link it is as likely lost as late."""
+        return [lag for t_s, s, lag in self.lags_s if s == sysid and t_s >= since_s]
 
     def start_estimators(self) -> None:
         """Home is the midpoint of the two drones' homes; both estimators work from it, on the

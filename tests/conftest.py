@@ -17,9 +17,14 @@ HOVER_ALT_M = 5.0
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The slow flights first, so that two workers finish together instead of one starting
-    the longest last."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    """The slow tests first, the longest (``slow(minutes=N)``) foremost, so that two workers
+    finish together instead of one starting the longest last."""
+
+    def minutes(item: pytest.Item) -> float:
+        slow = item.get_closest_marker("slow")
+        return -1.0 if slow is None else slow.kwargs.get("minutes", 0.0)
+
+    items.sort(key=minutes, reverse=True)
 
 
 @pytest.fixture(autouse=True)

@@ -190,7 +190,7 @@ def test_compare_runs_on_a_ray_cluster(tiny_config, tmp_path, ray_head) -> None:
     assert all((work / f"{v}-seed{s}" / RESULT).exists() for v, s in runs)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(minutes=1)
 @pytest.mark.xdist_group("ray")
 def test_ray_local_gives_the_summary_the_process_pool_gives(tiny_config, tmp_path) -> None:
     variants = "master,independent-own"

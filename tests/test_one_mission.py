@@ -49,7 +49,7 @@ def test_the_env_and_a_live_flight_take_the_same_decisions(tmp_path) -> None:
     trained, outcome, env_end = _env_actions()
     assert outcome == GOAL
     key = make_key(tmp_path)
-    sim, relay = sitl(tmp_path), None
+    sim, relay = sitl(tmp_path, "--wait"), None  # time 0 once both companions are there
     try:
         relay = slave(tmp_path, key)
         master = master_fly(tmp_path, key, "--goal", ",".join(f"{g:g}" for g in GOAL_NE_M))
@@ -62,8 +62,9 @@ def test_the_env_and_a_live_flight_take_the_same_decisions(tmp_path) -> None:
     flown = [a["action"] for a in flight["actions"]]
     # The turn toward the goal is geometry: the same but for at most one near-tie, at its end or
     # the first correction after it, which the GPS noise decides. The live stack samples that
-    # noise at other instants (its processes start while the simulator runs, later on a loaded
-    # machine), so the corrections after it are alike, not identical, and both end at one place.
+    # noise at other instants (its mission starts once its companions have connected and
+    # read the first telemetry), so the corrections after it are alike, not identical, and
+    # both end at one place.
     turn = zip(flown[:TURN_DECISIONS], trained[:TURN_DECISIONS], strict=True)
     assert sum(live != env for live, env in turn) <= TURN_DIFFERENCES, (trained, flown)
     assert abs(len(flown) - len(trained)) <= MAX_EXTRA_DECISIONS, (trained, flown)

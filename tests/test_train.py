@@ -198,7 +198,7 @@ class RandomPolicy:
         return Action(int(self.rng.integers(3)))
 
 
-@pytest.mark.slow
+@pytest.mark.slow(minutes=9)
 def test_a_short_training_run_on_the_wide_scenario_beats_a_random_policy(tmp_path) -> None:
     """Goals 5-35 m at any bearing: a quarter of the default budget already delivers where
     random actions do not, on evaluation seeds it never trained on."""

@@ -16,7 +16,8 @@ def rows(path: Path) -> list[dict[str, str]]:
 
 def came_down_together(path: Path) -> list[dict[str, str]]:
     """The truth log's rows, once it shows the pair down together: both drones disarmed near
-    each other, and the object never dropped, set down if it was ever lifted."""
+    each other, and the object never dropped: set down if it was ever lifted clear, else set
+    down or still where it lay."""
     log = rows(path)
     assert "dropped" not in {r["payload_state"] for r in log}, "the object was dropped"
     last = log[-1]
@@ -27,5 +28,6 @@ def came_down_together(path: Path) -> list[dict[str, str]]:
     )
     assert apart < NEAR_M, f"the drones ended {apart:.1f} m apart"
     lifted = max(-float(r["payload_d_m"]) for r in log) > 0.3
-    assert last["payload_state"] == ("set down" if lifted else "attached"), last["payload_state"]
+    expected = {"set down"} if lifted else {"set down", "attached"}
+    assert last["payload_state"] in expected, last["payload_state"]
     return log

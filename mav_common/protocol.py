@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import enum
 import time
+from collections.abc import Callable, Iterator, Sequence
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 AUTOPILOT_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
+READ_ROUNDS = 100  # the most messages ``read_in_turn`` takes from each link in one call
 GPS_FIX_3D = mavlink.GPS_FIX_TYPE_3D_FIX
 GPS_FIX_NONE = mavlink.GPS_FIX_TYPE_NO_FIX
 
@@ -89,3 +91,22 @@ def timesync_answer(msg: mavlink.MAVLink_message) -> mavlink.MAVLink_timesync_me
     if msg.get_type() != "TIMESYNC" or msg.tc1 != 0:
         return None
     return mavlink.MAVLink_timesync_message(time.monotonic_ns(), msg.ts1)
+
+
+def read_in_turn(
+    readers: Sequence[Callable[[], mavlink.MAVLink_message | None]], rounds: int = READ_ROUNDS
+) -> Iterator[tuple[int, mavlink.MAVLink_message]]:
+    """The messages waiting on several links (each a ``recv_msg``), with the index of their
+    reader: one from each link in turn, until all are read or ``rounds`` rounds have passed.
+    A link that is never empty (an autopilot whose world goes on as soon as its TIMESYNC is
+    answered) neither leaves the others unread nor keeps the caller from its other work."""
+    waiting = list(range(len(readers)))
+    for _ in range(rounds):
+        for index in list(waiting):
+            msg = readers[index]()
+            if msg is None:
+                waiting.remove(index)
+            else:
+                yield index, msg
+        if not waiting:
+            return

@@ -14,7 +14,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.cpu import CpuAccount
-from mav_common.protocol import timesync_answer
+from mav_common.protocol import read_in_turn, timesync_answer
 from mav_common.radio import refusal
 from mav_common.tlog import TlogWriter
 from mav_master.pair_link import MissionError
@@ -50,21 +50,23 @@ class SocketTransport:
 
     def receive(self, wait_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
         out = []
+        readers = (
+            self.cpu.timed("parse autopilot", self.own.recv_msg),
+            self.cpu.timed("parse radio", self.radio.recv_msg),
+        )
         try:
             select.select([self.own.fd, self.radio.fd], [], [], wait_s)
-            with self.cpu.part("parse autopilot"):
-                while (msg := self.own.recv_msg()) is not None:
+            for index, msg in read_in_turn(readers):
+                if index == 0:
                     self._log("autopilot", msg)
                     self._own_heard_wall = time.monotonic()
                     answer = timesync_answer(msg)
                     if answer is not None:
                         self.send(self.master_sysid, answer)
                     out.append((self.master_sysid, msg))
-            with self.cpu.part("parse radio"):
-                while (msg := self.radio.recv_msg()) is not None:
-                    if msg.get_type() == "BAD_DATA":
-                        self.dropped[refusal(msg, self.key)] += 1
-                        continue
+                elif msg.get_type() == "BAD_DATA":
+                    self.dropped[refusal(msg, self.key)] += 1
+                else:
                     self._log("radio", msg)
                     out.append((self.slave_sysid, msg))
         except OSError as exc:

@@ -23,6 +23,7 @@ from mav_common.protocol import (
     IGNORE_ACC,
     IGNORE_POS,
     Mode,
+    read_in_turn,
     set_mode,
     timesync_answer,
 )
@@ -99,20 +100,15 @@ class Relay:
     # --- the loop ---------------------------------------------------------------------------
 
     def poll(self) -> None:
-        """Handle everything waiting on both links, then check the failsafe."""
-        part = self.stats.cpu.part
-        while True:
-            with part("parse autopilot"):
-                msg = self.autopilot.recv_msg()
-            if msg is None:
-                break
-            self._from_autopilot(msg)
-        while True:
-            with part("parse radio"):
-                msg = self.radio.recv_msg()
-            if msg is None:
-                break
-            self._from_radio(msg)
+        """Handle what waits on both links, a message from each in turn, then check the
+        failsafe."""
+        timed = self.stats.cpu.timed
+        readers = (
+            timed("parse autopilot", self.autopilot.recv_msg),
+            timed("parse radio", self.radio.recv_msg),
+        )
+        for index, msg in read_in_turn(readers):
+            (self._from_autopilot, self._from_radio)[index](msg)
         self._failsafe()
 
     def _log(self, link: str, frame: bytes) -> None:

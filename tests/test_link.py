@@ -1,13 +1,18 @@
-"""The radio link's key files and the reasons a signed link refuses a frame."""
+"""The radio link's key files, the reasons a signed link refuses a frame, and reading two
+links in turn."""
 
 from __future__ import annotations
 
 import hashlib
+import select
+import socket
 
 import pytest
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.errors import ConfigError
+from mav_common.protocol import READ_ROUNDS, read_in_turn
 from mav_common.radio import load_key, rejection_reason
 
 HEX = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff"
@@ -52,3 +57,24 @@ def test_rejection_reasons() -> None:
     assert rejection_reason(_frame(None), key) == "unsigned"
     assert rejection_reason(_frame(bytes(32)), key) == "wrong key"
     assert rejection_reason(_frame(key), key) == "replayed or stale timestamp"
+
+
+def test_a_busy_link_does_not_keep_a_quiet_one_unread() -> None:
+    """Two real UDP links, one with 300 frames waiting and one with a single frame: the single
+    frame is read in the first round, and one call reads at most READ_ROUNDS from each."""
+    busy, quiet = (mavutil.mavlink_connection("udpin:127.0.0.1:0") for _ in range(2))
+    try:
+        out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for _ in range(300):
+            out.sendto(_frame(None), busy.port.getsockname())
+        out.sendto(_frame(None), quiet.port.getsockname())
+        # Sent in order on loopback: once the last has come, so have all before it.
+        assert select.select([quiet.fd], [], [], 5.0)[0]
+        read = [index for index, _ in read_in_turn((busy.recv_msg, quiet.recv_msg))]
+        assert read.index(1) <= 1 and read.count(1) == 1
+        assert read.count(0) == READ_ROUNDS
+        assert len([m for _, m in read_in_turn((busy.recv_msg,))]) == READ_ROUNDS
+        out.close()
+    finally:
+        busy.close()
+        quiet.close()

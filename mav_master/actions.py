@@ -83,3 +83,20 @@ def setpoints(
         )
         for sysid, speed in ((left_sysid, speeds.left_mps), (right_sysid, speeds.right_mps))
     ]
+
+
+class PeriodGrid:
+    """The decision periods, on one grid: a period that begins late (the links read in
+    batches, as a busy machine lets them) ends on time all the same, so that each action
+    lasts ``period_s`` on average, as in training, instead of a batch longer each time. A
+    period that begins a whole period late starts the grid afresh."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.end_s = -math.inf  # when the current period is due to end
+
+    def begin(self, now_s: float) -> float:
+        """A period begun at ``now_s``: its end."""
+        start_s = self.end_s if now_s - self.period_s < self.end_s <= now_s + 1e-9 else now_s
+        self.end_s = start_s + self.period_s
+        return self.end_s

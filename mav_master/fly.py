@@ -21,7 +21,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.protocol import GPS_FIX_3D, Mode, mode_params, set_mode
-from mav_master.actions import HOLD, WheelSpeeds, setpoints, wheel_speeds
+from mav_master.actions import HOLD, PeriodGrid, WheelSpeeds, setpoints, wheel_speeds
 from mav_master.config import MasterConfig
 from mav_master.estimator import (
     FAST_STREAMS,
@@ -89,7 +89,7 @@ class FlightLog:
             ),
             "cpu": cpu.as_dict(span_s),
             "radio_dropped": dict(link.transport.dropped),
-            # Each command asked for, and how many times it was sent: re-sends are the rest.
+            # Each command asked of a drone, and how many times it was sent: re-sends the rest.
             "commands": dict(link.commands),
             "command_sends": dict(link.sends),
             "resends": sum(link.sends.values()) - sum(link.commands.values()),
@@ -124,6 +124,7 @@ class Mission:
         self._observation = PairObservation(config.state.frame)
         self.phase = "ground"  # ground, take-off, flight: how an abort brings the pair down
         self._next_land_s = 0.0  # when an abort tells an unheard drone 2 to land again
+        self._periods = PeriodGrid(config.actions.period_s)
 
     def fly(self, policy: Policy) -> FlightLog:
         """The whole mission; a MissionError on the way aborts it to a hold and a landing."""
@@ -239,13 +240,14 @@ class Mission:
     def fly_period(
         self, speeds: WheelSpeeds, watch: Callable[[], str | None] = lambda: None
     ) -> str | None:
-        """One decision period: send ``speeds``, re-send them at ``resend_hz``, read the links.
+        """One decision period (on the ``PeriodGrid``): send ``speeds``, re-send them at
+        ``resend_hz``, read the links.
 
         Returns ``GOAL`` once the estimated midpoint is within the goal radius, or what
         ``watch`` (asked after every read) returns first; None when the period ends.
         """
         link, actions = self.link, self.config.actions
-        end_s = link.time_s + actions.period_s - 1e-9
+        end_s = self._periods.begin(link.time_s) - 1e-9
         next_send_s = link.time_s
         while link.time_s < end_s:
             if link.time_s >= next_send_s - 1e-9:

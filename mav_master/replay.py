@@ -25,7 +25,7 @@ from flightsim.plot import Track, plot_tracks
 from mav_common.errors import UserError
 from mav_common.geo import GeoOrigin
 from mav_common.protocol import AUTOPILOT_COMPID, GPS_FIX_3D, home_of
-from mav_master.actions import Action
+from mav_master.actions import Action, PeriodGrid
 from mav_master.config import MasterConfig
 from mav_master.estimator import FAST_STREAMS, DroneEstimator, PairObservation, PaperState
 from mav_master.policies import Policy, Situation
@@ -107,18 +107,19 @@ def replay(
     matches = compared = 0
     period = config.actions.period_s
     pair = vehicles[:2] if policy is not None and len(vehicles) >= 2 else None
-    last_decision_s = -math.inf
+    periods = PeriodGrid(period)  # the mission's own grid of decisions
     for _, msg in messages[_estimators_start(messages) :]:
         sysid = msg.get_srcSystem()
         if pair and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-            # Decisions come once a period; the setpoints between them are re-sends, each
-            # sent before the period ends (however late a loaded master sends it), and the
-            # next decision at its end or after, both stamped with the autopilot's exact ms.
+            # Decisions come once a period, on the mission's grid; the setpoints between them
+            # are re-sends, each sent before the period ends (however late a loaded master
+            # sends it), and the next decision at its end or after, both stamped with the
+            # autopilot's exact ms.
             decided_s = msg.time_boot_ms / 1000.0
-            if msg.target_system != pair[0] or decided_s < last_decision_s + period - 0.0005:
+            if msg.target_system != pair[0] or decided_s < periods.end_s - 0.0005:
                 continue
             if all(estimators[s].initialised for s in pair):
-                last_decision_s = decided_s
+                periods.begin(decided_s)
                 situation = Situation.of([estimators[s] for s in pair], goal, config)
                 recorded = recorded_action(msg, situation.heading_rad)
                 obs = observation.sample([estimators[s] for s in pair], goal)  # every decision

@@ -148,7 +148,7 @@ class Sitl:
                     f"{WAIT_FOR_CLIENTS_S:g} s of wall time (--wait)"
                 )
             self._serve(0.05)
-        self.clock.slip(0.0)
+        self.clock = RealTime(self.speedup)  # time 0 is now
 
     def run(self, until_s: float | None = None) -> None:
         """Fly until ``until_s`` (simulated) or until ``stop()``."""

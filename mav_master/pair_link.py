@@ -25,10 +25,13 @@ from mav_master.estimator import FAST_STREAMS, DroneEstimator
 
 POLL_S = 0.02  # the longest wait for input: wall time live, simulated time in-process
 ACK_TIMEOUT_S = 5.0  # simulated seconds for every addressed drone to acknowledge a command
-# An unanswered command is sent again after this much simulated time, and each further time
-# after twice as long as the last: five sends within ACK_TIMEOUT_S, however late a busy
-# machine or a lossy link lets the answers come.
+# An unanswered command is sent again after twice the drone's round trip (TIMESYNC), at least
+# this much simulated time, and each further time after twice as long as the last, but never
+# more than ACK_RETRY_MAX_S apart: a busy machine's slower round trips get fewer re-sends,
+# and a lossy link still five or more within ACK_TIMEOUT_S.
 ACK_RETRY_S = 0.25
+ACK_RETRY_MAX_S = ACK_TIMEOUT_S / 5
+ROUND_TRIPS_KEPT = 4  # the latest TIMESYNC answers a drone's round trip is taken from
 CLOCK_WALL_TIMEOUT_S = 30.0  # wall seconds for the own autopilot's first timestamp
 LAG_PROBE_EVERY_S = 0.5  # simulated time between TIMESYNC requests to each autopilot
 _ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -85,8 +88,9 @@ class PairLink:
         # link and the slave, both ways. One entry per answer: (time_s, sysid, lag_s).
         self.lags_s: list[tuple[float, int, float]] = []
         self._probes: set[tuple[int, int]] = set()  # (sysid, ts1 in ns) of requests sent
-        self.commands: Counter[str] = Counter()  # COMMAND_LONGs asked for, by command
-        self.sends: Counter[str] = Counter()  # COMMAND_LONGs sent, by command, re-sends too
+        # COMMAND_LONGs asked for (one a drone addressed), and sent, re-sends too, by command.
+        self.commands: Counter[str] = Counter()
+        self.sends: Counter[str] = Counter()
 
     # --- reading ----------------------------------------------------------------------------
 
@@ -153,6 +157,12 @@ class PairLink:
             with self.cpu.part(f"ekf drone {sysid}"):
                 estimator.feed(msg)
 
+    def round_trip_s(self, sysid: int) -> float:
+        """Drone ``sysid``'s round trip of late, by its latest TIMESYNC answers (0 before
+        any)."""
+        lags = [lag for _, s, lag in self.lags_s[-2 * ROUND_TRIPS_KEPT :] if s == sysid]
+        return max(lags[-ROUND_TRIPS_KEPT:], default=0.0)
+
     def lags_since(self, sysid: int, since_s: float) -> list[float]:
         """How late the master has heard drone ``sysid`` since ``since_s`` (the master's
         clock), by each TIMESYNC answer that came. A request unanswered is not counted: on a
@@ -211,12 +221,13 @@ class PairLink:
     def command(self, sysids: tuple[int, ...], command: int, *params: float) -> None:
         """COMMAND_LONG to each drone at once; return once each has done it.
 
-        Safe to repeat: a drone that has not answered is sent the command again after
-        ACK_RETRY_S, then after twice as long each time (``confirmation`` counting the
-        sends), so that a lossy link or a busy machine costs time, not the mission. A drone
-        has done it on an ACCEPTED of any send, or as soon as a report of its own sent after
-        the command (HEARTBEAT; EXTENDED_SYS_STATE for a take-off or a landing) shows what
-        the command asks for, whether or not an acknowledgement got through. A refusal
+        Safe to repeat: a drone that has not answered is sent the command again after twice
+        its round trip (at least ACK_RETRY_S), then after twice as long each time up to
+        ACK_RETRY_MAX_S (``confirmation`` counting the sends), so that a lossy link or a busy
+        machine costs time, not the mission. A drone has done it on an ACCEPTED of any send,
+        or as soon as a report of its own sent after the command (HEARTBEAT;
+        EXTENDED_SYS_STATE for a take-off or a landing) shows what the command asks for,
+        whether or not an acknowledgement got through. A refusal
         stands only when the drone's next report does not show it: the refusal of a repeat
         whose first send took effect (already armed, in the mode, flying) is success.
         MissionError on a refusal that stands, or when a drone has not done it within
@@ -224,11 +235,11 @@ class PairLink:
         for sysid in sysids:
             self._acks.pop((sysid, command), None)
         name = mavlink.enums["MAV_CMD"][command].name
-        self.commands[name] += 1
+        self.commands[name] += len(sysids)
         effect = _EFFECTS.get(command)
         first_serial = self._serial  # reports after it were sent after the command
-        sent = 0
-        next_send_s = -math.inf
+        sent = dict.fromkeys(sysids, 0)
+        next_send_s = dict.fromkeys(sysids, -math.inf)
         done: set[int] = set()
         refused: dict[int, int] = {}
 
@@ -249,25 +260,23 @@ class PairLink:
                 refused[sysid] = results[0][0]
 
         def answered() -> bool:
-            nonlocal sent, next_send_s
             for sysid in sysids:
                 if sysid not in done and sysid not in refused:
                     settle(sysid)
-            unanswered = [
-                s for s in sysids if s not in done and not self._acks.get((s, command))
-            ]
-            if unanswered and self.time_s >= next_send_s:
-                for sysid in unanswered:
-                    self.send(sysid, command_long(sysid, command, *params, confirmation=sent))
-                next_send_s = self.time_s + ACK_RETRY_S * 2**sent
-                sent += 1
+                due = sysid not in done and not self._acks.get((sysid, command))
+                if due and self.time_s >= next_send_s[sysid]:
+                    n = sent[sysid]
+                    self.send(sysid, command_long(sysid, command, *params, confirmation=n))
+                    retry_s = max(ACK_RETRY_S, 2.0 * self.round_trip_s(sysid))
+                    next_send_s[sysid] = self.time_s + min(retry_s * 2**n, ACK_RETRY_MAX_S)
+                    sent[sysid] = n + 1
             return len(done) + len(refused) == len(sysids)
 
         who = ", ".join(f"drone {s}" for s in sysids)
         try:
             self.wait_until(answered, ACK_TIMEOUT_S, f"{name} acknowledged by {who}")
         finally:
-            self.sends[name] += sent
+            self.sends[name] += sum(sent.values())
         if refused:
             results = ", ".join(
                 f"drone {s}: {mavlink.enums['MAV_RESULT'][r].name}" for s, r in refused.items()

@@ -290,11 +290,13 @@ def _summary(
     summary["radio_dropped"] = slave.get("dropped") if slave else None
     summary["radio_dropped_master"] = master.get("radio_dropped") if master else None
     summary["radio_channel"] = _json(out_dir / "radio.json")  # what a faulty channel did
+    sitl_log = _lines(out_dir / "sitl.log")
     summary["sitl_links"] = [
-        line
-        for line in _lines(out_dir / "sitl.log")
-        if line.startswith("vehicle ") and "dropped" in line
+        line for line in sitl_log if line.startswith("vehicle ") and "dropped" in line
     ]
+    # The pace the SITL kept, and how long it waited for the companions (flightsim/pacing.py).
+    summary["sitl_pace"] = next((line for line in sitl_log if line.startswith("pace: ")), None)
+    summary["resends"] = master.get("resends") if master else None
     return summary
 
 

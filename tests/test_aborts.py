@@ -126,7 +126,8 @@ def test_the_radio_lost_in_the_take_off_holds_drone_1_until_drone_2_lands(stack)
         master = master_fly(
             workdir, key, "--goal", GOAL, "--slave", f"udpout:127.0.0.1:{PORTS.channel}"
         )
-        SimLink(2, pace=False).wait_altitude(1.0, 10.0, 120.0)
+        master.wait_for("GUIDED, arm and take off", 120.0)
+        SimLink(2, pace=False).wait_altitude(1.0, 10.0, 30.0)
         os.kill(channel.proc.pid, signal.SIGSTOP)  # nothing more passes, either way
         _aborted_radio(master, "radio link to drone 2 lost during the take-off")
         _truth_once_both_disarmed(workdir, sim)

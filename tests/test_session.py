@@ -60,6 +60,7 @@ def test_the_main_job_delivers_and_leaves_a_complete_run_folder(
     assert 0.5 < summary["path_efficiency"] <= 1.05
     assert summary["cpu_per_decision_master_us"] > 0 and summary["cpu_per_command_slave_us"] > 0
     assert summary["radio_dropped"] == {}
+    assert summary["sitl_pace"].startswith("pace: ") and summary["resends"] >= 0
     for name in ("vehicle1", "vehicle2", "master-autopilot", "master-radio", "slave-autopilot"):
         assert (out / "tlogs" / f"{name}.tlog").stat().st_size > 1000
     assert (out / "truth.csv").exists() and (out / "tracks.png").read_bytes()[:4] == b"\x89PNG"

@@ -73,10 +73,10 @@ def test_banner_says_where_to_connect(sitl) -> None:
 
 def test_an_instance_moves_every_port_by_ten(tmp_path) -> None:
     """--instance N serves vehicle i on TCP 5760+10(N+i) and UDP 14550+10(N+i), as ArduPilot's
-    -I: a second SITL on the next free instance runs beside the first."""
+    -I: a second SITL on another instance runs beside the first."""
     first = start_sitl(tmp_path / "first")
     try:
-        other = INSTANCE + 2
+        other = INSTANCE + 200  # far from every worker's own (2K)
         second = Child.start(
             "flightsim sitl", "flightsim.cli", ["sitl", "--speedup", "20", "--instance", str(other)]
         )
@@ -511,3 +511,42 @@ def test_position_targets_in_local_and_body_offset_frames(link2) -> None:
         20.0,
         lambda m: math.dist((m.x, m.y, m.z), (0, 1, -7)) < 0.3 and abs(m.vz) < 0.1,
     )
+
+
+def test_the_world_keeps_the_pace_of_a_client_that_answers_timesync(sitl) -> None:
+    """A client that does not answer the vehicle's TIMESYNC requests is not waited for; one
+    that answers and then stops reading holds the world within 0.3 s of simulated time of
+    what it read (and a request's spacing); one silent for 2 s of wall time is let go."""
+    free = SimLink(2, pace=False)
+    free.recv()
+
+    def progress_s(wall_s: float) -> float:
+        """The simulated time that passes in ``wall_s`` of wall time, as vehicle 2 says."""
+        free.drain()
+        start_s = free.sim_time_s
+        time.sleep(wall_s)
+        free.drain()
+        return free.sim_time_s - start_s
+
+    assert progress_s(0.5) > 2.0  # 10 s at 20x (a busy machine less): nobody is waited for
+    paced = SimLink(1)
+    paced.wait_message("TIMESYNC", 5.0, lambda m: m.tc1 == 0)  # answered as it is read
+    read_s = paced.wait_message("ATTITUDE", 5.0).time_boot_ms / 1000.0
+    assert progress_s(1.0) < 0.3 + 0.1 + 0.2  # 20 s at 20x, had the world run on
+    queued = [m.time_boot_ms / 1000.0 for m in _queued(paced)]
+    assert max(queued) - read_s < 0.3 + 0.1 + 0.2
+    time.sleep(1.5)  # silent past STALL_WALL_S in all
+    assert progress_s(0.5) > 2.0
+    line = sitl.next_line(5.0)
+    while line is not None and "stopped answering TIMESYNC" not in line:
+        line = sitl.next_line(5.0)
+    assert line is not None and line.startswith("vehicle 1: client"), sitl.text
+
+
+def _queued(link: SimLink) -> list:
+    """The timestamped messages queued for ``link``, read without answering anything."""
+    out = []
+    while (msg := link.conn.recv_match(blocking=False)) is not None:
+        if hasattr(msg, "time_boot_ms") and msg.get_srcSystem() == link.sysid:
+            out.append(msg)
+    return out

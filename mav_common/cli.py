@@ -91,6 +91,18 @@ def outage(text: str) -> tuple[float, float]:
 RADIO_FAULTS = ("loss", "latency_ms", "jitter_ms", "outage", "seed")
 
 
+def add_instance(parser: argparse.ArgumentParser, what: str) -> None:
+    """``-I/--instance N``: every port moved by 10 N, as ArduPilot SITL's ``-I``."""
+    parser.add_argument(
+        "-I",
+        "--instance",
+        type=whole(0, 400),
+        default=0,
+        metavar="N",
+        help=f"move every port by 10 N, {what}; default 0",
+    )
+
+
 def add_radio_faults(parser: argparse._ActionsContainer, prefix: str = "") -> None:
     """The faulty radio channel's options: ``flightsim radio``'s, and ``mav-master
     session``'s with the prefix "radio-", which it hands on to ``flightsim radio``."""

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from mav_common.cli import (
     ArgumentParser,
+    add_instance,
     add_radio_faults,
     number,
     radio_fault_argv,
@@ -153,15 +154,7 @@ def _parser() -> argparse.ArgumentParser:
     ses.add_argument("--goal", type=_goal, default=None, help="N,E metres from home")
     ses.add_argument("--policy", default=DEFAULT, help="'default', 'scripted' or a file")
     ses.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
-    ses.add_argument(
-        "-I",
-        "--instance",
-        type=whole(0, 400),
-        default=0,
-        metavar="N",
-        help="move every port by 10 N (the SITL's -I, the radio link's 14700): sessions side by "
-        "side; default 0",
-    )
+    add_instance(ses, "the SITL's and the radio link's (14700): sessions side by side")
     radio = ses.add_argument_group("the radio link between the companions, made faulty (seeded)")
     add_radio_faults(radio, "radio-")
     ses.add_argument("--out", type=Path, default=None, help="run folder (default runs/session-*)")

@@ -29,15 +29,16 @@ FT_M = 0.3048
 LBF_N = 4.4482216152605
 G_MPS2 = 9.80665
 RATE_MIXER_XML = Path(__file__).resolve().parent / "aircraft" / "rate_mixer.xml"
+GROUND_REACTIONS_XML = Path(__file__).resolve().parent / "aircraft" / "ground_reactions.xml"
 WRAPPER_NAME = "carry_quad"
 TURBULENCE_MILSPEC = 3  # atmosphere/turb-type: MIL-F-8785C, Dryden spectrum
 
 # Files of the packaged model the wrapper includes; its FlightControl.xml is replaced by
-# rate_mixer.xml, and its sensor systems (absent from the package) are not needed.
+# rate_mixer.xml, its Gear.xml by ground_reactions.xml, and its sensor systems (absent from
+# the package) are not needed.
 _MODEL_PARTS = (
     ("metrics", "Metrics.xml"),
     ("mass_balance", "Mass.xml"),
-    ("ground_reactions", "Gear.xml"),
     ("propulsion", "Propulsion.xml"),
 )
 
@@ -136,6 +137,7 @@ def _wrapper_aircraft_dir(model: str, attach_below_cg_m: float) -> Path:
 <fdm_config name="{WRAPPER_NAME}" version="2.0" release="ALPHA">
   <fileheader/>
 {parts}
+  <ground_reactions file="{GROUND_REACTIONS_XML}"/>
   <system file="{RATE_MIXER_XML}"/>
   <system file="{model_dir / "Effectors.xml"}"/>
   <aerodynamics file="{model_dir / "Aero.xml"}"/>

@@ -1,5 +1,5 @@
-"""The ``flightsim`` command: ``demo`` (a short flight of the pair), ``sitl``, ``radio`` and
-``bench``."""
+"""The ``flightsim`` command: ``demo`` (a short flight of the pair), ``sitl``, ``radio``,
+``bench`` and ``scenarios`` (the world's physical properties, checked)."""
 
 from __future__ import annotations
 
@@ -13,16 +13,17 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from flightsim import kernel, pattern
+from flightsim import kernel, pattern, scenarios
 from flightsim.contacts import Event
 from flightsim.copter_params import DEFAULT_PARM, load_parm
 from flightsim.link import tcp_port, udp_port
 from flightsim.radio import Faults, Outage, RadioChannel
 from flightsim.sitl import Sitl
-from flightsim.world import World
+from flightsim.world import BrokenStateError, World
 from flightsim.world_config import DEFAULT_WORLD, HomeConfig, WorldConfig, load_world, with_wind
 from mav_common.cli import (
     ArgumentParser,
+    add_instance,
     add_radio_faults,
     number,
     run_command,
@@ -79,15 +80,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="LAT,LON,ALT,HDG",
         help="home (deg, deg, m AMSL) and the pair's heading (deg); default: world.toml",
     )
-    sitl.add_argument(
-        "-I",
-        "--instance",
-        type=whole(0, 400),
-        default=0,
-        metavar="N",
-        help="move every port by 10 N, as ArduPilot SITL's -I (vehicle i: TCP 5760+10(N+i), "
-        "UDP 14550+10(N+i)); default 0",
-    )
+    add_instance(sitl, "as ArduPilot SITL's -I (vehicle i: TCP 5760+10(N+i), UDP 14550+10(N+i))")
     sitl.add_argument(
         "--no-client-pacing",
         action="store_true",
@@ -126,6 +119,21 @@ def _parser() -> argparse.ArgumentParser:
         help="simulated seconds to fly (default 120)",
     )
     bench.add_argument("--json", action="store_true", help="print one JSON object")
+    check = sub.add_parser(
+        "scenarios",
+        help="fly seeded short scenarios of faults (releases, drops, lone landings, drags, "
+        "touch-downs) and check every step: finite, no energy from nowhere",
+    )
+    check.add_argument(
+        "--params", type=Path, default=DEFAULT_PARM, help="autopilot parameter file (NAME VALUE)"
+    )
+    check.add_argument("--world", type=Path, default=DEFAULT_WORLD, help="world TOML file")
+    check.add_argument("--count", type=whole(1, 10**6), default=500, help="default 500")
+    check.add_argument(
+        "--seed", type=whole(0, 2**31 - 1), default=0, help="draws the scenarios (default 0)"
+    )
+    check.add_argument("--first", type=whole(0, 10**9), default=0, help="first index (default 0)")
+    check.add_argument("--json", action="store_true", help="print the findings as one JSON object")
     return parser
 
 
@@ -209,6 +217,8 @@ def _sitl(args: argparse.Namespace) -> int:
         if args.wait:
             sim.wait_for_clients()
         sim.run()
+    except BrokenStateError as exc:  # said once ``finally`` has flushed the logs
+        raise BrokenStateError(f"{exc}; stopped, the truth log and the tlogs flushed") from None
     finally:
         sim.close()
     for line in sim.summary():
@@ -280,9 +290,39 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scenarios(args: argparse.Namespace) -> int:
+    base, params = load_world(args.world), load_parm(args.params)
+    every = max(args.count // 20, 1)
+
+    def progress(so_far: scenarios.Findings) -> None:
+        if so_far.scenarios % every == 0 and not args.json:
+            print(f"{so_far.scenarios}/{args.count} scenarios, {so_far.steps} steps", flush=True)
+
+    findings = scenarios.run(args.count, args.seed, base, params, args.first, progress)
+    if args.json:
+        print(json.dumps(findings.as_dict()))
+    else:
+        for problem in findings.non_finite + findings.energy_gains + findings.too_fast:
+            print(f"  {problem}")
+        print(
+            f"{findings.scenarios} scenarios (seed {args.seed}), {findings.steps} steps: "
+            f"{len(findings.non_finite)} non-finite, {len(findings.energy_gains)} energy gains, "
+            f"{len(findings.too_fast)} too fast; the fastest disarmed drone "
+            f"{findings.max_disarmed_speed_mps:.2f} m/s ({findings.max_disarmed_speed_at}); "
+            f"the largest gain {findings.max_energy_gain_j:.3f} J"
+        )
+    return 0 if findings.ok else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    command = {"demo": _demo, "bench": _bench, "sitl": _sitl, "radio": _radio}[args.command]
+    command = {
+        "demo": _demo,
+        "bench": _bench,
+        "sitl": _sitl,
+        "radio": _radio,
+        "scenarios": _scenarios,
+    }[args.command]
     return run_command("flightsim", lambda: command(args))
 
 

@@ -186,7 +186,8 @@ class Sitl:
         self.stopping = True
 
     def summary(self) -> list[str]:
-        """One line per vehicle: what it dropped and what its autopilot refused; then the
+        """One line per vehicle: what it dropped, what its autopilot refused, and the
+        telemetry it could not send as it was (a non-finite or out-of-range field); then the
         pace the world kept."""
 
         def counts(counter: Counter[str]) -> str:
@@ -198,7 +199,9 @@ class Sitl:
         lines = [
             f"vehicle {face.sysid}: dropped {counts(face.dropped)}; "
             f"refused {counts(face.refused)}; "
-            f"send errors {sent[i] if sent else 'unknown (the link process had ended)'}"
+            f"send errors {sent[i] if sent else 'unknown (the link process had ended)'}; "
+            f"telemetry not sent {counts(face.telemetry.refused)}, "
+            f"clamped {counts(face.telemetry.clamped)}"
             for i, face in enumerate(self.faces)
         ]
         wall_s = self.clock.elapsed_s()

@@ -4,12 +4,13 @@ ArduCopter fills it, and the default streams (mavlink_vehicle.py schedules them)
 from __future__ import annotations
 
 import math
+from collections import Counter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.airframe import G_MPS2
 from flightsim.autopilot import Guided
-from flightsim.message_spec import Spec, message_of
+from flightsim.message_spec import Spec, fitted, message_of
 from flightsim.mission_protocol import MissionProtocol
 from flightsim.world import Vehicle, World
 from mav_common.protocol import GPS_FIX_3D, Mode
@@ -135,12 +136,22 @@ class Telemetry:
         self.sysid = index + 1
         self.mission = mission
         self.epoch_us = epoch_us
+        self.refused: Counter[str] = Counter()  # messages not sent: a non-finite integer field
+        self.clamped: Counter[str] = Counter()  # integer fields held to their type's range
 
     def spec(self, msg_id: int) -> Spec | None:
-        """One message by id, as its encoder's arguments; None if it cannot be sent (yet)."""
+        """One message by id, as its encoder's arguments; None if it cannot be sent (yet),
+        or if a value that goes into an integer field is not finite (counted in
+        ``refused``). Integer fields beyond their range are clamped (``clamped``)."""
         builder = _BUILDERS.get(msg_id)
-        args = None if builder is None else builder(self)
-        return None if args is None else (msg_id, args)
+        if builder is None:
+            return None
+        try:
+            args = builder(self)
+        except (ValueError, OverflowError):  # int() of a NaN or an infinity
+            self.refused[mavlink.mavlink_map[msg_id].msgname] += 1
+            return None
+        return None if args is None else fitted((msg_id, args), self.clamped)
 
     def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:
         """One message by id; empty if it cannot be sent (yet)."""

@@ -20,12 +20,23 @@ from flightsim.payload import Payload
 from flightsim.sensors import Ahrs, AttitudeSample, Gps, GpsSample, Imu, ImuSample
 from flightsim.truth_log import TruthLog
 from flightsim.world_config import WorldConfig, check_divides
+from mav_common.errors import UserError
 from mav_common.geo import GeoOrigin
 from mav_common.protocol import GPS_FIX_NONE
 
 Vec3 = tuple[float, float, float]
 STILL_AIR: Vec3 = (0.0, 0.0, 0.0)
 BATTERY_STREAM = 0xBA77  # the packs' random streams, apart from the sensors'
+
+
+class BrokenStateError(UserError):
+    """A vehicle's simulated state is no longer finite: the world cannot go on."""
+
+
+def finite(state: AirframeState) -> bool:
+    """Every field of ``state`` is finite (their sum is not, when one is not)."""
+    pos, vel, roll, pitch, yaw, rates, force = state
+    return math.isfinite(sum(pos) + sum(vel) + roll + pitch + yaw + sum(rates) + sum(force))
 
 
 class Vehicle:
@@ -240,6 +251,12 @@ class World:
         if imu or gps or ap:
             self._states = states = [v.airframe.state() for v in self.vehicles]
             self._states_fresh = True
+            for v, state in zip(self.vehicles, states, strict=True):
+                if not finite(state):
+                    raise BrokenStateError(
+                        f"vehicle {v.index + 1}'s state is no longer finite at "
+                        f"t = {t:.3f} s (sim): the world cannot go on"
+                    )
             ap_dt_s = self._ap_dt_s
             for v, state in zip(self.vehicles, states, strict=True):
                 if imu:

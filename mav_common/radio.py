@@ -74,10 +74,18 @@ def signed_forward(link: mavlink.MAVLink, msg: mavlink.MAVLink_message) -> bytes
 
 
 def open_link(url: str, sysid: int, compid: int, what: str) -> mavutil.mavfile:
-    """A pymavlink connection that speaks MAVLink 2 from its first frame (signing needs it)."""
+    """A pymavlink connection that speaks MAVLink 2 from its first frame (signing needs it).
+    A TCP connection closed at the other end raises ConnectionError as it is read."""
     os.environ["MAVLINK20"] = "1"
     mavutil.set_dialect("ardupilotmega")
     try:
-        return mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
+        link = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
     except OSError as exc:
         raise UserError(f"cannot open the {what} link {url}: {exc.strerror or exc}") from None
+    if isinstance(link, mavutil.mavtcp):
+        # pymavlink prints a line and reads on at a closed TCP connection: it is an error.
+        def closed() -> None:
+            raise ConnectionError(f"the {what} link {url} was closed at the other end")
+
+        link.handle_eof = link.handle_disconnect = closed
+    return link

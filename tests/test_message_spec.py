@@ -42,3 +42,35 @@ def test_replies_with_strings_pack_the_same_after_the_round_trip(face) -> None:
         again = message_of(marshal.loads(marshal.dumps(spec_of(msg))))
         assert _frame(again) == _frame(msg)
         assert again.to_dict() == msg.to_dict()
+
+
+def _broken(world: World, index: int, vel_ned_mps: tuple[float, float, float]) -> None:
+    """Vehicle ``index``'s last-read state as a launched airframe would leave it."""
+    state = world.states[index]
+    world.states[index] = state._replace(vel_ned_mps=vel_ned_mps)
+
+
+def test_a_field_beyond_its_range_is_clamped_and_counted() -> None:
+    """428 m/s north does not fit GLOBAL_POSITION_INT's cm/s (int16): the message is sent
+    with the field at its type's limit, and the clamp counted."""
+    world = World(load_world(), load_parm(), seed=0)
+    world.run(world.config.gps.fix_delay_s + 1.0)
+    face = MavlinkVehicle(world, 1)
+    _broken(world, 1, (428.0, -428.0, 0.0))
+    msg = message_of(face.telemetry.spec(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
+    assert (msg.vx, msg.vy) == (32767, -32768)
+    _frame(msg)  # packs
+    assert face.telemetry.clamped == {
+        "GLOBAL_POSITION_INT.vx": 1,
+        "GLOBAL_POSITION_INT.vy": 1,
+    }
+
+
+def test_a_message_whose_integer_field_would_be_nan_is_not_sent_and_counted() -> None:
+    world = World(load_world(), load_parm(), seed=0)
+    world.run(world.config.gps.fix_delay_s + 1.0)
+    face = MavlinkVehicle(world, 1)
+    _broken(world, 1, (float("nan"), 0.0, 0.0))
+    assert face.telemetry.spec(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT) is None
+    assert face.telemetry.spec(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED) is not None  # floats
+    assert face.telemetry.refused == {"GLOBAL_POSITION_INT": 1}

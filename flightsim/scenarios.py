@@ -53,6 +53,9 @@ TARGET_EVERY_S = 0.5  # GUIDED velocity targets are sent again this often (GUID_
 # What the energy balance may be off by, in joules: the work is summed once a step
 # (trapezoidal), while JSBSim integrates the forces within it.
 ENERGY_TOLERANCE_J = 0.05
+# Below these speeds on the ground a drone rests: its contacts' springs are as estimated.
+SETTLED_MPS = 0.2
+SETTLED_RPS = 0.2
 SLUG_KG = 14.5939029
 SLUG_FT2_KG_M2 = 1.35581795
 LBS_FT_NM = LBF_N * FT_M
@@ -183,7 +186,7 @@ class _Energy:
         self.work_j = 0.0  # by propellers, tether and air, since the start
         self._power_w = 0.0
         self.kinetic_j = self.energy_j = 0.0
-        self.speed_mps = 0.0
+        self.speed_mps = self.rate_rps = 0.0
         self.finite = True
         self.read(dt_s=0.0)
         self._start_j = self.energy_j
@@ -208,6 +211,7 @@ class _Energy:
         self.work_j += 0.5 * (power_w + self._power_w) * dt_s
         self._power_w = power_w
         self.speed_mps = math.sqrt(u * u + v * v + w * w)
+        self.rate_rps = math.sqrt(p * p + q * q + r * r)
         ixx, iyy, izz = self.inertia_kg_m2
         self.kinetic_j = 0.5 * self.mass_kg * self.speed_mps**2
         springs_j = _springs_j(values[7] * FT_M, values[8], values[9])
@@ -219,6 +223,13 @@ class _Energy:
             + springs_j
         )
         self.finite = all(math.isfinite(x) for x in values)
+
+    @property
+    def settled(self) -> bool:
+        """Clear of the ground, or at rest on it: its energy is then known to the joule."""
+        return self.pressed_j == 0.0 or (
+            self.speed_mps < SETTLED_MPS and self.rate_rps < SETTLED_RPS
+        )
 
     @property
     def excess_j(self) -> float:
@@ -303,7 +314,8 @@ def _check(vehicle: Vehicle, energy: _Energy, where: str, findings: Findings) ->
     if gain_j > ENERGY_TOLERANCE_J:
         findings.energy_gains.append(f"{where}: disarmed, {gain_j:.3f} J gained without work")
         return False
-    energy.lowest_excess_j = min(energy.lowest_excess_j, energy.excess_j)
+    if energy.settled:  # a contact in motion holds more or less than its springs' estimate
+        energy.lowest_excess_j = min(energy.lowest_excess_j, energy.excess_j)
     if energy.speed_mps > findings.max_disarmed_speed_mps:
         findings.max_disarmed_speed_mps = energy.speed_mps
         findings.max_disarmed_speed_at = where

@@ -29,7 +29,7 @@ cdef class World:
     cdef public double dt_s, _ap_dt_s, _battery_dt_s, heading_rad, time_s
     cdef public int _imu_every, _gps_every, _ap_every, _contact_every, _battery_every
     cdef public int _log_every
-    cdef public long step_count
+    cdef public long step_count, _logged_step
     cdef public tuple _due
     cdef public list vehicles, events, _runs, _tether_ends, _states
     cdef public Payload payload

@@ -196,6 +196,7 @@ class World:
         self._states: list[AirframeState] = [v.airframe.state() for v in self.vehicles]
         self._states_fresh = True  # read since the last physics step
         self._truth_log = TruthLog(truth_log, vehicles) if truth_log else None
+        self._logged_step = -1  # the step of the truth log's last row
         if airborne_alt_m is not None:
             for v, state in zip(self.vehicles, self._states, strict=True):
                 v.autopilot.start_airborne(state)
@@ -281,6 +282,7 @@ class World:
             self.events += self.touch.check(t, drones, payload_pos)
         if log and self._truth_log is not None:
             self._truth_log.write(self._truth_row())
+            self._logged_step = k
 
     def _truth_row(self) -> list[float | int | str]:
         row: list[float | int | str] = [self.time_s]
@@ -307,7 +309,7 @@ class World:
     def close(self) -> None:
         """Ends the truth log with the state the world stopped in, then closes it."""
         if self._truth_log is not None:
-            if self.step_count % self._log_every:
+            if self._logged_step != self.step_count:  # between rows, or stopped by a broken state
                 self._truth_log.write(self._truth_row())
             self._truth_log.close()
             self._truth_log = None

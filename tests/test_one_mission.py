@@ -19,7 +19,8 @@ from mav_master.policies import ScriptedPolicy
 GOAL_NE_M = (12.0, -6.0)
 TURN_DECISIONS = 5  # the first decisions, turning toward the goal and setting off
 TURN_DIFFERENCES = 1  # of them (measured: none unloaded; one in about a third of loaded runs)
-MAX_EXTRA_DECISIONS = 5  # of about 24 (measured: 21 to 23 live against 24 in training)
+MAX_EXTRA_DECISIONS = 5  # of about 24 (measured: 17 to 23 live against 24 in training)
+PERIOD_WITHIN = 0.05  # the live decisions' mean period, relative to period_s
 END_WITHIN_M = 1.0  # the pair's true midpoints when each mission declared the goal reached
 # (measured: 0.10 to 0.28 m apart over six runs)
 
@@ -65,9 +66,16 @@ def test_the_env_and_a_live_flight_take_the_same_decisions(tmp_path) -> None:
     # noise at other instants (its mission starts once its companions have connected and
     # read the first telemetry), so the corrections after it are alike, not identical, and
     # both end at one place.
+    # A near-tie that turns the pair less or more can make those corrections fewer, so the
+    # live flight is held to training's count from above, and each of its actions to
+    # training's length on average.
     turn = zip(flown[:TURN_DECISIONS], trained[:TURN_DECISIONS], strict=True)
     assert sum(live != env for live, env in turn) <= TURN_DIFFERENCES, (trained, flown)
-    assert abs(len(flown) - len(trained)) <= MAX_EXTRA_DECISIONS, (trained, flown)
+    assert len(flown) - len(trained) <= MAX_EXTRA_DECISIONS, (trained, flown)
+    decided_s = [a["t_s"] for a in flight["actions"]]
+    mean_period_s = (decided_s[-1] - decided_s[0]) / (len(decided_s) - 1)
+    period_s = load_master().actions.period_s
+    assert abs(mean_period_s / period_s - 1.0) <= PERIOD_WITHIN, decided_s
     rows = read_truth(tmp_path / "truth.csv")
     at_goal = min(range(len(rows["t_s"])), key=lambda i: abs(rows["t_s"][i] - flight["goal_s"]))
     live_end = [(rows[f"v1_{c}_m"][at_goal] + rows[f"v2_{c}_m"][at_goal]) / 2 for c in "ne"]

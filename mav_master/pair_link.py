@@ -28,9 +28,10 @@ ACK_TIMEOUT_S = 5.0  # simulated seconds for every addressed drone to acknowledg
 # An unanswered command is sent again after twice the drone's round trip (TIMESYNC), at least
 # this much simulated time, and each further time after twice as long as the last, but never
 # more than ACK_RETRY_MAX_S apart: a busy machine's slower round trips get fewer re-sends,
-# and a lossy link still five or more within ACK_TIMEOUT_S.
+# and a lossy link still ten or so within ACK_TIMEOUT_S (at 20 % loss each way, a send and
+# its answer both pass 64 % of the time: five sends all fail one time in 160, ten in 27,000).
 ACK_RETRY_S = 0.25
-ACK_RETRY_MAX_S = ACK_TIMEOUT_S / 5
+ACK_RETRY_MAX_S = ACK_TIMEOUT_S / 10
 ROUND_TRIPS_KEPT = 4  # the latest TIMESYNC answers a drone's round trip is taken from
 CLOCK_WALL_TIMEOUT_S = 30.0  # wall seconds for the own autopilot's first timestamp
 LAG_PROBE_EVERY_S = 0.5  # simulated time between TIMESYNC requests to each autopilot

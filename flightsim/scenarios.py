@@ -155,6 +155,8 @@ def _contacts() -> list[tuple[tuple[float, float, float], float]]:
 
 
 CONTACTS = _contacts()
+# No contact touches the ground while the centre of gravity is higher than this, in any attitude.
+CONTACTS_REACH_M = max(math.dist(place, (0.0, 0.0, 0.0)) for place, _ in CONTACTS)
 
 
 class _Energy:
@@ -200,29 +202,31 @@ class _Energy:
     def read(self, dt_s: float) -> None:
         """The state after a step of ``dt_s``: its energy, and the work of the step."""
         values = [get() for get in self._get]
-        u, v, w = (x * FT_M for x in values[0:3])
-        p, q, r = values[3:6]
-        forces, moments = values[10:19], values[19:28]
-        power_w = sum(
-            (forces[3 * k] * u + forces[3 * k + 1] * v + forces[3 * k + 2] * w) * LBF_N
-            + (moments[3 * k] * p + moments[3 * k + 1] * q + moments[3 * k + 2] * r) * LBS_FT_NM
-            for k in range(3)
-        )
+        # A sum is finite only when every term is (the state's values are far from overflow).
+        self.finite = math.isfinite(sum(values))
+        u, v, w, p, q, r, h_sl_m, h_agl_ft, roll, pitch, *loads = values
+        u, v, w = u * FT_M, v * FT_M, w * FT_M
+        fx = loads[0] + loads[3] + loads[6]
+        fy = loads[1] + loads[4] + loads[7]
+        fz = loads[2] + loads[5] + loads[8]
+        ml = loads[9] + loads[12] + loads[15]
+        mm = loads[10] + loads[13] + loads[16]
+        mn = loads[11] + loads[14] + loads[17]
+        power_w = (fx * u + fy * v + fz * w) * LBF_N + (ml * p + mm * q + mn * r) * LBS_FT_NM
         self.work_j += 0.5 * (power_w + self._power_w) * dt_s
         self._power_w = power_w
         self.speed_mps = math.sqrt(u * u + v * v + w * w)
         self.rate_rps = math.sqrt(p * p + q * q + r * r)
         ixx, iyy, izz = self.inertia_kg_m2
         self.kinetic_j = 0.5 * self.mass_kg * self.speed_mps**2
-        springs_j = _springs_j(values[7] * FT_M, values[8], values[9])
+        springs_j = _springs_j(h_agl_ft * FT_M, roll, pitch)
         self.pressed_j = max(self.pressed_j, springs_j) if springs_j > 0.0 else 0.0
         self.energy_j = (
             self.kinetic_j
             + 0.5 * (ixx * p * p + iyy * q * q + izz * r * r)
-            + self.mass_kg * G_MPS2 * values[6]
+            + self.mass_kg * G_MPS2 * h_sl_m
             + springs_j
         )
-        self.finite = all(math.isfinite(x) for x in values)
 
     @property
     def settled(self) -> bool:
@@ -255,6 +259,8 @@ def _springs_j(height_m: float, roll_rad: float, pitch_rad: float) -> float:
         math.sin(pitch_rad),
         math.cos(pitch_rad),
     )
+    if height_m > CONTACTS_REACH_M:
+        return 0.0
     held_j = 0.0
     for (fwd, right, down), spring_n_per_m in CONTACTS:
         depth_m = -height_m + (-sp * fwd + sr * cp * right + cr * cp * down)
@@ -284,24 +290,31 @@ def fly(scenario: Scenario, base: WorldConfig, params: CopterParams, findings: F
         world.step()
         findings.steps += 1
         payload = world.payload
-        if payload is not None and not all(
-            math.isfinite(x) for x in (*payload.pos_ned_m, *payload.vel_ned_mps)
+        if payload is not None and not math.isfinite(
+            sum(payload.pos_ned_m) + sum(payload.vel_ned_mps)
         ):
             findings.non_finite.append(f"{label}: the object, at t = {world.time_s:.3f} s")
             break
         if not all(
-            _check(vehicle, energy, f"{label}: drone {i + 1} at t = {world.time_s:.3f} s", findings)
+            _check(vehicle, energy, label, i, world.time_s, findings)
             for i, (vehicle, energy) in enumerate(zip(world.vehicles, energies, strict=True))
         ):
             break
     findings.scenarios += 1
 
 
-def _check(vehicle: Vehicle, energy: _Energy, where: str, findings: Findings) -> bool:
-    """One drone after a step: False once a property is broken (in ``findings``)."""
+def _check(
+    vehicle: Vehicle, energy: _Energy, label: str, index: int, time_s: float, findings: Findings
+) -> bool:
+    """Drone ``index`` after the step that ended at ``time_s``: False once a property is
+    broken (in ``findings``)."""
     energy.read(vehicle.airframe.fdm.get_delta_t())
+
+    def where() -> str:
+        return f"{label}: drone {index + 1} at t = {time_s:.3f} s"
+
     if not energy.finite:
-        findings.non_finite.append(where)
+        findings.non_finite.append(where())
         return False
     if vehicle.autopilot.armed:  # thrust: only the finite state is checked
         energy.disarmed_from = None
@@ -312,16 +325,16 @@ def _check(vehicle: Vehicle, energy: _Energy, where: str, findings: Findings) ->
     gain_j = energy.excess_j - energy.lowest_excess_j - energy.pressed_j
     findings.max_energy_gain_j = max(findings.max_energy_gain_j, gain_j)
     if gain_j > ENERGY_TOLERANCE_J:
-        findings.energy_gains.append(f"{where}: disarmed, {gain_j:.3f} J gained without work")
+        findings.energy_gains.append(f"{where()}: disarmed, {gain_j:.3f} J gained without work")
         return False
     if energy.settled:  # a contact in motion holds more or less than its springs' estimate
         energy.lowest_excess_j = min(energy.lowest_excess_j, energy.excess_j)
     if energy.speed_mps > findings.max_disarmed_speed_mps:
         findings.max_disarmed_speed_mps = energy.speed_mps
-        findings.max_disarmed_speed_at = where
+        findings.max_disarmed_speed_at = where()
     if energy.speed_mps > energy.fastest_disarmed_mps():
         findings.too_fast.append(
-            f"{where}: disarmed at {energy.speed_mps:.2f} m/s, faster than it could fall"
+            f"{where()}: disarmed at {energy.speed_mps:.2f} m/s, faster than it could fall"
         )
         return False
     return True

@@ -430,8 +430,7 @@ def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
             f"  {name:18s} reached 80 % in {s['reached']}/{len(seeds)} seeds "
             f"(episodes {s['episodes_to_80']}); held-out success {mean:.0%} +- {half:.0%}"
         )
-    cpu = {k: round(v["median"], 1) for k, v in summary["processing_us"].items()}
-    print(f"  CPU per step, median (us): {cpu}; wall time {summary['wall_s'] / 60:.1f} min")
+    print(f"  wall time {summary['wall_s'] / 60:.1f} min")
     print(f"wrote {args.out / 'summary.json'} and {args.out / 'learning_curves.png'}")
     return 0
 

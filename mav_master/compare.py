@@ -369,7 +369,6 @@ def compare(
             for c in CONTRASTS
             if c.first in variants and c.second in variants
         ],
-        "processing_us": processing_per_step(config),
     }
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -502,84 +501,3 @@ def plot_curves(runs: list[dict[str, object]], variants: list[str], out_png: Pat
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
-
-
-def processing_per_step(
-    config: LearnerConfig, n: int = 2000, repeats: int = 5
-) -> dict[str, dict[str, float]]:
-    """CPU time (µs) of one step in this process, on one torch thread, after a warm-up: the
-    median, least and most of ``repeats`` repetitions of ``n`` steps each.
-
-    - master: one decision (whiten the 14-D state, one forward pass, both setpoints) and
-      both setpoints packed and signed;
-    - slave: one relayed setpoint (parsed with its signature checked, the allow-list and
-      limits, packed for the autopilot) and one telemetry message signed up the radio link;
-    - each drone of an independent pair: whiten its 7-D state, one forward pass.
-    """
-    import torch
-    from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-    from mav_common.radio import signed_forward
-    from mav_master.actions import setpoints, wheel_speeds
-    from mav_master.config import load_master
-    from mav_master.ddqn import QNetwork, RunningNorm, greedy_action
-    from mav_slave.config import load_slave
-    from mav_slave.relay import check
-
-    torch.set_num_threads(1)
-    master_cfg, slave_cfg = load_master(), load_slave()
-    rng = np.random.default_rng(0)
-    obs = rng.normal(size=14).astype(np.float32)
-    hidden = config.ddqn.hidden
-    master_net, master_norm = QNetwork(14, 3, hidden).eval(), RunningNorm(14)
-    drone_net, drone_norm = QNetwork(7, 2, hidden).eval(), RunningNorm(7)
-    link = master_cfg.link
-
-    def signing(sysid: int, compid: int) -> mavlink.MAVLink:
-        m = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        m.signing.secret_key = bytes(32)
-        m.signing.sign_outgoing = True
-        return m
-
-    master_link = signing(link.sysid, link.compid)
-
-    def master_step() -> None:
-        action = greedy_action(master_net, master_norm, obs)
-        for msg in setpoints(wheel_speeds(action, master_cfg.actions), 0.0, 1, 2):
-            msg.pack(master_link)
-
-    frame = bytes(setpoints(wheel_speeds(0, master_cfg.actions), 0.0, 1, 2)[1].pack(master_link))
-    slave_in = mavlink.MAVLink(None)
-    slave_in.signing.secret_key = bytes(32)
-    to_autopilot = mavlink.MAVLink(None, srcSystem=link.sysid, srcComponent=link.compid)
-    slave_up = signing(2, 191)
-    telemetry = mavlink.MAVLink_attitude_message(0, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0)
-    telemetry.pack(mavlink.MAVLink(None, srcSystem=2, srcComponent=1))
-
-    def slave_step() -> None:
-        slave_in.signing.timestamp = 0  # the same frame again and again: not a replay here
-        slave_in.signing.stream_timestamps.clear()
-        msg = slave_in.parse_buffer(frame)[0]
-        if check(msg, slave_cfg) is None:
-            msg.pack(to_autopilot)
-        signed_forward(slave_up, telemetry)
-
-    def drone_step() -> None:
-        greedy_action(drone_net, drone_norm, obs[7:])
-
-    def cpu_us(fn: Callable[[], None]) -> dict[str, float]:
-        for _ in range(n // 10):  # warm-up
-            fn()
-        samples = []
-        for _ in range(repeats):
-            start = time.process_time()
-            for _ in range(n):
-                fn()
-            samples.append(1e6 * (time.process_time() - start) / n)
-        return {"median": statistics.median(samples), "min": min(samples), "max": max(samples)}
-
-    return {
-        "master": cpu_us(master_step),
-        "slave": cpu_us(slave_step),
-        "independent_drone": cpu_us(drone_step),
-    }

@@ -76,8 +76,6 @@ def test_compare_summarises_each_variant_and_a_rerun_skips_finished_runs(
         assert len(s["episodes_to_80"]) == len(s["eval_success_per_seed"]) == 2
         mean, _ = s["eval_success_mean_ci95"]
         assert mean == sum(s["eval_success_per_seed"]) / 2
-    cpu = summary["processing_us"]
-    assert all(0 < v["min"] <= v["median"] <= v["max"] for v in cpu.values())
     assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
     assert "reached 80 %" in capsys.readouterr().out
     table = (out / "table.md").read_text().splitlines()

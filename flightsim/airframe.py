@@ -263,6 +263,11 @@ class Airframe:
         fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20_mps / FT_M
         fdm["atmosphere/turbulence/milspec/severity"] = severity
 
+    def set_motor_multipliers(self, multipliers: list[float]) -> None:
+        """Scale each ESC's command (motor 1 first, ArduCopter's quad-X order)."""
+        for motor, multiplier in enumerate(multipliers, start=1):
+            self.fdm[f"sim/motor-{motor}-mul"] = multiplier
+
     def air_velocity_ned_mps(self) -> tuple[float, float, float]:
         """The air's velocity where the drone is, steady wind and turbulence together."""
         return self._wn() * FT_M, self._we() * FT_M, self._wd() * FT_M

@@ -6,7 +6,8 @@ follows position, velocity and velocity+yaw-rate targets; velocity targets older
 GUID_TIMEOUT (simulation time) are replaced by a stop. LAND descends and disarms once the land
 detector fires. BRAKE and LOITER hold position. RTL and AUTO fly the legs navigation.py gives
 them. A low battery (BATT_LOW_VOLT for BATT_LOW_TIMER, or BATT_LOW_MAH left) warns, then lands
-or returns as BATT_FS_LOW_ACT says.
+or returns as BATT_FS_LOW_ACT says; the GCS and EKF failsafes are failsafes.py's. A failsafe's
+LAND holds its height for FAILSAFE_LAND_PAUSE_S first.
 
 Navigation uses the vehicle's own local NED frame, whose origin is where it started on the
 ground (ArduPilot's EKF origin), and the airframe's truth as its position estimate.
@@ -25,9 +26,10 @@ from flightsim.airframe import AirframeState
 from flightsim.battery import Battery
 from flightsim.control import G_MPS2, AttitudeController, Gains, PositionController, lean_angles
 from flightsim.copter_params import CopterParams
+from flightsim.failsafes import POSITION_MODES, Failsafes
 from flightsim.navigation import AutoMission, NavItem, Rtl
 from flightsim.sensors import AttitudeSample
-from mav_common.protocol import GPS_FIX_3D, Mode
+from mav_common.protocol import FAILSAFE_LAND_PAUSE_S, GPS_FIX_3D, Mode
 
 LAND_DETECT_S = 1.0  # ArduCopter's LAND_DETECTOR_TRIGGER_SEC
 LAND_DETECT_ACCEL_MPS2 = 1.0
@@ -99,6 +101,8 @@ class Autopilot:
         self._battery_low_since_s: float | None = None
         self.landing = False  # descending to land (LAND, or the last leg of RTL or AUTO)
         self.messages: list[tuple[int, str]] = []  # (MAV_SEVERITY, text) for STATUSTEXT
+        self.failsafes = Failsafes()
+        self.land_pause_until_s: float | None = None  # a failsafe's LAND descends from then
 
     def reload_params(self) -> None:
         """Re-derive the gains after a parameter changed."""
@@ -154,6 +158,8 @@ class Autopilot:
             return "Mode STABILIZE needs RC input, which this vehicle has none of"
         if mode == self.mode:
             return None
+        if mode in POSITION_MODES and self.armed and not self.failsafes.position_ok:
+            return f"Mode change to {mode.name} failed: requires position"
         if mode == Mode.AUTO:
             reason = self._auto_refusal(mission_start=False)
             if reason is not None:
@@ -169,8 +175,16 @@ class Autopilot:
             self._enter(Mode.AUTO)
         return reason
 
+    def failsafe_mode(self, mode: Mode) -> None:
+        """A failsafe's mode, entered whatever the mode was; its LAND pauses first."""
+        if mode != self.mode:
+            self._enter(mode)
+        if mode == Mode.LAND:
+            self.land_pause_until_s = self.time_s + FAILSAFE_LAND_PAUSE_S
+
     def _enter(self, mode: Mode) -> None:
         self.mode = mode
+        self.land_pause_until_s = None
         self.speed_xy_mps = None
         self.reload_params()  # a new mode flies at the parameters' speeds, as ArduCopter's do
         self.landing = False
@@ -315,6 +329,7 @@ class Autopilot:
         self.nav = nav
         self.gps_fix_type = fix_type
         self._check_battery(time_s, battery)
+        self.failsafes.check(self, time_s, fix_type)
         if not self.armed:
             self.landed = True
             self.throttle = 0.0
@@ -385,7 +400,9 @@ class Autopilot:
                 self.pos_target_ned_m = leg.pos_ned_m
                 self._use_speed(leg.speed_mps)
         elif mode == Mode.LAND:
-            return self._land_targets(nav)
+            pause_until_s = self.land_pause_until_s
+            if pause_until_s is None or time_s >= pause_until_s:
+                return self._land_targets(nav)
         pt = self.pos_target_ned_m
         return tuple.__new__(Targets, ((pt[0], pt[1]), pt[2], zero, self.yaw_target_rad, 0.0))
 
@@ -445,7 +462,7 @@ class Autopilot:
         if self.landed:
             self.armed = False
         elif self.mode != Mode.LAND and self.mode != action:
-            self.set_mode(action)
+            self.failsafe_mode(action)
 
     def _detect_landing(self, time_s: float, nav: AirframeState, accel_d: float) -> None:
         """ArduCopter's land detector: throttle at its floor, no climb, no acceleration, for 1 s."""

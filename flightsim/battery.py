@@ -27,6 +27,7 @@ class Battery:
         self._rng = rng
         spread = abs(rng.normal(0.0, config.start_charge_sigma))
         self.charge = max(0.0, config.start_charge - spread)  # 0..1 of the capacity
+        self.capacity_mah = config.capacity_mah  # SIM_BATT_CAP_AH changes it
         self.consumed_mah = 0.0
         self.energy_j = 0.0
         self.current_a = config.avionics_current_a
@@ -41,7 +42,21 @@ class Battery:
         used_mah = self.current_a * dt_s / 3.6
         self.consumed_mah += used_mah
         self.energy_j += self.voltage_v * self.current_a * dt_s
-        self.charge = max(0.0, self.charge - used_mah / c.capacity_mah)
+        self.charge = max(0.0, self.charge - used_mah / self.capacity_mah)
+        self.voltage_v = self._terminal_v()
+
+    def set_resting_voltage(self, volts: float) -> None:
+        """SIM_BATT_VOLTAGE: the charge whose open-circuit voltage is ``volts`` (held within
+        the LiPo curve's ends)."""
+        cell_v = volts / self.config.cells
+        if cell_v <= _CELL_V[0]:
+            self.charge = _CHARGE[0]
+        elif cell_v >= _CELL_V[-1]:
+            self.charge = _CHARGE[-1]
+        else:
+            j = bisect_right(_CELL_V, cell_v) - 1
+            slope = (_CHARGE[j + 1] - _CHARGE[j]) / (_CELL_V[j + 1] - _CELL_V[j])
+            self.charge = _CHARGE[j] + slope * (cell_v - _CELL_V[j])
         self.voltage_v = self._terminal_v()
 
     def _terminal_v(self) -> float:

@@ -18,6 +18,7 @@ from flightsim.contacts import Event
 from flightsim.copter_params import DEFAULT_PARM, load_parm
 from flightsim.link import tcp_port, udp_port
 from flightsim.radio import Faults, Outage, RadioChannel
+from flightsim.sim_params import add_sitl_faults
 from flightsim.sitl import Sitl
 from flightsim.world import BrokenStateError, World
 from flightsim.world_config import DEFAULT_WORLD, HomeConfig, WorldConfig, load_world, with_wind
@@ -93,6 +94,7 @@ def _parser() -> argparse.ArgumentParser:
         help="hold simulated time at 0 until every vehicle has a TCP client, as ArduPilot SITL "
         "waits on SERIAL0 (at most 10 min)",
     )
+    add_sitl_faults(sitl)
     sitl.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
     sitl.add_argument("--truth-log", type=Path, default=None, metavar="FILE", help="truth CSV")
     radio = sub.add_parser(
@@ -201,6 +203,7 @@ def _sitl(args: argparse.Namespace) -> int:
         instance=args.instance,
         pace=not args.no_client_pacing,
         report=lambda line: print(line, flush=True),
+        faults=args.fault,
     )
     stop = lambda *_: sim.stop()  # noqa: E731
     signal.signal(signal.SIGINT, stop)

@@ -78,6 +78,11 @@ class CopterParams:
     LAND_SPEED_HIGH: float
     LAND_ALT_LOW: float
     GUID_TIMEOUT: float
+    FS_GCS_ENABLE: float
+    FS_GCS_TIMEOUT: float
+    SYSID_MYGCS: float
+    FS_EKF_ACTION: float
+    FS_EKF_THRESH: float
 
     def names(self) -> list[str]:
         """Parameter names in declaration order (the PARAM protocol's index order)."""
@@ -86,11 +91,21 @@ class CopterParams:
 
 _NAMES = frozenset(f.name for f in dataclasses.fields(CopterParams))
 # Parameters that take only some values here: the rest are ArduCopter's, not supported.
-_CHOICES = {"BATT_FS_LOW_ACT": {0: "warn only", 1: "LAND", 2: "RTL"}}
+_CHOICES = {
+    "BATT_FS_LOW_ACT": {0: "warn only", 1: "LAND", 2: "RTL"},
+    "FS_GCS_ENABLE": {0: "disabled", 1: "RTL", 5: "LAND"},
+    "FS_EKF_ACTION": {1: "LAND"},
+}
 
 
 # Parameters with a range, as ArduPilot documents it.
-_RANGES = {"MOT_THST_HOVER": (0.2, 0.8), "BATT_CAPACITY": (0.0, 1e6)}
+_RANGES = {
+    "MOT_THST_HOVER": (0.2, 0.8),
+    "BATT_CAPACITY": (0.0, 1e6),
+    "FS_GCS_TIMEOUT": (2.0, 120.0),
+    "SYSID_MYGCS": (1.0, 255.0),
+    "FS_EKF_THRESH": (0.0, 1.0),
+}
 
 
 def value_refusal(name: str, value: float) -> str | None:

@@ -13,7 +13,7 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.copter_params import value_refusal
+from flightsim import copter_params, sim_params
 from flightsim.message_spec import Spec, spec_of
 from flightsim.mission_protocol import (
     Item,
@@ -23,6 +23,7 @@ from flightsim.mission_protocol import (
     local_ne_m,
     on_globe,
 )
+from flightsim.sim_params import MOTORS
 from flightsim.telemetry import (
     BUILT,
     DEFAULT_INTERVALS_S,
@@ -47,6 +48,7 @@ FORCE_DISARM_MAGIC = 21196  # ArduPilot's param2 for a forced arm/disarm
 MAX_TARGET_SPEED_MPS = 20.0  # a velocity target above this is absurd: refused
 MAX_TARGET_RANGE_M = 10_000.0  # likewise for a position target
 MAX_YAW_RATE_RPS = math.radians(360.0)
+GPS_WRONG_DEG = 1e-4  # INJECT_FAILURE's "wrong" GPS: a glitch of 11 m north (SIM_GPS1_GLTCH_X)
 MISSION_HANDLED = (
     "MISSION_COUNT",
     "MISSION_REQUEST_LIST",
@@ -82,7 +84,7 @@ class MavlinkVehicle:
         self._soonest_due_s = 0.0  # the earliest of _next_due_s: no stream is due before it
         self.dropped: Counter[str] = Counter()  # messages ignored: malformed, misaddressed, bad
         self.refused: Counter[str] = Counter()  # valid commands the autopilot turned down
-        self._param_names = self.vehicle.params.names()
+        self._param_names = self.vehicle.param_names()
 
     # --- incoming ------------------------------------------------------------------------------
 
@@ -105,7 +107,10 @@ class MavlinkVehicle:
             return handler(self, msg)
         if kind.startswith("UNKNOWN"):
             self.dropped["unknown message id"] += 1
-        elif kind != "HEARTBEAT":  # a ground station's heartbeat needs no answer
+        elif kind == "HEARTBEAT":  # a ground station's heartbeat: no answer, but watched
+            ap = self.vehicle.autopilot
+            ap.failsafes.heard(ap, msg.get_srcSystem())
+        else:
             self.dropped[f"unhandled {kind}"] += 1
         return []
 
@@ -186,7 +191,38 @@ class MavlinkVehicle:
                 # Known, but not available yet (HOME_POSITION before the first fix).
                 return [self._ack(cmd, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
             return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *built]
+        if cmd == mavlink.MAV_CMD_INJECT_FAILURE:
+            return [self._ack(cmd, self._inject_failure(p[0], p[1], p[2]))]
         return [self._ack(cmd, mavlink.MAV_RESULT_UNSUPPORTED)]
+
+    def _inject_failure(self, unit: float, kind: float, instance: float) -> int:
+        """MAV_CMD_INJECT_FAILURE (MAVSDK's failure plugin), as the SIM_ parameters that
+        make the same faults: the GPS off, wrong (a glitch of GPS_WRONG_DEG north) or OK
+        again; a motor (instance N, or 0 for all) off or OK again."""
+        sim = self.vehicle.sim
+        if unit == mavlink.FAILURE_UNIT_SENSOR_GPS and instance in (0, 1):
+            settings = {
+                mavlink.FAILURE_TYPE_OK: {"SIM_GPS1_ENABLE": 1.0, "SIM_GPS1_GLTCH_X": 0.0},
+                mavlink.FAILURE_TYPE_OFF: {"SIM_GPS1_ENABLE": 0.0},
+                mavlink.FAILURE_TYPE_WRONG: {"SIM_GPS1_GLTCH_X": GPS_WRONG_DEG},
+            }.get(int(kind))
+        elif unit == mavlink.FAILURE_UNIT_SYSTEM_MOTOR and instance in range(MOTORS + 1):
+            bits = (1 << MOTORS) - 1 if instance == 0 else 1 << (int(instance) - 1)
+            mask = int(sim.SIM_ENGINE_FAIL)
+            settings = {
+                mavlink.FAILURE_TYPE_OK: {"SIM_ENGINE_FAIL": float(mask & ~bits)},
+                mavlink.FAILURE_TYPE_OFF: {
+                    "SIM_ENGINE_FAIL": float(mask | bits),
+                    "SIM_ENGINE_MUL": 0.0,
+                },
+            }.get(int(kind))
+        else:
+            settings = None
+        if settings is None:
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        for name, value in settings.items():
+            self.world.set_param(self.vehicle.index, name, value)
+        return mavlink.MAV_RESULT_ACCEPTED
 
     def _local_of(self, frame: int, lat_e7: int, lon_e7: int, alt: float):
         """A global position as the vehicle's local NED (m); None where there is none to fly
@@ -413,7 +449,7 @@ class MavlinkVehicle:
         name = self._param_names[index]
         return self.mav.param_value_encode(
             name.encode(),
-            float(getattr(self.vehicle.params, name)),
+            self.vehicle.get_param(name),
             mavlink.MAV_PARAM_TYPE_REAL32,
             len(self._param_names),
             index,
@@ -442,14 +478,16 @@ class MavlinkVehicle:
         if not math.isfinite(msg.param_value):
             self.dropped["non-finite parameter"] += 1
             return [self._param_value(index)]
-        refusal = value_refusal(self._param_names[index], msg.param_value)
+        name = self._param_names[index]
+        checks = sim_params if name in sim_params.NAMES else copter_params
+        refusal = checks.value_refusal(name, msg.param_value)
         if refusal is not None:
             self.refused[refusal] += 1
             return [
                 self._statustext(mavlink.MAV_SEVERITY_WARNING, refusal),
                 self._param_value(index),
             ]
-        self.vehicle.set_param(self._param_names[index], msg.param_value)
+        self.world.set_param(self.vehicle.index, name, msg.param_value)
         return [self._param_value(index)]
 
     # --- outgoing ------------------------------------------------------------------------------

@@ -13,8 +13,12 @@ cdef class GaussianBlocks:
 cdef class Gps:
     cdef public object config, origin
     cdef public GaussianBlocks _noise
+    cdef public bint enabled
+    cdef public tuple glitch
 
-    @cython.locals(z=list, n=double, e=double, d=double, vn=double, ve=double, vd=double, s=double)
+    @cython.locals(
+        z=list, n=double, e=double, d=double, vn=double, ve=double, vd=double, s=double, g=tuple,
+    )
     cpdef sample(self, double time_s, object truth)
 
 

@@ -65,24 +65,29 @@ class Gps:
         self.config = config
         self.origin = origin
         self._noise = GaussianBlocks(rng, 6)
+        self.enabled = True  # SIM_GPS1_ENABLE: off, the receiver reports no fix
+        self.glitch = (0.0, 0.0, 0.0)  # SIM_GPS1_GLTCH_*: latitude, longitude (deg), altitude (m)
 
     def sample(self, time_s: float, truth: AirframeState) -> GpsSample:
         c = self.config
         z = self._noise.row()
         if time_s < c.fix_delay_s:
             return GpsSample(time_s, GPS_FIX_NONE, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), 0, 99.99)
+        if not self.enabled:  # as ArduPilot SITL's disabled GPS: no fix, 3 satellites
+            return GpsSample(time_s, GPS_FIX_NONE, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), 3, 99.99)
         n, e, d = truth.pos_ned_m
         lat, lon, alt = self.origin.to_geodetic(
             n + c.pos_noise_m * z[0], e + c.pos_noise_m * z[1], d + c.alt_noise_m * z[2]
         )
         vn, ve, vd = truth.vel_ned_mps
         s = c.vel_noise_mps
+        g = self.glitch
         return GpsSample(
             time_s,
             GPS_FIX_3D,
-            lat,
-            lon,
-            alt,
+            lat + g[0],
+            lon + g[1],
+            alt + g[2],
             (vn + s * z[3], ve + s * z[4], vd + s * z[5]),
             c.satellites,
             c.hdop,

@@ -23,7 +23,9 @@ from flightsim.link import ALL_CLIENTS, LinkProcess, Outgoing, robust_parser
 from flightsim.mavlink_vehicle import MavlinkVehicle
 from flightsim.message_spec import spec_of
 from flightsim.pacing import Pacing
+from flightsim.sim_params import fault_settings
 from flightsim.world import World
+from mav_common.cli import FaultSpec
 from mav_common.errors import UserError
 
 POLL_EVERY_S = 0.01  # simulated time between stream checks and turns for the clients
@@ -42,7 +44,8 @@ WAIT_FOR_CLIENTS_S = 600.0  # wall time ``wait`` gives every vehicle to get a cl
 class Sitl:
     """Runs ``world`` at ``speedup`` times real time and serves every vehicle through the
     link process on the ports of ``instance``; UserError if that cannot start (a port in use).
-    With ``pace``, the world waits for the clients that keep pace with it."""
+    With ``pace``, the world waits for the clients that keep pace with it. Each of ``faults``
+    is made at its simulated time, by the SIM_ parameters that make it (sim_params.py)."""
 
     def __init__(
         self,
@@ -53,8 +56,11 @@ class Sitl:
         instance: int = 0,
         pace: bool = True,
         report: Callable[[str], None] = lambda line: None,
+        faults: list[FaultSpec] | None = None,
     ) -> None:
         self.world = world
+        self._faults = sorted(faults or [], key=lambda f: f.at_s)  # not made yet
+        self.faults_made: list[str] = []
         self.on_event = on_event
         self.report = report
         self.speedup = speedup
@@ -162,6 +168,8 @@ class Sitl:
                 self._keep_pace()
             for _ in range(steps_per_poll):
                 world.step()
+            while self._faults and world.time_s >= self._faults[0].at_s:
+                self._make(self._faults.pop(0))
             for event in world.events[reported:]:
                 self.on_event(event)
             reported = len(world.events)
@@ -181,6 +189,15 @@ class Sitl:
             self._serve(0.0)
             while not self.stopping and (wait := deadline - time.monotonic()) > 0:
                 self._serve(wait)
+
+    def _make(self, fault: FaultSpec) -> None:
+        settings = fault_settings(fault.kind, fault.value)
+        for name, value in settings.items():
+            self.world.set_param(fault.drone - 1, name, value)
+        said = ", ".join(f"{name} = {value:g}" for name, value in settings.items())
+        line = f"t = {self.world.time_s:.1f} s: {fault.kind} on vehicle {fault.drone} ({said})"
+        self.faults_made.append(line)
+        self.report(f"fault: {line}")
 
     def stop(self) -> None:
         self.stopping = True
@@ -208,6 +225,7 @@ class Sitl:
         pace = f"{self.world.time_s / wall_s:.1f}x" if wall_s > 0 else "unknown"
         held = "" if self.pacing is None else f", {self.pacing.held_wall_s:.1f} s of it waiting "
         held += "for its clients" if held else ""
+        lines += [f"fault made: {line}" for line in self.faults_made]
         lines.append(
             f"pace: {self.world.time_s:.1f} s simulated in {wall_s:.1f} s of wall time{held}: "
             f"{pace} (asked {self.speedup:g}x)"

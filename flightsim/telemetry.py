@@ -55,6 +55,7 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         mavlink.MAVLINK_MSG_ID_SIMSTATE,
     ),
     mavlink.MAV_DATA_STREAM_EXTRA2: (mavlink.MAVLINK_MSG_ID_VFR_HUD,),
+    mavlink.MAV_DATA_STREAM_RC_CHANNELS: (mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     mavlink.MAV_DATA_STREAM_EXTRA3: (
         mavlink.MAVLINK_MSG_ID_HOME_POSITION,
         mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
@@ -67,6 +68,7 @@ STREAM_GROUPS[mavlink.MAV_DATA_STREAM_ALL] = tuple(
 )
 
 INT16_MAX = 32767
+PWM_MIN, PWM_RANGE = 1000, 1000  # MOT_PWM_MIN and its span to MOT_PWM_MAX, ArduCopter's defaults
 UINT16_MAX = 65535
 # The ArduCopter release whose behaviour this autopilot follows, as AUTOPILOT_VERSION packs it.
 COPTER_VERSION = (4, 5, 7)
@@ -252,8 +254,18 @@ class Telemetry:
         )
 
     def ekf_status_report(self) -> tuple:
+        """The flags, and the variance ratios: the velocity's and horizontal position's are
+        the EKF failsafe's (failsafes.py), which grow without a fix."""
         fix = self.vehicle.gps_sample.fix_type >= GPS_FIX_3D
-        return (EKF_GOOD if fix else EKF_NO_GPS, 0.02, 0.02, 0.02, 0.02, 0.0, 0.0)
+        grown = max(self.vehicle.autopilot.failsafes.ekf_variance, 0.02)
+        return (EKF_GOOD if fix else EKF_NO_GPS, grown, grown, 0.02, 0.02, 0.0, 0.0)
+
+    def servo_output_raw(self) -> tuple:
+        """The four motors' outputs as ArduCopter's PWM (1000 stopped, 2000 full), motor 1
+        first: what the autopilot commands, before SIM_ENGINE_MUL weakens a motor."""
+        fdm = self.vehicle.airframe.fdm
+        pwm = [round(PWM_MIN + PWM_RANGE * fdm[f"ap/motor-{n}-out"]) for n in range(1, 5)]
+        return (int(self.world.time_s * 1e6) % 2**32, 0, *pwm, 0, 0, 0, 0)
 
     def system_time(self) -> tuple:
         return (self.epoch_us + int(self.world.time_s * 1e6), self._time_boot_ms())
@@ -423,6 +435,7 @@ _BUILDERS = {
     mavlink.MAVLINK_MSG_ID_SIMSTATE: Telemetry.simstate,
     mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: Telemetry.battery_status,
     mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: Telemetry.ekf_status_report,
+    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: Telemetry.servo_output_raw,
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: Telemetry.system_time,
     mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: Telemetry.mission_current,
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: Telemetry.extended_sys_state,

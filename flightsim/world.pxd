@@ -12,7 +12,8 @@ from flightsim.sensors cimport Ahrs, Gps, Imu
 cdef class Vehicle:
     cdef public int index
     cdef public tuple offset_ned_m
-    cdef public object origin, params, battery
+    cdef public object origin, params, battery, sim, _wind, _wind_seed
+    cdef public bint calm
     cdef public Airframe airframe
     cdef public Autopilot autopilot
     cdef public Gps gps

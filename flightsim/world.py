@@ -18,6 +18,8 @@ from flightsim.contacts import Event, TouchSensor
 from flightsim.copter_params import CopterParams
 from flightsim.payload import Payload
 from flightsim.sensors import Ahrs, AttitudeSample, Gps, GpsSample, Imu, ImuSample
+from flightsim.sim_params import NAMES as SIM_NAMES
+from flightsim.sim_params import SimParams
 from flightsim.truth_log import TruthLog
 from flightsim.world_config import WorldConfig, check_divides
 from mav_common.errors import UserError
@@ -27,6 +29,7 @@ from mav_common.protocol import GPS_FIX_NONE
 Vec3 = tuple[float, float, float]
 STILL_AIR: Vec3 = (0.0, 0.0, 0.0)
 BATTERY_STREAM = 0xBA77  # the packs' random streams, apart from the sensors'
+LIGHT_TURBULENCE = 3  # MIL-F-8785C's probability-of-exceedance index for light turbulence
 
 
 class BrokenStateError(UserError):
@@ -69,14 +72,12 @@ class Vehicle:
         )
         self.params = params
         self.airframe.set_gains(params)
-        wind = world.wind
-        if not wind.calm:
-            self.airframe.set_wind(
-                wind.velocity_ne_mps,
-                wind.turbulence_w20_mps,
-                wind.turbulence_severity,
-                (world.seed * 2 + index) % 2**31,
-            )
+        self.sim = SimParams(SIM_BATT_CAP_AH=world.battery.capacity_mah / 1000.0)
+        self._wind = world.wind
+        self._wind_seed = (world.seed * 2 + index) % 2**31
+        self.calm = world.wind.calm
+        if not self.calm:
+            self._set_wind()
         self.autopilot = Autopilot(params)
         self.battery = Battery(world.battery, battery_rng)
         self.gps = Gps(world.gps, self.origin, rng)
@@ -86,11 +87,47 @@ class Vehicle:
         self.imu_sample: ImuSample | None = None
         self.attitude: AttitudeSample | None = None
 
+    def param_names(self) -> list[str]:
+        """The autopilot's parameters, then the simulation's (the PARAM protocol's order)."""
+        return [*self.params.names(), *self.sim.names()]
+
+    def get_param(self, name: str) -> float:
+        return float(getattr(self.sim if name in SIM_NAMES else self.params, name))
+
     def set_param(self, name: str, value: float) -> None:
-        """Set one autopilot parameter while running, as PARAM_SET does."""
-        setattr(self.params, name, float(value))
-        self.autopilot.reload_params()
-        self.airframe.set_gains(self.params)
+        """Set one autopilot or SIM_ parameter while running, as PARAM_SET does (through
+        ``World.set_param``, which knows whether the air is still calm)."""
+        value = float(value)
+        if name not in SIM_NAMES:
+            setattr(self.params, name, value)
+            self.autopilot.reload_params()
+            self.airframe.set_gains(self.params)
+            return
+        sim = self.sim
+        setattr(sim, name, value)
+        if name.startswith("SIM_GPS1_"):
+            self.gps.enabled = sim.SIM_GPS1_ENABLE != 0.0
+            self.gps.glitch = sim.gps_glitch
+        elif name.startswith("SIM_ENGINE_"):
+            self.airframe.set_motor_multipliers(sim.motor_multipliers())
+        elif name == "SIM_BATT_VOLTAGE":
+            self.battery.set_resting_voltage(value)
+        elif name == "SIM_BATT_CAP_AH":
+            self.battery.capacity_mah = value * 1000.0
+        else:
+            self._set_wind()
+
+    def _set_wind(self) -> None:
+        """world.toml's wind with SIM_WIND_* on top; SIM_WIND_TURB, when set, is the
+        turbulence's intensity (at [wind]'s severity, or light)."""
+        wind, sim = self._wind, self.sim
+        extra_n, extra_e = sim.wind_ne_mps()
+        velocity = (wind.velocity_ne_mps[0] + extra_n, wind.velocity_ne_mps[1] + extra_e)
+        w20, severity = wind.turbulence_w20_mps, wind.turbulence_severity
+        if sim.SIM_WIND_TURB > 0.0:
+            w20, severity = sim.SIM_WIND_TURB, severity or LIGHT_TURBULENCE
+        self.calm = velocity == (0.0, 0.0) and severity == 0
+        self.airframe.set_wind(velocity, w20, severity, self._wind_seed)
 
     def to_world(self, local_ned_m: Vec3) -> Vec3:
         o = self.offset_ned_m
@@ -188,7 +225,7 @@ class World:
             self.payload.lifted = airborne_alt_m is not None
         self._runs = [v.airframe.fdm.run for v in self.vehicles]
         self._tether_ends = [(v.airframe, v.offset_ned_m) for v in self.vehicles]
-        self._calm = config.wind.calm  # still air around the object, the config being frozen
+        self._calm = config.wind.calm  # still air around the object (set_param keeps it)
         self.touch = TouchSensor(config.contacts, config.airframe.gear_height_m, vehicles)
         self.events: list[Event] = []
         self.step_count = 0
@@ -206,6 +243,11 @@ class World:
     def states(self) -> list[AirframeState]:
         """Each vehicle's truth in its own local frame, as of the last sensor tick."""
         return self._states
+
+    def set_param(self, index: int, name: str, value: float) -> None:
+        """Set vehicle ``index``'s parameter ``name`` (autopilot or SIM_) while running."""
+        self.vehicles[index].set_param(name, value)
+        self._calm = all(v.calm for v in self.vehicles)
 
     def world_position_ned_m(self, index: int) -> Vec3:
         v = self.vehicles[index]

@@ -6,7 +6,8 @@ import argparse
 import math
 import re
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Collection
+from dataclasses import dataclass
 from typing import NoReturn
 
 from mav_common.errors import UserError
@@ -89,6 +90,53 @@ def outage(text: str) -> tuple[float, float]:
 
 
 RADIO_FAULTS = ("loss", "latency_ms", "jitter_ms", "outage", "seed")
+
+
+# The ``--fault`` kinds the SITL makes by its SIM_ parameters (flightsim/sim_params.py), and
+# the value each takes when none is given.
+SITL_FAULT_DEFAULTS = {"gps-off": None, "gps-glitch": 10.0, "motor": 0.6, "battery": 10.0}
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """``--fault T:KIND[=VALUE]:DRONE``: a fault of one kind, at simulated time ``at_s``, on
+    drone ``drone``; ``value`` None when the kind's own default is meant."""
+
+    at_s: float
+    kind: str
+    value: float | None
+    drone: int
+
+    def __str__(self) -> str:
+        value = "" if self.value is None else f"={self.value:g}"
+        return f"{self.at_s:g}:{self.kind}{value}:{self.drone}"
+
+
+def fault_spec(kinds: Collection[str]) -> Callable[[str], FaultSpec]:
+    """An argparse type: ``T:KIND[=VALUE]:DRONE`` with KIND one of ``kinds`` and DRONE 1 or 2."""
+    listed = ", ".join(sorted(kinds))
+
+    def parse(text: str) -> FaultSpec:
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise argparse.ArgumentTypeError(f"{text!r} is not T:KIND[=VALUE]:DRONE")
+        at, kind_value, drone = parts
+        kind, _, value = kind_value.partition("=")
+        if kind not in kinds:
+            raise argparse.ArgumentTypeError(f"{text!r}: the fault {kind!r} is not one of {listed}")
+        try:
+            at_s, level = float(at), None if not value else float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: T and VALUE are numbers") from None
+        if not (math.isfinite(at_s) and at_s >= 0.0) or (
+            level is not None and not math.isfinite(level)
+        ):
+            raise argparse.ArgumentTypeError(f"{text!r}: T is a time >= 0 s and VALUE finite")
+        if drone not in ("1", "2"):
+            raise argparse.ArgumentTypeError(f"{text!r}: DRONE is 1 or 2")
+        return FaultSpec(at_s, kind, level, int(drone))
+
+    return parse
 
 
 def add_instance(parser: argparse.ArgumentParser, what: str) -> None:

@@ -16,6 +16,9 @@ AUTOPILOT_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
 READ_ROUNDS = 100  # the most messages ``read_in_turn`` takes from each link in one call
 GPS_FIX_3D = mavlink.GPS_FIX_TYPE_3D_FIX
 GPS_FIX_NONE = mavlink.GPS_FIX_TYPE_NO_FIX
+# A failsafe's LAND holds its height this long before it descends (ArduCopter's
+# set_mode_land_with_pause, LAND_WITH_DELAY_MS): what a companion times its drone's landing by.
+FAILSAFE_LAND_PAUSE_S = 4.0
 
 # ArduCopter's flight-mode numbers (HEARTBEAT custom_mode), named as pymavlink names them.
 Mode = enum.IntEnum(

@@ -17,8 +17,10 @@ import pytest
 from mav_client import SimLink
 from processes import PORTS
 from processes import sitl as start_sitl
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.copter_params import load_parm
+from flightsim.sim_params import SimParams
 
 DEFAULT_MODULES = "cmdlong,param,mode,arm"
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(__file__).parents[1] / ".venv/bin/mavproxy.py")
@@ -80,7 +82,7 @@ def _flying(tmp_path: Path, *sitl_args: str, speedup: float, modules: str):
     mavproxy = MavProxy(tmp_path, modules)
     watcher = None
     try:
-        mavproxy.expect(f"Received {len(load_parm().names())} parameters")
+        mavproxy.expect(f"Received {len(load_parm().names()) + len(SimParams.names())} parameters")
         watcher = SimLink(1, pace=False)  # read now and then, as MAVProxy works
         watcher.wait_gps_fix()
         yield mavproxy, watcher
@@ -188,3 +190,21 @@ def test_mavproxy_loads_a_mission_flies_it_in_auto_then_flies_to_places_in_guide
         mavproxy.expect("Guided", 10)
         _near(watcher, 5.0, 5.0, 1.0, 30.0)
         _land(mavproxy, watcher)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path(MAVPROXY).exists(), reason="MAVProxy is not installed")
+def test_mavproxy_param_set_sim_gps1_enable_turns_the_gps_off_and_on(tmp_path) -> None:
+    """A fault injected as with ArduPilot SITL: ``param set SIM_GPS1_ENABLE 0``, and the GPS
+    reports no fix (3 satellites) until it is set to 1 again."""
+    with _flying(tmp_path, speedup=10.0, modules=DEFAULT_MODULES) as (mavproxy, watcher):
+        mavproxy.send("param set SIM_GPS1_ENABLE 0")
+        mavproxy.expect("SIM_GPS1_ENABLE", 10)
+        watcher.drain()
+        lost = watcher.wait_message(
+            "GPS_RAW_INT", 3.0, lambda m: m.fix_type == mavlink.GPS_FIX_TYPE_NO_FIX
+        )
+        assert lost.satellites_visible == 3
+        mavproxy.send("param set SIM_GPS1_ENABLE 1")
+        watcher.drain()
+        watcher.wait_message("GPS_RAW_INT", 3.0, lambda m: m.fix_type >= 3)

@@ -12,9 +12,11 @@ import pytest
 from mav_client import SimLink, WaitTimeoutError
 from processes import INSTANCE
 from processes import sitl as start_sitl
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk.plugins.action.action import Action  # noqa: E402
+from mavsdk.plugins.failure.failure import Failure, FailureType, FailureUnit  # noqa: E402
 from mavsdk.plugins.mission.mission import Mission, MissionItem, MissionPlan  # noqa: E402
 from mavsdk.plugins.telemetry.telemetry import Telemetry  # noqa: E402
 
@@ -148,3 +150,35 @@ def test_mavsdk_goes_to_a_place_flies_a_mission_in_auto_returns_and_lands(tmp_pa
     last = rows[-1]
     assert math.hypot(last["v1_n_m"], last["v1_e_m"]) < 1.5 and last["v1_armed"] == 0
     assert -last["v1_d_m"] < 0.3  # on the ground at home
+
+
+@pytest.mark.slow
+def test_mavsdks_failure_plugin_turns_the_gps_off_and_on(tmp_path) -> None:
+    """MAV_CMD_INJECT_FAILURE, as MAVSDK's failure plugin sends it: the GPS off (no fix, seen
+    by a second client), then OK again."""
+    sitl = start_sitl(tmp_path, "--vehicles", "1")
+    system = None
+    link = SimLink(1)
+    try:
+        link.wait_gps_fix()
+        sdk = mavsdk.Mavsdk(
+            mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
+        )
+        assert sdk.add_any_connection(f"tcpout://127.0.0.1:{tcp_port(0, INSTANCE)}") == (
+            mavsdk.ConnectionResult.SUCCESS
+        )
+        system = sdk.first_autopilot(10.0)
+        assert system is not None
+        failure = Failure(system)
+        failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
+        link.drain()
+        link.wait_message("GPS_RAW_INT", 3.0, lambda m: m.fix_type == mavlink.GPS_FIX_TYPE_NO_FIX)
+        failure.inject(FailureUnit.SENSOR_GPS, FailureType.OK, 0)
+        link.drain()
+        link.wait_message("GPS_RAW_INT", 3.0, lambda m: m.fix_type >= 3)
+    finally:
+        if system is not None:
+            system.destroy()
+        link.close()
+        code = sitl.stop()
+    assert code == 0, sitl.text

@@ -5,7 +5,10 @@
   targets, the collective throttle, the armed flag and the ATC_RAT_* gains into
   the ap/ properties; the outputs feed the F450's own ESC actuators
   (fcs/cmdEsc*_nd, see the package's Effectors.xml). Mixer signs follow the
-  F450's own FlightControl.xml.
+  F450's own FlightControl.xml. Motor N's output, ap/motor-N-out (0..1, what
+  SERVO_OUTPUT_RAW reports), scaled by sim/motor-N-mul (SIM_ENGINE_FAIL and
+  SIM_ENGINE_MUL, flightsim/sim_params.py), is its ESC's command; N in ArduCopter's
+  quad-X order: 1 front right, 2 aft left, 3 front left, 4 aft right.
 -->
 <system name="ardu-rate-mixer">
   <property value="0">ap/armed</property>
@@ -23,6 +26,10 @@
   <property value="0">ap/rat-yaw-p</property>
   <property value="0">ap/rat-yaw-i</property>
   <property value="0">ap/rat-yaw-d</property>
+  <property value="1">sim/motor-1-mul</property>
+  <property value="1">sim/motor-2-mul</property>
+  <property value="1">sim/motor-3-mul</property>
+  <property value="1">sim/motor-4-mul</property>
 
   <channel name="rate-loop">
     <summer name="ap/roll-rate-error-rps">
@@ -66,48 +73,96 @@
   </channel>
 
   <channel name="mixer">
-    <fcs_function name="fcs/cmdEscFR_nd">
+    <fcs_function name="ap/motor-1-out">
       <function><product>
         <property>ap/armed</property>
-        <sum>
-          <property>ap/throttle</property>
-          <product><value>-1</value><property>ap/roll-out</property></product>
-          <property>ap/pitch-out</property>
-          <property>ap/yaw-out</property>
-        </sum>
+        <min>
+          <value>1</value>
+          <max>
+            <value>0</value>
+            <sum>
+              <property>ap/throttle</property>
+              <product><value>-1</value><property>ap/roll-out</property></product>
+              <property>ap/pitch-out</property>
+              <property>ap/yaw-out</property>
+            </sum>
+          </max>
+        </min>
+      </product></function>
+    </fcs_function>
+    <fcs_function name="ap/motor-2-out">
+      <function><product>
+        <property>ap/armed</property>
+        <min>
+          <value>1</value>
+          <max>
+            <value>0</value>
+            <sum>
+              <property>ap/throttle</property>
+              <property>ap/roll-out</property>
+              <product><value>-1</value><property>ap/pitch-out</property></product>
+              <property>ap/yaw-out</property>
+            </sum>
+          </max>
+        </min>
+      </product></function>
+    </fcs_function>
+    <fcs_function name="ap/motor-3-out">
+      <function><product>
+        <property>ap/armed</property>
+        <min>
+          <value>1</value>
+          <max>
+            <value>0</value>
+            <sum>
+              <property>ap/throttle</property>
+              <property>ap/roll-out</property>
+              <property>ap/pitch-out</property>
+              <product><value>-1</value><property>ap/yaw-out</property></product>
+            </sum>
+          </max>
+        </min>
+      </product></function>
+    </fcs_function>
+    <fcs_function name="ap/motor-4-out">
+      <function><product>
+        <property>ap/armed</property>
+        <min>
+          <value>1</value>
+          <max>
+            <value>0</value>
+            <sum>
+              <property>ap/throttle</property>
+              <product><value>-1</value><property>ap/roll-out</property></product>
+              <product><value>-1</value><property>ap/pitch-out</property></product>
+              <product><value>-1</value><property>ap/yaw-out</property></product>
+            </sum>
+          </max>
+        </min>
+      </product></function>
+    </fcs_function>
+    <fcs_function name="fcs/cmdEscFR_nd">
+      <function><product>
+        <property>ap/motor-1-out</property>
+        <property>sim/motor-1-mul</property>
       </product></function>
     </fcs_function>
     <fcs_function name="fcs/cmdEscAL_nd">
       <function><product>
-        <property>ap/armed</property>
-        <sum>
-          <property>ap/throttle</property>
-          <property>ap/roll-out</property>
-          <product><value>-1</value><property>ap/pitch-out</property></product>
-          <property>ap/yaw-out</property>
-        </sum>
+        <property>ap/motor-2-out</property>
+        <property>sim/motor-2-mul</property>
       </product></function>
     </fcs_function>
     <fcs_function name="fcs/cmdEscFL_nd">
       <function><product>
-        <property>ap/armed</property>
-        <sum>
-          <property>ap/throttle</property>
-          <property>ap/roll-out</property>
-          <property>ap/pitch-out</property>
-          <product><value>-1</value><property>ap/yaw-out</property></product>
-        </sum>
+        <property>ap/motor-3-out</property>
+        <property>sim/motor-3-mul</property>
       </product></function>
     </fcs_function>
     <fcs_function name="fcs/cmdEscAR_nd">
       <function><product>
-        <property>ap/armed</property>
-        <sum>
-          <property>ap/throttle</property>
-          <product><value>-1</value><property>ap/roll-out</property></product>
-          <product><value>-1</value><property>ap/pitch-out</property></product>
-          <product><value>-1</value><property>ap/yaw-out</property></product>
-        </sum>
+        <property>ap/motor-4-out</property>
+        <property>sim/motor-4-mul</property>
       </product></function>
     </fcs_function>
   </channel>

@@ -4,10 +4,12 @@ A UDP relay placed between the master (which sends to ``--listen``) and the slav
 ``--to``). Every datagram, in both directions, is lost with probability ``loss``, delayed by
 ``latency_ms`` ± ``jitter_ms`` (uniform), and lost whole during each outage. Like a radio
 link, it keeps each direction in order: jitter delays a frame, it never overtakes the one
-before (MAVLink 2 signing refuses a frame older than the last one heard, as a replay). Latency is
-simulated time, as the rest of the world: at a speed-up of S it waits 1/S as long on the
-wall clock. Outages start and end on simulated time, which the relay reads from the drones'
-own telemetry as it passes (the newest ``time_boot_ms``). The frames are carried as bytes:
+before (MAVLink 2 signing refuses a frame older than the last one heard, as a replay).
+Latency and outages are simulated time, as the rest of the world, which the relay reads from
+the drones' own telemetry as it passes (the newest ``time_boot_ms``): a frame is released
+once that clock has moved on by its delay, so a SITL slower than its speed-up (a busy
+machine) delays it as long in simulated time. Between two readings, the clock runs at the
+speed-up. The frames are carried as bytes:
 the relay never decodes what it forwards, so signatures pass through untouched.
 """
 
@@ -89,8 +91,9 @@ class RadioChannel:
         self.master_addr: tuple[str, int] | None = None
         self._clock = mavlink.MAVLink(None)
         self._clock.robust_parsing = True
-        self._queue: list[tuple[float, int, str, bytes]] = []  # (due wall s, order, way, data)
+        self._queue: list[tuple[float, int, str, bytes]] = []  # (due sim s, order, way, data)
         self._order = 0
+        self._clock_read_wall_s = time.monotonic()  # when sim_time_s was last read
         self._last_due = {"down": 0.0, "up": 0.0}
         self.selector = selectors.DefaultSelector()
         self.selector.register(self.master_side, selectors.EVENT_READ, "down")
@@ -103,7 +106,8 @@ class RadioChannel:
         while not self.stopping:
             timeout = 0.05
             if self._queue:
-                timeout = max(0.0, min(timeout, self._queue[0][0] - time.monotonic()))
+                wait_s = (self._queue[0][0] - self._sim_now()) / self.speedup
+                timeout = max(0.0, min(timeout, wait_s))
             for key, _ in self.selector.select(timeout):
                 while self._receive(key.fileobj, key.data):
                     pass
@@ -134,7 +138,7 @@ class RadioChannel:
         self.stats.delayed[way] += 1
         self.stats.delay_ms_sum[way] += delay_ms
         self._order += 1
-        due = max(time.monotonic() + delay_ms / 1000.0 / self.speedup, self._last_due[way])
+        due = max(self._sim_now() + delay_ms / 1000.0, self._last_due[way])
         self._last_due[way] = due
         heapq.heappush(self._queue, (due, self._order, way, data))
         return True
@@ -142,11 +146,16 @@ class RadioChannel:
     def _read_clock(self, data: bytes) -> None:
         for msg in self._clock.parse_buffer(data) or []:
             boot_ms = getattr(msg, "time_boot_ms", None)
-            if boot_ms is not None:
-                self.sim_time_s = max(self.sim_time_s, boot_ms / 1000.0)
+            if boot_ms is not None and boot_ms / 1000.0 >= self.sim_time_s:
+                self.sim_time_s = boot_ms / 1000.0
+                self._clock_read_wall_s = time.monotonic()
+
+    def _sim_now(self) -> float:
+        """The simulated time: as last read, and moved on at the speed-up since."""
+        return self.sim_time_s + (time.monotonic() - self._clock_read_wall_s) * self.speedup
 
     def _release(self) -> None:
-        now = time.monotonic()
+        now = self._sim_now()
         while self._queue and self._queue[0][0] <= now:
             _, _, way, data = heapq.heappop(self._queue)
             try:

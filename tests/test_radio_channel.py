@@ -123,6 +123,32 @@ def test_latency_runs_on_simulated_time(ends_factory) -> None:
     assert ends.channel.stats.as_dict()["mean_delay_ms"] == {"down": 200.0}
 
 
+def test_latency_holds_on_the_drones_clock_when_the_sitl_runs_slower_than_asked(
+    ends_factory,
+) -> None:
+    """A SITL asked for 2x but keeping 1x (a busy machine): 1 s of latency still holds a frame
+    until the drones' telemetry shows 1 s more of their clock, not half of it."""
+    ends = ends_factory(Faults(latency_ms=1000.0), speedup=2.0)
+    slave_port = ends.channel.slave_side.getsockname()
+    ends.master.send(b"hello")
+    assert _read(ends.slave, 1) == [b"hello"]
+    ends.slave.sendto(_telemetry(10_000), slave_port)
+    _until(lambda: ends.channel.sim_time_s == 10.0, "read the clock at 10 s")
+    ends.master.send(b"x")
+    ends.slave.settimeout(0.0)
+    boot_ms = 10_000
+    while True:
+        boot_ms += 10
+        ends.slave.sendto(_telemetry(boot_ms), slave_port)  # the drones' clock at 1x
+        time.sleep(0.01)
+        try:
+            assert ends.slave.recvfrom(65535)[0] == b"x"
+            break
+        except BlockingIOError:
+            assert boot_ms < 10_000 + 1000 * WALL_BACKSTOP_S, "the frame never came"
+    assert ends.channel.sim_time_s >= 10.8, ends.channel.sim_time_s
+
+
 def test_an_outage_cuts_both_ways_from_its_start_on_simulated_time(ends_factory) -> None:
     """The channel's clock is the drones' telemetry: frames pass until a frame stamped 10 s
     arrives, none from then until 12 s, and all again after."""

@@ -98,17 +98,13 @@ def _parser() -> argparse.ArgumentParser:
     sitl.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
     sitl.add_argument("--truth-log", type=Path, default=None, metavar="FILE", help="truth CSV")
     radio = sub.add_parser(
-        "radio", help="the radio channel between the companions, with seeded loss, latency, outages"
+        "radio",
+        help="the radio channel between the companions, with seeded loss, latency, outages, "
+        "on the drones' clock (their telemetry's time_boot_ms)",
     )
     radio.add_argument("--listen", type=whole(1, 65535), default=14701, help="the master's side")
     radio.add_argument(
         "--to", type=whole(1, 65535), default=14700, help="the slave's UDP port on 127.0.0.1"
-    )
-    radio.add_argument(
-        "--speedup",
-        type=number(0.0, 1000.0, low_open=True),
-        default=1.0,
-        help="the SITL's speed-up: latency is simulated time (default 1)",
     )
     add_radio_faults(radio)
     radio.add_argument("--stats", type=Path, default=None, metavar="FILE", help="JSON summary")
@@ -160,7 +156,7 @@ def _radio(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f"radio: {exc}") from None
     try:
-        channel = RadioChannel(args.listen, ("127.0.0.1", args.to), faults, args.speedup, args.seed)
+        channel = RadioChannel(args.listen, ("127.0.0.1", args.to), faults, args.seed)
     except OSError as exc:
         raise UserError(f"radio: cannot listen on UDP {args.listen} ({exc.strerror})") from None
     signal.signal(signal.SIGINT, lambda *_: channel.stop())

@@ -6,11 +6,11 @@ A UDP relay placed between the master (which sends to ``--listen``) and the slav
 link, it keeps each direction in order: jitter delays a frame, it never overtakes the one
 before (MAVLink 2 signing refuses a frame older than the last one heard, as a replay).
 Latency and outages are simulated time, as the rest of the world, which the relay reads from
-the drones' own telemetry as it passes (the newest ``time_boot_ms``): a frame is released
-once that clock has moved on by its delay, so a SITL slower than its speed-up (a busy
-machine) delays it as long in simulated time. Between two readings, the clock runs at the
-speed-up. The frames are carried as bytes:
-the relay never decodes what it forwards, so signatures pass through untouched.
+the drones' own telemetry as it passes (the newest ``time_boot_ms``, every few milliseconds
+of it): a frame is released once that clock has moved on by its delay, so a SITL slower
+than its speed-up (a busy machine) delays it as long in simulated time. Until the clock is
+first read, frames pass undelayed. The frames are carried as bytes: the relay never decodes
+what it forwards, so signatures pass through untouched.
 """
 
 from __future__ import annotations
@@ -19,13 +19,13 @@ import heapq
 import random
 import selectors
 import socket
-import time
 from collections import Counter
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 MAX_DATAGRAM = 65535
+RELEASE_POLL_S = 0.001  # wall time between looks at the queue while frames wait in it
 
 
 @dataclass(frozen=True)
@@ -75,11 +75,8 @@ class ChannelStats:
 class RadioChannel:
     """The relay: ``run()`` forwards until ``stop()``."""
 
-    def __init__(
-        self, listen_port: int, to: tuple[str, int], faults: Faults, speedup: float, seed: int
-    ) -> None:
+    def __init__(self, listen_port: int, to: tuple[str, int], faults: Faults, seed: int) -> None:
         self.faults = faults
-        self.speedup = speedup
         self.rng = random.Random(seed)
         self.stats = ChannelStats()
         self.sim_time_s = 0.0
@@ -93,7 +90,6 @@ class RadioChannel:
         self._clock.robust_parsing = True
         self._queue: list[tuple[float, int, str, bytes]] = []  # (due sim s, order, way, data)
         self._order = 0
-        self._clock_read_wall_s = time.monotonic()  # when sim_time_s was last read
         self._last_due = {"down": 0.0, "up": 0.0}
         self.selector = selectors.DefaultSelector()
         self.selector.register(self.master_side, selectors.EVENT_READ, "down")
@@ -104,10 +100,9 @@ class RadioChannel:
 
     def run(self) -> None:
         while not self.stopping:
-            timeout = 0.05
-            if self._queue:
-                wait_s = (self._queue[0][0] - self._sim_now()) / self.speedup
-                timeout = max(0.0, min(timeout, wait_s))
+            # Frames waiting for the clock: look again after a slice of the simulated time
+            # between two telemetry messages.
+            timeout = RELEASE_POLL_S if self._queue else 0.05
             for key, _ in self.selector.select(timeout):
                 while self._receive(key.fileobj, key.data):
                     pass
@@ -138,7 +133,10 @@ class RadioChannel:
         self.stats.delayed[way] += 1
         self.stats.delay_ms_sum[way] += delay_ms
         self._order += 1
-        due = max(self._sim_now() + delay_ms / 1000.0, self._last_due[way])
+        # Before the drones' clock is first read there is no time to delay by: the first
+        # frames pass at once (the slave answers only once it has heard from the master).
+        known = self.sim_time_s > 0.0
+        due = max(self.sim_time_s + (delay_ms / 1000.0 if known else 0.0), self._last_due[way])
         self._last_due[way] = due
         heapq.heappush(self._queue, (due, self._order, way, data))
         return True
@@ -146,17 +144,11 @@ class RadioChannel:
     def _read_clock(self, data: bytes) -> None:
         for msg in self._clock.parse_buffer(data) or []:
             boot_ms = getattr(msg, "time_boot_ms", None)
-            if boot_ms is not None and boot_ms / 1000.0 >= self.sim_time_s:
-                self.sim_time_s = boot_ms / 1000.0
-                self._clock_read_wall_s = time.monotonic()
-
-    def _sim_now(self) -> float:
-        """The simulated time: as last read, and moved on at the speed-up since."""
-        return self.sim_time_s + (time.monotonic() - self._clock_read_wall_s) * self.speedup
+            if boot_ms is not None:
+                self.sim_time_s = max(self.sim_time_s, boot_ms / 1000.0)
 
     def _release(self) -> None:
-        now = self._sim_now()
-        while self._queue and self._queue[0][0] <= now:
+        while self._queue and self._queue[0][0] <= self.sim_time_s:
             _, _, way, data = heapq.heappop(self._queue)
             try:
                 if way == "down":

@@ -185,7 +185,7 @@ def run_session(
         master_args += ["--autopilot", ports.autopilot(0)]
         radio_port = ports.radio
         if radio_faults:
-            radio_args = ["radio", "--speedup", f"{speedup:g}", "--listen", str(ports.channel)]
+            radio_args = ["radio", "--listen", str(ports.channel)]
             radio_args += ["--to", str(ports.radio)]
             radio_args += [*radio_faults, "--stats", str(out_dir / "radio.json")]
             launch("flightsim radio", "flightsim.cli", radio_args, "radio.log", "radio: relaying")

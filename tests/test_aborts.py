@@ -111,7 +111,7 @@ def test_an_estimate_lost_in_flight_brakes_then_lands_both(stack) -> None:
 
 def _radio(*faults: str) -> Child:
     """``flightsim radio`` between the companions, with ``faults``: the test stops it."""
-    args = ["radio", "--speedup", "20", "--listen", str(PORTS.channel), "--to", str(PORTS.radio)]
+    args = ["radio", "--listen", str(PORTS.channel), "--to", str(PORTS.radio)]
     child = Child.start("flightsim radio", "flightsim.cli", [*args, *faults])
     child.wait_for("radio: relaying", READY_S)
     return child

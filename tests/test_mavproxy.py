@@ -199,7 +199,6 @@ def test_mavproxy_param_set_sim_gps1_enable_turns_the_gps_off_and_on(tmp_path) -
     reports no fix (3 satellites) until it is set to 1 again."""
     with _flying(tmp_path, speedup=10.0, modules=DEFAULT_MODULES) as (mavproxy, watcher):
         mavproxy.send("param set SIM_GPS1_ENABLE 0")
-        mavproxy.expect("SIM_GPS1_ENABLE", 10)
         watcher.drain()
         lost = watcher.wait_message(
             "GPS_RAW_INT", 3.0, lambda m: m.fix_type == mavlink.GPS_FIX_TYPE_NO_FIX

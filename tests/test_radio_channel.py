@@ -20,11 +20,11 @@ from flightsim.radio import Faults, Outage, RadioChannel
 class Ends:
     """A master socket sending into the channel, and a slave socket behind it."""
 
-    def __init__(self, faults: Faults, speedup: float = 1.0, seed: int = 3) -> None:
+    def __init__(self, faults: Faults, seed: int = 3) -> None:
         self.slave = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.slave.bind(("127.0.0.1", 0))
         self.slave.settimeout(0.5)
-        self.channel = RadioChannel(0, self.slave.getsockname(), faults, speedup, seed)
+        self.channel = RadioChannel(0, self.slave.getsockname(), faults, seed)
         self.master = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.master.connect(self.channel.master_side.getsockname())
         self.master.settimeout(0.5)
@@ -112,41 +112,46 @@ def test_loss_is_seeded_and_near_its_probability(ends_factory) -> None:
     assert 130 < len(counts[0]) < 190  # 160 expected
 
 
-def test_latency_runs_on_simulated_time(ends_factory) -> None:
-    """200 ms of latency at a speed-up of 4 holds each frame at least 50 ms of wall time, and
-    the channel says it delayed it by 200 ms of simulated time."""
-    ends = ends_factory(Faults(latency_ms=200.0), speedup=4.0)
-    sent = time.monotonic()
-    ends.master.send(b"x")
-    assert _read(ends.slave, 1) == [b"x"]
-    assert time.monotonic() - sent >= 0.05
-    assert ends.channel.stats.as_dict()["mean_delay_ms"] == {"down": 200.0}
-
-
-def test_latency_holds_on_the_drones_clock_when_the_sitl_runs_slower_than_asked(
-    ends_factory,
-) -> None:
-    """A SITL asked for 2x but keeping 1x (a busy machine): 1 s of latency still holds a frame
-    until the drones' telemetry shows 1 s more of their clock, not half of it."""
-    ends = ends_factory(Faults(latency_ms=1000.0), speedup=2.0)
+def _clock_until(ends: Ends, boot_ms: int, got) -> int:
+    """Run the drones' clock (telemetry up, 10 ms of it every 5 ms of wall time) from
+    ``boot_ms`` until ``got()`` holds; the clock's last reading."""
     slave_port = ends.channel.slave_side.getsockname()
-    ends.master.send(b"hello")
-    assert _read(ends.slave, 1) == [b"hello"]
-    ends.slave.sendto(_telemetry(10_000), slave_port)
+    while not got():
+        boot_ms += 10
+        assert boot_ms < 1000 * WALL_BACKSTOP_S, "the frames never came"
+        ends.slave.sendto(_telemetry(boot_ms), slave_port)
+        time.sleep(0.005)
+    return boot_ms
+
+
+def _arrived(sock: socket.socket, count: int) -> list[bytes]:
+    """Frames on ``sock`` (not telemetry sent up), read as they come, until ``count``."""
+    frames: list[bytes] = []
+    sock.settimeout(0.0)
+
+    def got() -> bool:
+        try:
+            while True:
+                frames.append(sock.recvfrom(65535)[0])
+        except BlockingIOError:
+            return len(frames) >= count
+
+    return frames, got
+
+
+def test_latency_holds_each_frame_until_the_drones_clock_moves_on_by_it(ends_factory) -> None:
+    """Whatever the SITL's pace on this machine: a frame sent down at 10 s of the drones'
+    clock comes out once their telemetry says 11 s (1 s of latency), not before, and the
+    channel says it delayed it by 1000 ms of simulated time."""
+    ends = ends_factory(Faults(latency_ms=1000.0))
+    ends.slave.sendto(_telemetry(10_000), ends.channel.slave_side.getsockname())
     _until(lambda: ends.channel.sim_time_s == 10.0, "read the clock at 10 s")
     ends.master.send(b"x")
-    ends.slave.settimeout(0.0)
-    boot_ms = 10_000
-    while True:
-        boot_ms += 10
-        ends.slave.sendto(_telemetry(boot_ms), slave_port)  # the drones' clock at 1x
-        time.sleep(0.01)
-        try:
-            assert ends.slave.recvfrom(65535)[0] == b"x"
-            break
-        except BlockingIOError:
-            assert boot_ms < 10_000 + 1000 * WALL_BACKSTOP_S, "the frame never came"
-    assert ends.channel.sim_time_s >= 10.8, ends.channel.sim_time_s
+    frames, got = _arrived(ends.slave, 1)
+    _clock_until(ends, 10_000, got)
+    assert frames == [b"x"]
+    assert 11.0 <= ends.channel.sim_time_s < 11.1, ends.channel.sim_time_s
+    assert ends.channel.stats.as_dict()["mean_delay_ms"]["down"] == 1000.0
 
 
 def test_an_outage_cuts_both_ways_from_its_start_on_simulated_time(ends_factory) -> None:
@@ -175,9 +180,13 @@ def test_an_outage_cuts_both_ways_from_its_start_on_simulated_time(ends_factory)
 def test_jitter_delays_frames_but_keeps_their_order(ends_factory) -> None:
     """A radio link is a stream: 100 ± 90 ms of jitter never lets a frame overtake another,
     which MAVLink 2 signing would refuse as a replay."""
-    ends = ends_factory(Faults(latency_ms=100.0, jitter_ms=90.0), speedup=10.0)
-    frames = [i.to_bytes(2, "big") for i in range(100)]
-    for f in frames:
+    ends = ends_factory(Faults(latency_ms=100.0, jitter_ms=90.0))
+    ends.slave.sendto(_telemetry(1_000), ends.channel.slave_side.getsockname())
+    _until(lambda: ends.channel.sim_time_s == 1.0, "read the clock at 1 s")
+    sent = [i.to_bytes(2, "big") for i in range(100)]
+    for f in sent:
         ends.master.send(f)
-        time.sleep(0.0005)
-    assert _read(ends.slave, len(frames)) == frames
+    frames, got = _arrived(ends.slave, len(sent))
+    _clock_until(ends, 1_000, got)
+    assert frames == sent
+    assert 10.0 < ends.channel.stats.as_dict()["mean_delay_ms"]["down"] < 190.0

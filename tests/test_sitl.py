@@ -23,6 +23,7 @@ from pymavlink import mavutil
 
 from flightsim.copter_params import load_parm
 from flightsim.link import UDP_DATAGRAM_BYTES, tcp_port
+from flightsim.sim_params import SimParams
 from flightsim.world_config import DEFAULT_WORLD
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
 from mav_master.session import Child
@@ -159,10 +160,11 @@ def test_guid_timeout_stops_the_vehicle_on_sim_time(link1) -> None:
 
 
 def test_parameter_round_trip(sitl) -> None:
-    """PARAM_REQUEST_LIST, PARAM_REQUEST_READ by name and index, PARAM_SET -> PARAM_VALUE."""
+    """PARAM_REQUEST_LIST, PARAM_REQUEST_READ by name and index, PARAM_SET -> PARAM_VALUE;
+    the autopilot's parameters, then the SIM_ ones, as ArduPilot SITL lists both."""
     links = [SimLink(1), SimLink(2)]
     link = links[1]
-    names = load_parm().names()
+    names = load_parm().names() + SimParams.names()
     link.drain()  # at the present, so that the reply's timeout runs from now
     link.conn.mav.param_request_list_send(2, 1)
     seen: dict[str, float] = {}
@@ -171,7 +173,7 @@ def test_parameter_round_trip(sitl) -> None:
         assert msg.param_count == len(names)
         assert msg.param_index == names.index(msg.param_id)
         seen[msg.param_id] = msg.param_value
-    assert seen["GUID_TIMEOUT"] == 3.0
+    assert seen["GUID_TIMEOUT"] == 3.0 and seen["SIM_GPS1_ENABLE"] == 1.0
     link.drain()
     link.conn.mav.param_set_send(2, 1, b"WPNAV_SPEED", 700.0, ML.MAV_PARAM_TYPE_REAL32)
     msg = link.wait_message("PARAM_VALUE", 5.0, lambda m: m.param_id == "WPNAV_SPEED", fresh=False)

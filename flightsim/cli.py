@@ -178,6 +178,9 @@ def _build_world(args: argparse.Namespace, truth_log: Path | None = None) -> Wor
 
 
 def _sitl(args: argparse.Namespace) -> int:
+    beyond = [str(f) for f in args.fault if f.drone > args.vehicles]
+    if beyond:
+        raise UserError(f"--fault {', '.join(beyond)}: there is no such vehicle with --vehicles 1")
     config = _world_config(args)
     heading = None
     if args.home is not None:

@@ -125,13 +125,9 @@ def fault_spec(kinds: Collection[str]) -> Callable[[str], FaultSpec]:
         if kind not in kinds:
             raise argparse.ArgumentTypeError(f"{text!r}: the fault {kind!r} is not one of {listed}")
         try:
-            at_s, level = float(at), None if not value else float(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r}: T and VALUE are numbers") from None
-        if not (math.isfinite(at_s) and at_s >= 0.0) or (
-            level is not None and not math.isfinite(level)
-        ):
-            raise argparse.ArgumentTypeError(f"{text!r}: T is a time >= 0 s and VALUE finite")
+            at_s, level = number(0.0)(at), number()(value) if value else None
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentTypeError(f"{text!r}: T and VALUE: {exc}") from None
         if drone not in ("1", "2"):
             raise argparse.ArgumentTypeError(f"{text!r}: DRONE is 1 or 2")
         return FaultSpec(at_s, kind, level, int(drone))

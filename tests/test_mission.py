@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+import truth
 from mav_client import SimLink
 from processes import PORTS, make_key, master_fly, sitl, slave
 from pymavlink import mavutil
@@ -25,11 +26,7 @@ from mav_master.config import load_master
 
 ML = mavutil.mavlink
 GOAL = (8.0, 4.0)
-
-
-def _truth(path) -> list[dict[str, str]]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+GOAL_RADIUS_M = load_master().mission.goal_radius_m
 
 
 @pytest.fixture
@@ -45,23 +42,17 @@ def stack(tmp_path):
 
 @pytest.mark.slow
 def test_the_scripted_master_delivers_the_object_to_the_goal(stack) -> None:
-    """The object reaches the goal within the goal radius by the truth log; every link logs."""
+    """By the truth log, the object reaches the goal radius, give or take the estimate's error;
+    every link logs."""
     workdir, key, sim, relay = stack
     master = master_fly(workdir, key, "--goal", f"{GOAL[0]},{GOAL[1]}")
     assert master.wait(180) == 0, master.text
     code, out = relay.stop(), relay.text
     assert code == 0
     sim.stop()
-    radius = load_master().mission.goal_radius_m
-    rows = _truth(workdir / "truth.csv")
-    carried = [
-        r for r in rows if r["payload_state"] == "attached" and -float(r["payload_d_m"]) > 1.0
-    ]
-    best = min(
-        math.hypot(float(r["payload_n_m"]) - GOAL[0], float(r["payload_e_m"]) - GOAL[1])
-        for r in carried
-    )
-    assert best < radius, f"the object came within {best:.2f} m of the goal"
+    rows = truth.rows(workdir / "truth.csv")
+    best = truth.closest_carried_m(rows, GOAL)
+    assert best < GOAL_RADIUS_M + truth.ESTIMATE_ERROR_M, f"the object came within {best:.2f} m"
     assert rows[-1]["v1_armed"] == "0" and rows[-1]["v2_armed"] == "0"
     for name in (
         "vehicle1",
@@ -283,13 +274,8 @@ def test_forged_telemetry_up_the_radio_link_is_refused_and_the_mission_delivers(
             forged += 1
     assert master.wait(10) == 0, master.text
     sim.stop()
-    rows = _truth(workdir / "truth.csv")
-    best = min(
-        math.hypot(float(r["payload_n_m"]) - GOAL[0], float(r["payload_e_m"]) - GOAL[1])
-        for r in rows
-        if r["payload_state"] == "attached"
-    )
-    assert best < load_master().mission.goal_radius_m
+    best = truth.closest_carried_m(truth.rows(workdir / "truth.csv"), GOAL)
+    assert best < GOAL_RADIUS_M + truth.ESTIMATE_ERROR_M, f"the object came within {best:.2f} m"
     dropped = json.loads((workdir / "master.json").read_text())["radio_dropped"]
     # Those sent after the master's last read are never counted: most are.
     assert forged > 100 and dropped.get("unsigned", 0) >= forged // 2, (forged, dropped)

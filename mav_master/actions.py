@@ -63,26 +63,36 @@ def setpoints(
     """One SET_POSITION_TARGET_LOCAL_NED per drone, left (the master's) first."""
     cos_h, sin_h = math.cos(heading_rad), math.sin(heading_rad)
     return [
-        mavlink.MAVLink_set_position_target_local_ned_message(
-            time_boot_ms,
-            sysid,
-            AUTOPILOT_COMPID,
-            mavlink.MAV_FRAME_LOCAL_NED,
-            VELOCITY_YAW_RATE_MASK,
-            0.0,
-            0.0,
-            0.0,
-            speed * cos_h,
-            speed * sin_h,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            speeds.yaw_rate_rps,
+        velocity_setpoint(
+            sysid, (speed * cos_h, speed * sin_h, 0.0), speeds.yaw_rate_rps, time_boot_ms
         )
         for sysid, speed in ((left_sysid, speeds.left_mps), (right_sysid, speeds.right_mps))
     ]
+
+
+def velocity_setpoint(
+    sysid: int,
+    vel_ned_mps: tuple[float, float, float],
+    yaw_rate_rps: float = 0.0,
+    time_boot_ms: int = 0,
+) -> mavlink.MAVLink_set_position_target_local_ned_message:
+    """A velocity + yaw-rate SET_POSITION_TARGET_LOCAL_NED for drone ``sysid`` in GUIDED."""
+    return mavlink.MAVLink_set_position_target_local_ned_message(
+        time_boot_ms,
+        sysid,
+        AUTOPILOT_COMPID,
+        mavlink.MAV_FRAME_LOCAL_NED,
+        VELOCITY_YAW_RATE_MASK,
+        0.0,
+        0.0,
+        0.0,
+        *vel_ned_mps,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        yaw_rate_rps,
+    )
 
 
 class PeriodGrid:

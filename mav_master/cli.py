@@ -18,9 +18,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mav_common.cli import (
+    SITL_FAULT_DEFAULTS,
     ArgumentParser,
     add_instance,
     add_radio_faults,
+    fault_spec,
     number,
     radio_fault_argv,
     run_command,
@@ -33,6 +35,7 @@ from mav_master.compare import VARIANTS, compare
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
 from mav_master.learner_config import DEFAULT_LEARNER, LEARNER_NAMES, SCENARIO_NAMES
 from mav_master.policies import DEFAULT, load_policy
+from mav_master.session_faults import KINDS as SESSION_FAULTS
 
 WIND_HELP = "steady wind, the air's velocity north and east in m/s (default: world.toml)"
 
@@ -157,6 +160,18 @@ def _parser() -> argparse.ArgumentParser:
     add_instance(ses, "the SITL's and the radio link's (14700): sessions side by side")
     radio = ses.add_argument_group("the radio link between the companions, made faulty (seeded)")
     add_radio_faults(radio, "radio-")
+    ses.add_argument(
+        "--fault",
+        type=fault_spec((*SITL_FAULT_DEFAULTS, *SESSION_FAULTS)),
+        action="append",
+        default=[],
+        metavar="T:KIND[=VALUE]:DRONE",
+        help="make a fault at T s (simulated) on drone 1 or 2: the SITL's (gps-off, "
+        "gps-glitch[=M], motor[=MUL], battery[=V]: flightsim sitl --help), or master-dies, "
+        "slave-dies (the companion killed), gcs-rtl (a ground station sets RTL), low-battery "
+        "(a ground station raises BATT_LOW_VOLT, with BATT_FS_LOW_ACT RTL). Repeatable; the "
+        "exit code is then 3",
+    )
     ses.add_argument("--out", type=Path, default=None, help="run folder (default runs/session-*)")
 
     cmp_ = sub.add_parser(
@@ -467,7 +482,7 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     signal.signal(signal.SIGTERM, _interrupt)  # stop the children as on Ctrl-C
     summary = run_session(
         out, args.speedup, goal, args.policy, lambda line: print(line, flush=True), args.wind,
-        faults, ports,
+        faults, ports, args.fault,
     )  # fmt: skip
     print("summary:")
     for key, value in summary.items():
@@ -475,6 +490,8 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
             value = _cpu_line(value)
         print(f"  {key:28s} {value:.3f}" if isinstance(value, float) else f"  {key:28s} {value}")
     print(f"run folder: {out} (summary.json, tracks.png, truth.csv, tlogs/)")
+    if args.fault:
+        return 3
     return 0 if summary["success"] else 1
 
 

@@ -111,12 +111,33 @@ class StateConfig:
 
 
 @dataclass(frozen=True)
+class PairFailsafeConfig:
+    """When either drone leaves the master's control, how the other comes down with it
+    (mav_master/pair_failsafe.py)."""
+
+    motor_imbalance_pwm: float
+    motor_window_s: float
+    follow_gain_per_s: float
+    follow_max_speed_mps: float
+    follow_land_height_m: float
+    follow_timeout_s: float
+
+    def __post_init__(self) -> None:
+        require(self.motor_imbalance_pwm > 0.0, "pair_failsafe.motor_imbalance_pwm must be > 0")
+        require(self.motor_window_s > 0.0, "pair_failsafe.motor_window_s must be positive")
+        require(self.follow_gain_per_s > 0.0, "pair_failsafe.follow_gain_per_s must be > 0")
+        require(self.follow_max_speed_mps > 0.0, "pair_failsafe.follow_max_speed_mps must be > 0")
+        require(self.follow_timeout_s > 0.0, "pair_failsafe.follow_timeout_s must be positive")
+
+
+@dataclass(frozen=True)
 class MasterConfig:
     link: LinkConfig
     actions: ActionConfig
     mission: MissionConfig
     estimator: EstimatorConfig
     state: StateConfig
+    pair_failsafe: PairFailsafeConfig
 
 
 def load_master(path: Path = DEFAULT_MASTER) -> MasterConfig:

@@ -20,8 +20,17 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mav_common.gcs_failsafe import describe as describe_gcs_failsafe
+from mav_common.gcs_failsafe import gcs_failsafe_params
 from mav_common.protocol import GPS_FIX_3D, Mode, mode_params, set_mode
-from mav_master.actions import HOLD, PeriodGrid, WheelSpeeds, setpoints, wheel_speeds
+from mav_master.actions import (
+    HOLD,
+    PeriodGrid,
+    WheelSpeeds,
+    setpoints,
+    velocity_setpoint,
+    wheel_speeds,
+)
 from mav_master.config import MasterConfig
 from mav_master.estimator import (
     FAST_STREAMS,
@@ -30,6 +39,7 @@ from mav_master.estimator import (
     PairObservation,
     formation_heading,
 )
+from mav_master.pair_failsafe import FaultWatch, Follower, PairFaultError
 from mav_master.pair_link import MissionError, PairLink
 from mav_master.policies import Policy, Situation
 
@@ -42,6 +52,7 @@ PACE_ANSWERS = 3
 # EXTENDED_SYS_STATE's rate: its landed state tells a refused repeat of a take-off or a
 # landing from a refusal (pair_link.py), and drone 2's take-off leads drone 1's by as long.
 LANDED_STATE_INTERVAL_US = 1e5
+MOTOR_INTERVAL_US = 2.5e5  # SERVO_OUTPUT_RAW's, which the pair failsafe finds a weak motor by
 GOAL = "goal"  # what fly_period returns when the pair reached the goal
 
 
@@ -67,6 +78,9 @@ class FlightLog:
     actions: list[tuple[float, str, float]] = field(default_factory=list)  # (t, action, d)
     delivered: bool = False
     aborted: str | None = None
+    fault: dict[str, object] | None = (
+        None  # a drone that left the master's control: which, what, when
+    )
     takeoff_s: float | None = None
     goal_s: float | None = None
 
@@ -78,6 +92,7 @@ class FlightLog:
         return {
             "delivered": self.delivered,
             "aborted": self.aborted,
+            "fault": self.fault,
             "decisions": decisions,
             "cpu_per_decision_us": (
                 1e6 * cpu.seconds["decision"] / decisions if decisions else None
@@ -125,6 +140,7 @@ class Mission:
         self.phase = "ground"  # ground, take-off, flight: how an abort brings the pair down
         self._next_land_s = 0.0  # when an abort tells an unheard drone 2 to land again
         self._periods = PeriodGrid(config.actions.period_s)
+        self._watch = FaultWatch(link, config.pair_failsafe)
 
     def fly(self, policy: Policy) -> FlightLog:
         """The whole mission; a MissionError on the way aborts it to a hold and a landing."""
@@ -135,6 +151,14 @@ class Mission:
             self._settle()
             self._land()
             self.log.delivered = True
+        except PairFaultError as fault:
+            self.log.aborted = str(fault)
+            self.log.fault = {"drone": fault.sysid, "what": fault.what, "t_s": fault.t_s}
+            self._say("pair failsafe", f"pair failsafe: {fault}")
+            if fault.taken_over:
+                self._follow_down(fault)
+            else:
+                self._abort()
         except MissionError as exc:
             self.log.aborted = str(exc)
             self._say("abort", f"abort: {exc}")
@@ -152,15 +176,18 @@ class Mission:
         interval_us = 1e6 / cfg.estimator.imu_rate_hz
         link.wait_until(lambda: len(link.homes) == 2, cfg.mission.ready_timeout_s, "both homes")
         self._require_pace(link.first_time_s, answers=0)
+        # The own autopilot lands by itself if this master dies, when drone 2's relay would.
+        gcs = gcs_failsafe_params(link.master_sysid, cfg.mission.radio_lost_land_s)
+        link.set_params(link.master_sysid, gcs)
+        self._say("waiting", describe_gcs_failsafe(link.master_sysid, gcs))
         fast_since_s = link.time_s
         for msg_id in FAST_STREAMS:
             link.command(self.both, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
-        link.command(
-            self.both,
-            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
-            LANDED_STATE_INTERVAL_US,
-        )
+        for msg_id, stream_us in (
+            (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, LANDED_STATE_INTERVAL_US),
+            (mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, MOTOR_INTERVAL_US),
+        ):
+            link.command(self.both, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, stream_us)
         link.start_estimators()
         sigma = cfg.mission.ready_pos_sigma_m
 
@@ -350,6 +377,35 @@ class Mission:
         else:
             self._say("abort", "abort: both landed and disarmed")
 
+    def _follow_down(self, fault: PairFaultError) -> None:
+        """The other drone follows the faulted one down beside it (pair_failsafe.Follower),
+        lands once it is low or landed, and both are waited for disarmed; best effort."""
+        link, cfg = self.link, self.config.pair_failsafe
+        leader = fault.sysid
+        other = link.slave_sysid if leader == link.master_sysid else link.master_sysid
+        follower = Follower(link, cfg, other, leader)
+        self._say("pair failsafe", f"drone {other} follows drone {leader} down beside it")
+        resend_s = 1.0 / self.config.actions.resend_hz
+        next_send_s, give_up_s = link.time_s, link.time_s + cfg.follow_timeout_s
+        try:
+            while not follower.leader_down():
+                if leader in link.stale() or link.time_s > give_up_s:
+                    why = "unheard" if leader in link.stale() else "not down in time"
+                    self._say("pair failsafe", f"drone {leader} {why}: landing drone {other} here")
+                    break
+                if link.time_s >= next_send_s:
+                    ms = round(link.time_s * 1000)
+                    link.send(other, velocity_setpoint(other, follower.velocity_ned_mps(), 0.0, ms))
+                    next_send_s = link.time_s + resend_s
+                link.poll()
+            self._say("pair failsafe", f"drone {leader} down: landing drone {other} beside it")
+            link.command((other,), mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.LAND))
+            link.wait_until(self._both_down, LAND_TIMEOUT_S, "both disarmed")
+        except MissionError as exc:
+            self._say("pair failsafe", f"pair failsafe: could not finish the landing ({exc})")
+            return
+        self._say("pair failsafe", "pair failsafe: both landed and disarmed")
+
     def _mode_both(self, mode: Mode) -> None:
         """Both drones into ``mode`` at once: acknowledged by each that is heard, and sent
         anyway to a drone 2 unheard. A refusal or silence is reported, and the abort goes on."""
@@ -401,6 +457,9 @@ class Mission:
             )
             link.modes.pop(link.slave_sysid)  # until its next heartbeat says
         self._require_estimates()
+        fault = self._watch.check()
+        if fault is not None:
+            raise fault
 
     def _require_estimates(self) -> None:
         """Each drone's estimate must be fed by its IMU (none for MAX_IMU_GAP_S of the drone's

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from typing import Protocol
 
@@ -18,6 +18,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.cpu import CpuAccount
 from mav_common.errors import UserError
+from mav_common.gcs_failsafe import ParamSetter, gcs_heartbeat
 from mav_common.geo import GeoOrigin
 from mav_common.protocol import AUTOPILOT_COMPID, command_long, home_of
 from mav_master.config import MasterConfig
@@ -35,6 +36,7 @@ ACK_RETRY_MAX_S = ACK_TIMEOUT_S / 10
 ROUND_TRIPS_KEPT = 4  # the latest TIMESYNC answers a drone's round trip is taken from
 CLOCK_WALL_TIMEOUT_S = 30.0  # wall seconds for the own autopilot's first timestamp
 LAG_PROBE_EVERY_S = 0.5  # simulated time between TIMESYNC requests to each autopilot
+MOTOR_SAMPLES_KEPT = 64  # SERVO_OUTPUT_RAW reports kept per drone
 _ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 _UP = (mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR)
 _COMING_DOWN = (mavlink.MAV_LANDED_STATE_LANDING, mavlink.MAV_LANDED_STATE_ON_GROUND)
@@ -92,6 +94,11 @@ class PairLink:
         # COMMAND_LONGs asked for (one a drone addressed), and sent, re-sends too, by command.
         self.commands: Counter[str] = Counter()
         self.sends: Counter[str] = Counter()
+        self._param_setter: ParamSetter | None = None  # parameters being set, on one drone
+        # What the autopilots said (STATUSTEXT): (master's time, sysid, severity, text).
+        self.texts: list[tuple[float, int, int, str]] = []
+        # Each drone's motor outputs (SERVO_OUTPUT_RAW, PWM, motor 1 first), newest last.
+        self.motor_pwm: dict[int, deque[tuple[float, tuple[int, ...]]]] = {}
 
     # --- reading ----------------------------------------------------------------------------
 
@@ -107,18 +114,14 @@ class PairLink:
                 self._probes.add((sysid, ts1_ns))
                 self.send(sysid, mavlink.MAVLink_timesync_message(0, ts1_ns))
         if self.time_s >= self._next_heartbeat_s:
+            # To the slave (its failsafe's), and to the own autopilot (its GCS failsafe's).
             self._next_heartbeat_s = self.time_s + 1.0 / self.config.link.heartbeat_hz
-            self.send(
-                self.slave_sysid,
-                mavlink.MAVLink_heartbeat_message(
-                    mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
-                    mavlink.MAV_AUTOPILOT_INVALID,
-                    0,
-                    0,
-                    mavlink.MAV_STATE_ACTIVE,
-                    3,
-                ),
-            )
+            for sysid in (self.slave_sysid, self.master_sysid):
+                self.send(sysid, gcs_heartbeat())
+        setter = self._param_setter
+        if setter is not None and self.clock_known:
+            for msg in setter.due(self.time_s):
+                self.send(setter.target[0], msg)
 
     def _handle(self, msg: mavlink.MAVLink_message, link_sysid: int) -> None:
         """Only a drone's own autopilot, on that drone's link, is believed."""
@@ -153,6 +156,14 @@ class PairLink:
             self.homes[sysid] = home_of(msg)
         elif kind == "GPS_RAW_INT":
             self.gps_fix[sysid] = msg.fix_type
+        elif kind == "STATUSTEXT":
+            self.texts.append((self.time_s, sysid, msg.severity, msg.text))
+        elif kind == "SERVO_OUTPUT_RAW":
+            outputs = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw)
+            kept = self.motor_pwm.setdefault(sysid, deque(maxlen=MOTOR_SAMPLES_KEPT))
+            kept.append((self.time_s, outputs))
+        elif kind == "PARAM_VALUE" and self._param_setter is not None:
+            self._param_setter.heard(msg, sysid)
         estimator = self.estimators.get(sysid)
         if estimator is not None:
             with self.cpu.part(f"ekf drone {sysid}"):
@@ -218,6 +229,22 @@ class PairLink:
     def send(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
         with self.cpu.part("sign and send"):
             self.transport.send(sysid, msg)
+
+    def set_params(self, sysid: int, params: dict[str, float]) -> None:
+        """PARAM_SET each of ``params`` on drone ``sysid``'s autopilot, again until its
+        PARAM_VALUE shows the value; MissionError when one is not within ACK_TIMEOUT_S."""
+        setter = self._param_setter = ParamSetter(sysid, AUTOPILOT_COMPID, params)
+        try:
+            self.wait_until(
+                lambda: setter.done, ACK_TIMEOUT_S, f"drone {sysid} to confirm its parameters"
+            )
+        except MissionError:
+            raise MissionError(
+                f"drone {sysid}'s autopilot did not confirm {', '.join(setter.missing())} "
+                f"within {ACK_TIMEOUT_S:g} s (sim)"
+            ) from None
+        finally:
+            self._param_setter = None
 
     def command(self, sysids: tuple[int, ...], command: int, *params: float) -> None:
         """COMMAND_LONG to each drone at once; return once each has done it.

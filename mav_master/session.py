@@ -19,14 +19,20 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from flightsim.link import tcp_port, udp_port
 from flightsim.plot import plot_tracks, read_truth, truth_tracks
+from mav_common.cli import SITL_FAULT_DEFAULTS, FaultSpec
 from mav_common.errors import UserError
+from mav_master import session_faults
 
 STOP_WAIT_S = 20.0  # wall seconds a child gets to stop after SIGINT before it is killed
+# After a fault, simulated seconds the session waits at most for both drones disarmed once
+# the master has exited (a drone whose companion died lands by its own failsafe).
+AFTER_FAULT_S = 90.0
+FAULT_POLL_S = 0.005  # wall time between looks at the clock while a fault is still to make
 RADIO_PORT = 14700  # the slave listens for the master here (mav-slave --listen)
 CHANNEL_PORT = 14701  # the faulty radio channel's master side, when there is one
 
@@ -147,9 +153,11 @@ def run_session(
     wind_ne_mps: tuple[float, float] | None = None,
     radio_faults: list[str] | None = None,
     ports: Ports = Ports(),
+    faults: list[FaultSpec] | None = None,
 ) -> dict[str, object]:
     """Fly the three processes (and, with ``radio_faults``, ``flightsim radio``'s arguments,
-    the faulty radio channel between the companions) into ``out_dir``, on ``ports``."""
+    the faulty radio channel between the companions) into ``out_dir``, on ``ports``, making
+    ``faults`` (the SITL's, or the session's own: session_faults.py) on the way."""
     out_dir.mkdir(parents=True, exist_ok=True)
     key = out_dir / "radio.key"
     _write_key(key)
@@ -157,6 +165,8 @@ def run_session(
     goal_arg = ",".join(f"{g:g}" for g in goal)
     children: list[Child] = []
     outcome = "interrupted"
+    sitl_faults, own_faults = session_faults.split(faults or [], set(SITL_FAULT_DEFAULTS))
+    plan = FaultPlan(own_faults, ports, bool(faults)) if faults else None
     try:
 
         def launch(name: str, module: str, args: list[str], log: str, ready: str | None) -> Child:
@@ -168,7 +178,7 @@ def run_session(
 
         sitl_args = ["sitl", "--speedup", f"{speedup:g}", "--tlog", str(tlogs)]
         sitl_args += ["--truth-log", str(out_dir / "truth.csv")]
-        sitl_args += ["--instance", str(ports.instance), "--wait"]
+        sitl_args += ["--instance", str(ports.instance), "--wait", *sitl_faults]
         if wind_ne_mps is not None:
             sitl_args += ["--wind", ",".join(f"{w:g}" for w in wind_ne_mps)]
         sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running at")
@@ -194,29 +204,99 @@ def run_session(
         master_args += ["--progress", "json"]
         master_args += ["--tlog", str(tlogs), "--stats", str(out_dir / "master.json")]
         master = launch("mav-master fly", "mav_master.cli", master_args, "master.log", None)
-        outcome = _follow(master, [sitl, slave], report)
+        if plan is not None:
+            plan.children = {"master-dies": master, "slave-dies": slave}
+        outcome = _follow(master, [sitl, slave], report, plan)
     except KeyboardInterrupt:
         report("interrupted: stopping every process")
     finally:
         codes = {c.name: c.stop() for c in reversed(children)}
+        if plan is not None:
+            plan.close()
     summary = _summary(out_dir, goal, outcome, codes)
+    if faults:
+        summary["faults"] = [str(f) for f in faults]
+        summary["faults_made"] = (plan.made if plan else []) + _sitl_faults_made(out_dir)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if (out_dir / "truth.csv").exists():
         plot_tracks(truth_tracks(out_dir / "truth.csv"), out_dir / "tracks.png", goal[:2])
     return summary
 
 
-def _follow(master: Child, others: list[Child], report: Callable[[str], None]) -> str:
+@dataclass
+class FaultPlan:
+    """The session's own faults, made at their simulated times (session_faults.py), and what
+    it watches afterwards: both drones' armed state, from their UDP telemetry."""
+
+    faults: list[FaultSpec]
+    ports: Ports
+    watch: bool
+    children: dict[str, Child] = field(default_factory=dict)
+    made: list[str] = field(default_factory=list)
+    killed: set[str] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        self.faults = sorted(self.faults, key=lambda f: f.at_s)
+        self.clock = session_faults.Clock([self.ports.gcs_udp(i) for i in range(2)])
+
+    def step(self, report: Callable[[str], None]) -> None:
+        clock = self.clock
+        clock.poll()
+        while self.faults and clock.time_s >= self.faults[0].at_s:
+            fault, at_s = self.faults.pop(0), clock.time_s
+            if fault.kind in self.children:
+                child = self.children[fault.kind]
+                child.proc.kill()
+                self.killed.add(child.name)
+                what = f"{child.name} killed"
+            else:
+                url = self.ports.autopilot(fault.drone - 1)
+                what = session_faults.ground_station(url, fault.drone, fault.kind, clock)
+            line = f"t = {at_s:.1f} s: {fault.kind} on drone {fault.drone} ({what})"
+            self.made.append(line)
+            report(f"fault: {line}")
+
+    def both_disarmed(self) -> bool:
+        return len(self.clock.armed) == 2 and not any(self.clock.armed.values())
+
+    def settle(self, report: Callable[[str], None]) -> None:
+        """Wait (AFTER_FAULT_S of simulated time at most) until both drones are disarmed."""
+        self.step(report)
+        until_s = self.clock.time_s + AFTER_FAULT_S
+        while not self.both_disarmed() and self.clock.time_s < until_s:
+            time.sleep(0.05)
+            self.step(report)
+        if not self.both_disarmed():
+            report(f"a drone is still armed {AFTER_FAULT_S:g} s (sim) after the master stopped")
+
+    def close(self) -> None:
+        self.clock.close()
+
+
+def _sitl_faults_made(out_dir: Path) -> list[str]:
+    prefix = "fault made: "
+    return [line[len(prefix) :] for line in _lines(out_dir / "sitl.log") if line.startswith(prefix)]
+
+
+def _follow(
+    master: Child, others: list[Child], report: Callable[[str], None], plan: FaultPlan | None
+) -> str:
     """Show the master's progress (its JSON lines) until it exits; stop early if another
-    process dies."""
+    process dies (but for one the plan killed). With a plan, make its faults on the way, and
+    wait for both drones disarmed at the end."""
     while True:
+        if plan is not None:
+            plan.step(report)
         for other in others:
-            if other.proc.poll() is not None:
+            if other.proc.poll() is not None and (plan is None or other.name not in plan.killed):
                 report(f"{other.name} died (exit {other.proc.returncode}): stopping the mission")
                 return f"{other.name} died"
-        line = master.next_line(0.2)
+        # A fault still to make is watched for every few milliseconds of wall time.
+        line = master.next_line(FAULT_POLL_S if plan is not None and plan.faults else 0.2)
         if line is None:
             if master.finished:
+                if plan is not None:
+                    plan.settle(report)
                 return "delivered" if master.proc.returncode == 0 else "aborted"
             continue
         try:
@@ -297,6 +377,8 @@ def _summary(
     # The pace the SITL kept, and how long it waited for the companions (flightsim/pacing.py).
     summary["sitl_pace"] = next((line for line in sitl_log if line.startswith("pace: ")), None)
     summary["resends"] = master.get("resends") if master else None
+    # A drone the master saw leave its control (mav_master/pair_failsafe.py): which, what, when.
+    summary["pair_fault"] = master.get("fault") if master else None
     return summary
 
 

@@ -59,6 +59,7 @@ def _run(args: argparse.Namespace) -> int:
         key,
         tlogs,
         on_failsafe=lambda line: print(f"mav-slave: failsafe: {line}", flush=True),
+        say=lambda line: print(f"mav-slave: {line}", flush=True),
     )
     stopping = False
 

@@ -5,6 +5,10 @@ MAVLink-2-signed messages from the master's sysid and compid pass down, and only
 allow-list with finite values inside the limits; everything else is dropped and counted. If
 nothing valid arrives from the master for FS_TIMEOUT (the autopilot's simulated clock), the
 relay holds its drone in BRAKE, and lands it after ``land_after_s`` more.
+
+At start-up the relay sets its autopilot's GCS failsafe, with itself as the GCS
+(gcs_failsafe.py), and keeps it fed with a heartbeat a second: if this companion dies, the
+autopilot lands the drone after the same silence as the relay's own failsafe would.
 """
 
 from __future__ import annotations
@@ -18,6 +22,13 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.cpu import CpuAccount
+from mav_common.gcs_failsafe import (
+    HEARTBEAT_S,
+    ParamSetter,
+    describe,
+    gcs_failsafe_params,
+    gcs_heartbeat,
+)
 from mav_common.protocol import (
     AUTOPILOT_COMPID,
     IGNORE_ACC,
@@ -79,9 +90,11 @@ class Relay:
         key: bytes,
         tlogs: dict[str, TlogWriter] | None = None,
         on_failsafe: Callable[[str], None] = lambda line: None,
+        say: Callable[[str], None] = lambda line: None,
     ) -> None:
         self.config = config
         self.on_failsafe = on_failsafe
+        self.say = say
         self.autopilot = autopilot
         self.radio = radio
         self.key = key
@@ -96,6 +109,10 @@ class Relay:
         self.last_master_s: float | None = None
         self.holding_since_s: float | None = None
         self.landing = False
+        fs = config.failsafe
+        self.gcs_params = gcs_failsafe_params(config.link.sysid, fs.fs_timeout_s + fs.land_after_s)
+        self._gcs_setter = ParamSetter(config.link.sysid, AUTOPILOT_COMPID, self.gcs_params)
+        self._next_heartbeat_s = 0.0
 
     # --- the loop ---------------------------------------------------------------------------
 
@@ -109,7 +126,27 @@ class Relay:
         )
         for index, msg in read_in_turn(readers):
             (self._from_autopilot, self._from_radio)[index](msg)
+        self._keep_gcs_failsafe()
         self._failsafe()
+
+    def _keep_gcs_failsafe(self) -> None:
+        """Set the autopilot's GCS failsafe until it is confirmed, and feed it a heartbeat."""
+        now = self.time_s
+        if now is None:
+            return
+        setter = self._gcs_setter
+        was_done = setter.done
+        for msg in setter.due(now):
+            self._to_autopilot(msg)
+        if now >= self._next_heartbeat_s:
+            self._next_heartbeat_s = now + HEARTBEAT_S
+            self._to_autopilot(gcs_heartbeat())
+        if setter.done and not was_done:
+            self.say(describe(self.config.link.sysid, self.gcs_params))
+
+    def _to_autopilot(self, msg: mavlink.MAVLink_message) -> None:
+        self.autopilot.mav.send(msg)
+        self._log("autopilot", bytes(msg.get_msgbuf()))
 
     def _log(self, link: str, frame: bytes) -> None:
         tlog = self.tlogs.get(link)
@@ -130,10 +167,11 @@ class Relay:
                     self.stats.first_time_s = self.time_s
             if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID:
                 self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            elif msg.get_type() == "PARAM_VALUE":
+                self._gcs_setter.heard(msg, self.config.link.sysid)
             answer = timesync_answer(msg)
             if answer is not None:  # the autopilot's question to this link: not for the radio
-                self.autopilot.mav.send(answer)
-                self._log("autopilot", bytes(answer.get_msgbuf()))
+                self._to_autopilot(answer)
                 return
         # Up the radio link, as the autopilot sent it, signed for the radio link.
         with self.stats.cpu.part("telemetry forwarding"):
@@ -185,7 +223,7 @@ class Relay:
         self.on_failsafe(line)
 
     def _set_mode(self, mode: Mode) -> None:
-        self.autopilot.mav.send(set_mode(self.config.link.sysid, mode))
+        self._to_autopilot(set_mode(self.config.link.sysid, mode))
 
 
 def check(msg: mavlink.MAVLink_message, config: SlaveConfig) -> str | None:

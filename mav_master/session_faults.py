@@ -1,0 +1,121 @@
+"""The faults a session makes besides the SITL's own (``--fault T:KIND:DRONE``), each at a
+simulated time read from the SITL's UDP telemetry, as a ground station hears it:
+
+- ``master-dies``, ``slave-dies``: that companion is killed (SIGKILL);
+- ``gcs-rtl``: a ground station (sysid 255) switches the drone to RTL;
+- ``low-battery``: a ground station sets the drone's BATT_FS_LOW_ACT to RTL and raises its
+  BATT_LOW_VOLT above the pack's voltage, so that its low-battery failsafe fires after
+  BATT_LOW_TIMER.
+
+A ground station's command is sent over its own TCP connection to the drone's SITL port, again
+until the drone shows it done, within GCS_TIMEOUT_S of simulated time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mav_common.cli import FaultSpec
+from mav_common.errors import UserError
+from mav_common.protocol import AUTOPILOT_COMPID, Mode, set_mode
+
+KINDS = ("master-dies", "slave-dies", "gcs-rtl", "low-battery")
+GCS_SYSID = 255  # a ground station's, as MAVProxy's and Mission Planner's
+GCS_TIMEOUT_S = 10.0  # simulated seconds a ground station's command gets to take effect
+RESEND_S = 1.0
+LOW_BATTERY_V = 13.0  # BATT_LOW_VOLT raised to this: above a full 3S pack's 12.6 V
+
+
+@dataclass
+class Clock:
+    """Each drone's simulated time and armed state, from its UDP telemetry stream."""
+
+    ports: list[int]
+    time_s: float = 0.0
+    armed: dict[int, bool] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self._links = [
+            mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=GCS_SYSID)
+            for port in self.ports
+        ]
+
+    def poll(self) -> None:
+        for link in self._links:
+            while (msg := link.recv_msg()) is not None:
+                boot_ms = getattr(msg, "time_boot_ms", None)
+                if boot_ms is not None:
+                    self.time_s = max(self.time_s, boot_ms / 1000.0)
+                if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID:
+                    armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                    self.armed[msg.get_srcSystem()] = armed
+
+    def close(self) -> None:
+        for link in self._links:
+            link.close()
+
+
+def ground_station(url: str, sysid: int, kind: str, clock: Clock) -> str:
+    """A ground station on ``url`` does ``kind`` to drone ``sysid``; what it did."""
+    gcs = mavutil.mavlink_connection(url, source_system=GCS_SYSID, autoreconnect=False)
+    try:
+        if kind == "gcs-rtl":
+            _until(gcs, clock, lambda: [set_mode(sysid, Mode.RTL)], _mode_is(sysid, Mode.RTL))
+            return "a ground station set RTL"
+        settings = {"BATT_FS_LOW_ACT": 2.0, "BATT_LOW_VOLT": LOW_BATTERY_V}
+        for name, value in settings.items():
+            msg = mavlink.MAVLink_param_set_message(
+                sysid, AUTOPILOT_COMPID, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32
+            )
+            _until(gcs, clock, lambda m=msg: [m], _param_is(name, value))
+        return f"a ground station set BATT_FS_LOW_ACT 2 (RTL) and BATT_LOW_VOLT {LOW_BATTERY_V:g} V"
+    finally:
+        gcs.close()
+
+
+def _mode_is(sysid: int, mode: Mode) -> Callable[[mavlink.MAVLink_message], bool]:
+    return lambda msg: (
+        msg.get_type() == "HEARTBEAT"
+        and msg.get_srcSystem() == sysid
+        and msg.get_srcComponent() == AUTOPILOT_COMPID
+        and msg.custom_mode == mode
+    )
+
+
+def _param_is(name: str, value: float) -> Callable[[mavlink.MAVLink_message], bool]:
+    return lambda msg: (
+        msg.get_type() == "PARAM_VALUE"
+        and msg.param_id.rstrip("\x00") == name
+        and abs(msg.param_value - value) < 1e-4
+    )
+
+
+def _until(
+    gcs: mavutil.mavfile,
+    clock: Clock,
+    messages: Callable[[], list[mavlink.MAVLink_message]],
+    done: Callable[[mavlink.MAVLink_message], bool],
+) -> None:
+    """Send ``messages()`` every RESEND_S (simulated) until a message ``done`` arrives."""
+    clock.poll()
+    start_s = next_s = clock.time_s
+    while clock.time_s - start_s < GCS_TIMEOUT_S:
+        if clock.time_s >= next_s:
+            for msg in messages():
+                gcs.mav.send(msg)
+            next_s = clock.time_s + RESEND_S
+        msg = gcs.recv_match(blocking=True, timeout=0.05)
+        if msg is not None and done(msg):
+            return
+        clock.poll()
+    raise UserError(f"the ground station's command was not done within {GCS_TIMEOUT_S:g} s (sim)")
+
+
+def split(faults: list[FaultSpec], sitl_kinds: set[str]) -> tuple[list[str], list[FaultSpec]]:
+    """The SITL's ``--fault`` arguments, and the faults the session makes itself."""
+    sitl = [arg for f in faults if f.kind in sitl_kinds for arg in ("--fault", str(f))]
+    return sitl, [f for f in faults if f.kind not in sitl_kinds]

@@ -14,7 +14,7 @@ from truth import came_down_together
 
 from flightsim.world_config import load_world
 
-FAULT_AT_S = 25.0  # simulated: well into the carry (the take-off is done by about 12 s)
+FAULT_AT_S = 20.0  # simulated: into the carry (the take-off is done by about 12 s)
 DOWN_WITHIN_S = 60.0
 
 # Each fault, and what the master says it saw (None: the master is the one that died).
@@ -36,7 +36,7 @@ def test_one_drones_fault_brings_both_down_with_the_object_set_down(
 ) -> None:
     out = tmp_path / "run"
     args = [sys.executable, "-m", "mav_master.cli", "session", "--policy", "scripted"]
-    args += ["--speedup", "10", "--goal", "30,0", "--instance", str(INSTANCE)]
+    args += ["--speedup", "20", "--goal", "30,0", "--instance", str(INSTANCE)]
     done = subprocess.run(
         [*args, "--fault", fault, "--out", str(out)], capture_output=True, text=True, timeout=400
     )

@@ -1,6 +1,8 @@
 """What a companion computer sets on its own drone's autopilot at start-up, so that the drone
 lands by itself if the companion dies: ArduCopter's GCS failsafe, with the companion as the
-GCS it watches (SYSID_MYGCS), and the PARAM_SET exchange that sets it.
+GCS it watches (SYSID_MYGCS), and the PARAM_SET exchange that sets it. It also sets the
+drone's RTL to one that the partner can follow down beside it (CARRY_RTL): a ground station's
+RTL, or the battery failsafe's, then returns at the pair's height and speed.
 
 The failsafe's LAND holds its height for FAILSAFE_LAND_PAUSE_S first, so FS_GCS_TIMEOUT is
 that much shorter than the silence after which the companion wants its drone descending:
@@ -19,15 +21,19 @@ from mav_common.protocol import FAILSAFE_LAND_PAUSE_S
 FS_GCS_LAND = 5  # FS_GCS_ENABLE's "Land"
 RESEND_S = 1.0  # simulated time between PARAM_SETs of a parameter not yet confirmed
 HEARTBEAT_S = 1.0  # a GCS's heartbeat interval
+# RTL_ALT 0: return at the height flown (no climb to 15 m); RTL_SPEED in cm/s: the pair's
+# forward speed (master.toml actions.forward_speed_mps), not WPNAV_SPEED's 5 m/s.
+CARRY_RTL = {"RTL_ALT": 0.0, "RTL_SPEED": 100.0}
 
 
 def gcs_failsafe_params(sysid: int, descend_after_s: float) -> dict[str, float]:
     """The parameters that land a drone whose companion ``sysid`` has been silent for
-    ``descend_after_s`` (the failsafe's pause included)."""
+    ``descend_after_s`` (the failsafe's pause included), and its carrying pair's RTL."""
     return {
         "SYSID_MYGCS": float(sysid),
         "FS_GCS_TIMEOUT": descend_after_s - FAILSAFE_LAND_PAUSE_S,
         "FS_GCS_ENABLE": float(FS_GCS_LAND),
+        **CARRY_RTL,
     }
 
 
@@ -36,7 +42,9 @@ def describe(sysid: int, params: dict[str, float]) -> str:
     return (
         f"drone {sysid}'s autopilot set: FS_GCS_ENABLE 5 (LAND), FS_GCS_TIMEOUT {timeout_s:g} s, "
         f"SYSID_MYGCS {params['SYSID_MYGCS']:g}: it lands by itself "
-        f"{timeout_s + FAILSAFE_LAND_PAUSE_S:g} s after this companion falls silent"
+        f"{timeout_s + FAILSAFE_LAND_PAUSE_S:g} s after this companion falls silent; "
+        f"RTL_ALT {params['RTL_ALT']:g}, RTL_SPEED {params['RTL_SPEED']:g} cm/s: "
+        "an RTL returns at the pair's height and speed"
     )
 
 

@@ -119,6 +119,7 @@ class PairFailsafeConfig:
     motor_window_s: float
     follow_gain_per_s: float
     follow_max_speed_mps: float
+    follow_max_descent_mps: float
     follow_land_height_m: float
     follow_timeout_s: float
 
@@ -127,6 +128,9 @@ class PairFailsafeConfig:
         require(self.motor_window_s > 0.0, "pair_failsafe.motor_window_s must be positive")
         require(self.follow_gain_per_s > 0.0, "pair_failsafe.follow_gain_per_s must be > 0")
         require(self.follow_max_speed_mps > 0.0, "pair_failsafe.follow_max_speed_mps must be > 0")
+        require(
+            self.follow_max_descent_mps > 0.0, "pair_failsafe.follow_max_descent_mps must be > 0"
+        )
         require(self.follow_timeout_s > 0.0, "pair_failsafe.follow_timeout_s must be positive")
 
 

@@ -140,14 +140,15 @@ class Follower:
 
     def velocity_ned_mps(self) -> tuple[float, float, float]:
         """The leader's velocity, plus the correction toward the follower's place beside it
-        and at its height; no faster than ``follow_max_speed_mps``."""
+        and at its height; no faster than ``follow_max_speed_mps``, and down no faster than
+        ``follow_max_descent_mps``."""
         (pn, pe, pd), (vn, ve, vd) = self._estimate(self.leader)
         (qn, qe, qd), _ = self._estimate(self.sysid)
         k = self.config.follow_gain_per_s
         wanted = (
             vn + k * (pn + self.offset_ne_m[0] - qn),
             ve + k * (pe + self.offset_ne_m[1] - qe),
-            vd + k * (pd - qd),
+            min(vd + k * (pd - qd), self.config.follow_max_descent_mps),
         )
         speed = math.hypot(*wanted)
         limit = self.config.follow_max_speed_mps

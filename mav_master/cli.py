@@ -1,7 +1,8 @@
 """``mav-master``: the companion computer on drone 1, which decides for the pair.
 
-Each subcommand imports what it needs when it runs: ``keygen`` and ``map`` load no torch, and
-``fly`` loads neither the simulator nor gymnasium.
+Each subcommand imports what it needs when it runs: ``fly``, ``replay``, ``map`` and ``keygen``
+load no torch, no simulator and no gymnasium; ``train``, ``eval``, ``compare`` and ``export``
+are the lab's.
 """
 
 from __future__ import annotations
@@ -220,6 +221,12 @@ def _parser() -> argparse.ArgumentParser:
 
     keygen = sub.add_parser("keygen", help="write a fresh 32-byte signing key (owner-only file)")
     keygen.add_argument("path", type=Path)
+
+    exp = sub.add_parser(
+        "export", help="write a trained policy's flight form (.npz, no torch) from its .pt"
+    )
+    exp.add_argument("policy", type=Path, metavar="POLICY.pt")
+    exp.add_argument("--out", type=Path, default=None, help="the .npz (default: beside it)")
     return parser
 
 
@@ -513,6 +520,14 @@ def _keygen(args: argparse.Namespace, config: MasterConfig) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace, config: MasterConfig) -> int:
+    from mav_master.export import export_policy
+
+    out = export_policy(args.policy, args.out)
+    print(f"wrote {out}: the flight form of {args.policy}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     command = {
@@ -524,6 +539,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "compare": _compare,
         "session": _session,
         "keygen": _keygen,
+        "export": _export,
     }[args.command]
     return run_command("mav-master", lambda: command(args, load_master(args.params)))
 

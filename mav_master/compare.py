@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mav_common.atomic import replace_text
 from mav_common.errors import UserError
 from mav_master.learner_config import LearnerConfig
 from mav_master.policies import Policy
@@ -168,9 +169,7 @@ def _run(job_and_config: tuple[Job, LearnerConfig]) -> dict[str, object]:
         eval_episodes=job.eval_episodes,
         eval={k: v for k, v in report.items() if k != "episode_results"},
     )
-    tmp = job.out_dir / f".{RESULT}.tmp"
-    tmp.write_text(json.dumps(run))
-    os.replace(tmp, done)
+    replace_text(done, json.dumps(run))
     return run
 
 
@@ -244,9 +243,7 @@ def _check_learner(job: Job, config: LearnerConfig) -> None:
                 "was trained with: use another --work folder"
             )
         job.out_dir.mkdir(parents=True, exist_ok=True)
-        tmp = job.out_dir / f".{LEARNER}.tmp"
-        tmp.write_text(json.dumps(mine, indent=1, sort_keys=True))
-        os.replace(tmp, path)
+        replace_text(path, json.dumps(mine, indent=1, sort_keys=True))
         return
     theirs = _read_json(path)
     if theirs != mine:

@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from mav_master.learner_config import DdqnConfig
+from mav_master.policy_file import whiten
 
 VARIANCE_FLOOR = 1e-6  # whitening: no direction is scaled up beyond 1e3 of the largest one
 
@@ -122,7 +123,7 @@ class RunningNorm:
         return self._matrix
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        return np.clip((x - self.mean) @ self.matrix().T, -10.0, 10.0).astype(np.float32)
+        return whiten(x, self.mean, self.matrix())
 
     def state_dict(self) -> dict[str, object]:
         return {"mean": self.mean.copy(), "m2": self.m2.copy(), "count": self.count}

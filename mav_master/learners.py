@@ -4,6 +4,8 @@ The master sees the 14-D state and picks one of three actions for the pair. Each
 agent picks forward or backward for its own drone only, seeing either its own drone's 7-D
 state (``independent``) or the whole 14-D state (``independent-shared``, which separates the
 architecture from the information); all get the same team reward and the same budget.
+Who sees what is the layout's (agents.py, which flight reads too); a learner adds its agents,
+each agent's share of a demonstrated action, and the mirror image of a transition.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from mav_master.actions import MIRRORED, Action
+from mav_master.agents import IndependentLayout, IndependentSharedLayout, MasterLayout
 from mav_master.ddqn import DdqnAgent
 from mav_master.estimator import PairObservation, mirror_state
 from mav_master.learner_config import DdqnConfig
@@ -19,22 +22,9 @@ from mav_master.learner_config import DdqnConfig
 _WHEELS = {Action.FORWARD: (0, 0), Action.RIGHT: (0, 1), Action.LEFT: (1, 0)}
 
 
-class MasterLearner:
-    name = "master"
-    env_action_mode = "master"
-    obs_dims = (14,)
-    n_actions = 3
-
+class MasterLearner(MasterLayout):
     def __init__(self, config: DdqnConfig) -> None:
         self.agents = [DdqnAgent(d, self.n_actions, config) for d in self.obs_dims]
-
-    @staticmethod
-    def split(obs: np.ndarray) -> list[np.ndarray]:
-        return [obs]
-
-    @staticmethod
-    def join(actions: list[int]) -> Action:
-        return Action(actions[0])
 
     @staticmethod
     def own_actions(action: Action) -> list[int]:
@@ -51,21 +41,8 @@ class MasterLearner:
         return [int(MIRRORED[Action(actions[0])])]
 
 
-class IndependentLearner(MasterLearner):
+class IndependentLearner(IndependentLayout, MasterLearner):
     """Two agents, each seeing its own drone's 7-D state."""
-
-    name = "independent"
-    env_action_mode = "wheels"
-    obs_dims = (7, 7)
-    n_actions = 2
-
-    @staticmethod
-    def split(obs: np.ndarray) -> list[np.ndarray]:
-        return [obs[:7], obs[7:]]
-
-    @staticmethod
-    def join(actions: list[int]) -> np.ndarray:
-        return np.array(actions)
 
     @staticmethod
     def own_actions(action: Action) -> list[int]:
@@ -81,15 +58,8 @@ class IndependentLearner(MasterLearner):
         return [actions[1], actions[0]]
 
 
-class IndependentSharedLearner(IndependentLearner):
+class IndependentSharedLearner(IndependentSharedLayout, IndependentLearner):
     """Two agents, each seeing the whole 14-D state and choosing its own drone's wheel."""
-
-    name = "independent-shared"
-    obs_dims = (14, 14)
-
-    @staticmethod
-    def split(obs: np.ndarray) -> list[np.ndarray]:
-        return [obs, obs]
 
     @staticmethod
     def mirror(parts: list[np.ndarray]) -> list[np.ndarray]:

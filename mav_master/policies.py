@@ -80,14 +80,14 @@ class ScriptedPolicy:
 
 SCRIPTED = "scripted"
 DEFAULT = "default"  # the shipped policy
-SHIPPED_POLICY = Path(__file__).resolve().parent / "policy" / "default.pt"
+SHIPPED_POLICY = Path(__file__).resolve().parent / "policy" / "default.npz"  # its flight form
 
 
 def load_policy(name: str, frame: str) -> Policy:
     """'scripted', 'default' (the shipped policy) or the path of a policy file, for a state
     built in ``frame`` (a policy file trained in another is refused).
 
-    Only a policy file needs torch, so the scripted oracle flies without it.
+    A policy file flies in its flight form (policy_file.py), with numpy alone.
     """
     if name == SCRIPTED:
         return ScriptedPolicy()

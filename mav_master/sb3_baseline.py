@@ -14,7 +14,6 @@ starts anew on a resume, so a resumed run is a valid run but not the same one.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +21,7 @@ import gymnasium
 import numpy as np
 import torch
 
+from mav_common.atomic import replace_whole
 from mav_common.errors import UserError
 from mav_master.actions import Action
 from mav_master.env import MasterSlaveCarryEnv
@@ -131,9 +131,7 @@ def train_sb3(
             (HISTORY, lambda path: path.write_text(json.dumps({"seed": seed, "history": history}))),
         )
         for name, save in saves:
-            tmp = out_dir / f".tmp-{name}"
-            save(tmp)
-            os.replace(tmp, out_dir / name)
+            replace_whole(out_dir / name, save)
 
     class Budget(BaseCallback):
         """Stops at ``episodes`` and checkpoints every ``checkpoint_every``."""

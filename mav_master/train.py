@@ -14,7 +14,6 @@ from __future__ import annotations
 import csv
 import multiprocessing
 import os
-import tempfile
 import threading
 import time
 from collections import deque
@@ -27,8 +26,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from mav_common.atomic import replace_whole
 from mav_common.errors import UserError
 from mav_master.env import MasterSlaveCarryEnv
+from mav_master.export import export_policy
 from mav_master.learner_config import LearnerConfig
 from mav_master.learners import LEARNERS, Learner
 from mav_master.policies import ScriptedPolicy
@@ -55,17 +56,7 @@ def episode_seed(run_seed: int, episode: int) -> int:
 
 
 def atomic_save(obj: object, path: Path) -> None:
-    """Write to a temporary file beside ``path``, fsync it, and rename it into place."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(obj, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    replace_whole(path, lambda tmp: torch.save(obj, tmp))
 
 
 @dataclass
@@ -295,6 +286,7 @@ def train(
         },
         out_dir / POLICY,
     )
+    export_policy(out_dir / POLICY)
     plot_returns(history, out_dir / "rewards.png")
     return TrainResult(len(history), history, out_dir)
 

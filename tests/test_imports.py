@@ -11,23 +11,13 @@ import socket
 import subprocess
 import sys
 
+from blocking import blocker
+
 SIMULATOR_AND_LEARNING = ("jsbsim", "torch", "gymnasium", "matplotlib")
-
-# Makes the named top-level packages unimportable, as on a companion that lacks them.
-_BLOCKER = """
-import importlib.abc, sys
-class _Absent(importlib.abc.MetaPathFinder):
-    def find_spec(self, name, path=None, target=None):
-        if name.split(".")[0] in {blocked!r}:
-            raise ModuleNotFoundError(f"No module named {{name!r}}", name=name)
-        return None
-sys.meta_path.insert(0, _Absent())
-"""
-
 
 def _run(code: str, blocked: tuple[str, ...] = ()) -> tuple[int, set[str], str]:
     """Run ``code`` (which sets ``rc``) in a fresh interpreter: (rc, top-level modules, stderr)."""
-    script = _BLOCKER.format(blocked=set(blocked)) + code + (
+    script = blocker(blocked) + code + (
         "\nimport json, sys\n"
         "print(json.dumps({'rc': rc, 'modules': sorted({m.split('.')[0] for m in sys.modules})}))"
     )
@@ -62,16 +52,17 @@ def test_the_slave_runs_without_the_simulator_or_the_learning_stack(tmp_path) ->
     assert not modules & {*SIMULATOR_AND_LEARNING, "flightsim", "mav_master"}
 
 
-def test_mav_master_fly_loads_no_simulator_and_no_gymnasium(tmp_path) -> None:
-    """``fly`` with the shipped policy gets as far as opening its autopilot link."""
+def test_mav_master_fly_loads_no_torch_no_simulator_and_no_gymnasium(tmp_path) -> None:
+    """``fly`` with the shipped policy, torch unimportable, gets as far as opening its
+    autopilot link: the policy loaded, the whole flight path imported."""
     key = tmp_path / "radio.key"
     key.write_text("a passphrase")
     argv = ["fly", "--key-file", str(key), "--autopilot", f"tcp:127.0.0.1:{_closed_port()}"]
     code = f"import mav_master.cli\nrc = mav_master.cli.main({json.dumps(argv)})\n"
-    rc, modules, err = _run(code, blocked=("jsbsim", "gymnasium"))
+    rc, modules, err = _run(code, blocked=("torch", "jsbsim", "gymnasium"))
     assert rc == 2 and "cannot open the autopilot link" in err, err
-    assert "torch" in modules  # the learned policy was loaded: the whole flight path was imported
-    assert not modules & {"jsbsim", "gymnasium", "flightsim"}
+    assert {"filterpy", "pymavlink"} <= modules
+    assert not modules & {"torch", "jsbsim", "gymnasium", "flightsim"}
 
 
 def test_keygen_and_map_load_no_torch(tmp_path) -> None:

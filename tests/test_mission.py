@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 import truth
+from blocking import blocker
 from mav_client import SimLink
 from processes import PORTS, make_key, master_fly, sitl, slave
 from pymavlink import mavutil
@@ -241,6 +242,26 @@ def _radio_port(master) -> int:
             return port
         time.sleep(0.1)
     raise AssertionError("the master's radio socket never sent")
+
+
+@pytest.mark.slow
+def test_a_master_without_torch_flies_the_shipped_policy_and_delivers(
+    stack, tmp_path, monkeypatch
+) -> None:
+    """The master companion's install has no torch: with it unimportable, ``fly`` flies the
+    shipped policy from its flight form and delivers the object."""
+    workdir, key, sim, relay = stack
+    site = tmp_path / "no-torch"
+    site.mkdir()
+    banner = "print('torch is unimportable in this interpreter', flush=True)\n"
+    (site / "sitecustomize.py").write_text(blocker(("torch",)) + banner)
+    monkeypatch.setenv("PYTHONPATH", str(site))
+    master = master_fly(workdir, key, "--policy", "default", "--goal", f"{GOAL[0]},{GOAL[1]}")
+    assert master.wait(180) == 0, master.text
+    assert "torch is unimportable" in master.text
+    sim.stop()
+    best = truth.closest_carried_m(truth.rows(workdir / "truth.csv"), GOAL)
+    assert best < GOAL_RADIUS_M + truth.ESTIMATE_ERROR_M, f"the object came within {best:.2f} m"
 
 
 @pytest.mark.slow

@@ -1,0 +1,32 @@
+"""Files replaced whole or not at all, so that a killed process never leaves half of one."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+
+def replace_whole(path: Path, save: Callable[[Path], object]) -> None:
+    """``save`` writes a temporary file beside ``path`` (with its suffix, which some writers
+    insist on); it is fsynced and renamed over ``path``, with the mode of a file the process
+    creates (its umask), not the temporary's owner-only one."""
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    tmp = Path(name)
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        save(tmp)
+        os.chmod(tmp, 0o666 & ~umask)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def replace_text(path: Path, text: str) -> None:
+    replace_whole(path, lambda tmp: tmp.write_text(text))

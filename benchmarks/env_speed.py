@@ -21,7 +21,7 @@ import time
 import gymnasium
 
 from mav_master.config import load_master
-from mav_master.env import MasterSlaveCarryEnv
+from mav_master.lab.env import MasterSlaveCarryEnv
 
 
 def measure(workers: int, steps: int, seed: int) -> dict[str, float]:

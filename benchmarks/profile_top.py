@@ -39,7 +39,7 @@ def bench(sim_seconds: float) -> Callable[[], object]:
 
 
 def episode(seed: int) -> Callable[[], object]:
-    from mav_master.env import MasterSlaveCarryEnv
+    from mav_master.lab.env import MasterSlaveCarryEnv
     from mav_master.policies import ScriptedPolicy
 
     env = MasterSlaveCarryEnv()

@@ -67,6 +67,20 @@ def whole(low: int = 0, high: int = sys.maxsize) -> Callable[[str], int]:
     return parse
 
 
+WIND_HELP = "steady wind, the air's velocity north and east in m/s (default: world.toml)"
+
+
+def goal_ne_alt(text: str) -> tuple[float, ...]:
+    """An argparse type: a goal N,E[,ALT] in metres from home."""
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N,E[,ALT] in metres, got {text!r}") from None
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected N,E[,ALT] in metres, got {text!r}")
+    return values
+
+
 def wind_ne(text: str) -> tuple[float, float]:
     """An argparse type: the air's velocity N,E in m/s ("0,5": from the west, at 5 m/s)."""
     try:
@@ -194,13 +208,35 @@ def radio_fault_argv(args: argparse.Namespace, prefix: str) -> list[str]:
     return argv
 
 
+# The packages that only an extra installs (pyproject.toml), and the extra.
+EXTRAS = {
+    "torch": "learn",
+    "gymnasium": "learn",
+    "tqdm": "learn",
+    "tensorboard": "learn",
+    "jsbsim": "sim",
+    "stable_baselines3": "compare",
+    "ray": "compare",
+}
+
+
 def run_command(prog: str, command: Callable[[], int]) -> int:
-    """Run a command-line program's work: a UserError becomes one line on stderr and exit
-    status 2, Ctrl-C exit status 130; never a traceback."""
+    """Run a command-line program's work: a UserError, or a package this install lacks,
+    becomes one line on stderr and exit status 2, Ctrl-C exit status 130; never a traceback."""
     try:
         return command()
     except UserError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:
+        extra = EXTRAS.get((exc.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(
+            f"{prog}: error: this command needs {exc.name}, which this install lacks: "
+            f"pip install 'master-slave-carry[{extra}]'",
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)

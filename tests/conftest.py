@@ -11,7 +11,7 @@ from flightsim import pattern
 from flightsim.copter_params import CopterParams, load_parm
 from flightsim.world import World
 from flightsim.world_config import WorldConfig, load_world
-from mav_master.learner_config import DEFAULT_LEARNER
+from mav_master.lab.learner_config import DEFAULT_LEARNER
 
 HOVER_ALT_M = 5.0
 

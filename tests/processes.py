@@ -1,12 +1,12 @@
 """The real processes of the stack for the integration tests, started as ``session`` starts
-them (``mav_master.session.Child``), on this test process's own ports."""
+them (``mav_master.stack.session.Child``), on this test process's own ports."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-from mav_master.session import Child, Ports
+from mav_master.stack.session import Child, Ports
 
 SPEEDUP = 20.0
 READY_S = 30.0  # wall seconds a process gets to say it is ready

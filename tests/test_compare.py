@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from mav_master.cli import main
-from mav_master.compare import (
+from mav_master.lab.compare import (
     CONTRASTS,
     LEARNER,
     RESULT,
@@ -27,8 +27,8 @@ from mav_master.compare import (
     episodes_to,
     guided_episodes,
 )
-from mav_master.learner_config import DEFAULT_LEARNER, load_learner
-from mav_master.train import CHECKPOINT
+from mav_master.lab.learner_config import DEFAULT_LEARNER, load_learner
+from mav_master.lab.train import CHECKPOINT
 
 RAY = str(Path(sys.executable).with_name("ray"))
 
@@ -278,8 +278,8 @@ def test_a_compare_refuses_runs_of_another_learner_configuration(tiny_config, tm
 
 
 def test_the_sb3_baseline_resumes_and_acts_and_writes_only_its_folder(tiny_config, tmp_path):
-    from mav_master.env import MasterSlaveCarryEnv
-    from mav_master.sb3_baseline import Sb3Policy, train_sb3
+    from mav_master.lab.env import MasterSlaveCarryEnv
+    from mav_master.lab.sb3_baseline import Sb3Policy, train_sb3
 
     config = load_learner(tiny_config)
     before = set(Path(tempfile.gettempdir()).glob("SB3-*"))

@@ -7,7 +7,7 @@ import pytest
 import torch
 from torch import nn
 
-from mav_master.ddqn import RunningNorm, double_dqn_target
+from mav_master.lab.ddqn import RunningNorm, double_dqn_target
 
 
 class Fixed(nn.Module):

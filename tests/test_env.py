@@ -8,10 +8,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from mav_master.actions import MIRRORED, Action
-from mav_master.env import ENV_ID, MasterSlaveCarryEnv
 from mav_master.estimator import PairObservation
-from mav_master.evaluate import evaluate
-from mav_master.learner_config import load_learner
+from mav_master.lab.env import ENV_ID, MasterSlaveCarryEnv
+from mav_master.lab.evaluate import evaluate
+from mav_master.lab.learner_config import load_learner
 from mav_master.policies import SHIPPED_POLICY, ScriptedPolicy, load_policy
 
 

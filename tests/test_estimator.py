@@ -17,7 +17,7 @@ from flightsim.world_config import load_world
 from mav_common.protocol import Mode, pack_frame
 from mav_master.config import load_master
 from mav_master.estimator import DroneEstimator, PaperState, frame_position
-from mav_master.sim_bus import SimBus
+from mav_master.lab.sim_bus import SimBus
 
 FAST_STREAMS = {mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.02, mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.02}
 

@@ -9,8 +9,8 @@ import math
 import pytest
 
 from mav_master.cli import main
-from mav_master.evaluate import EpisodeResult, evaluate, sector_of, time_vs_oracle
-from mav_master.learner_config import load_learner
+from mav_master.lab.evaluate import EpisodeResult, evaluate, sector_of, time_vs_oracle
+from mav_master.lab.learner_config import load_learner
 from mav_master.policies import ScriptedPolicy
 
 

@@ -6,20 +6,30 @@ or the learning stack, and the master's flight loads no simulator.
 
 from __future__ import annotations
 
+import ast
 import json
 import socket
 import subprocess
 import sys
+from pathlib import Path
 
 from blocking import blocker
 
+import mav_master
+
 SIMULATOR_AND_LEARNING = ("jsbsim", "torch", "gymnasium", "matplotlib")
+
 
 def _run(code: str, blocked: tuple[str, ...] = ()) -> tuple[int, set[str], str]:
     """Run ``code`` (which sets ``rc``) in a fresh interpreter: (rc, top-level modules, stderr)."""
-    script = blocker(blocked) + code + (
-        "\nimport json, sys\n"
-        "print(json.dumps({'rc': rc, 'modules': sorted({m.split('.')[0] for m in sys.modules})}))"
+    script = (
+        blocker(blocked)
+        + code
+        + (
+            "\nimport json, sys\n"
+            "modules = sorted({m.split('.')[0] for m in sys.modules})\n"
+            "print(json.dumps({'rc': rc, 'modules': modules}))"
+        )
     )
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
@@ -72,7 +82,41 @@ def test_keygen_and_map_load_no_torch(tmp_path) -> None:
     ):
         rc, modules, err = _run(
             f"import mav_master.cli\nrc = mav_master.cli.main({json.dumps(argv)})\n",
-            blocked=("torch",),
+            blocked=("torch", "jsbsim", "gymnasium"),
         )
         assert rc == 0, err
         assert not modules & {"torch", "jsbsim", "gymnasium", "matplotlib"}, argv
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module ``path`` imports, at its top or inside a function."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+def test_the_companion_never_imports_the_lab_or_the_stack() -> None:
+    """The flight code (mav_master's own modules) imports neither mav_master.lab nor
+    mav_master.stack; only the command line's front door lists their commands."""
+    package = Path(mav_master.__file__).parent
+    companion = [p for p in package.glob("*.py") if p.name != "cli.py"]
+    assert len(companion) > 10
+    for path in companion:
+        outside = {
+            m for m in _imports(path) if m.startswith(("mav_master.lab", "mav_master.stack"))
+        }
+        assert not outside, (path.name, outside)
+
+
+def test_a_lab_command_without_torch_says_which_extra_to_install(tmp_path) -> None:
+    argv = ["train", "--episodes", "1", "--out", str(tmp_path / "run")]
+    rc, _, err = _run(
+        f"import mav_master.cli\nrc = mav_master.cli.main({json.dumps(argv)})\n",
+        blocked=("torch",),
+    )
+    assert rc == 2 and "pip install 'master-slave-carry[learn]'" in err, err
+    assert "Traceback" not in err

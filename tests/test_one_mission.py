@@ -12,8 +12,8 @@ from processes import make_key, master_fly, sitl, slave
 from flightsim.plot import read_truth
 from flightsim.world_config import load_world
 from mav_master.config import load_master
-from mav_master.env import MasterSlaveCarryEnv
 from mav_master.fly import GOAL
+from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.policies import ScriptedPolicy
 
 GOAL_NE_M = (12.0, -6.0)

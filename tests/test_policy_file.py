@@ -10,11 +10,11 @@ import pytest
 import torch
 
 from mav_common.errors import UserError
-from mav_master.export import export_policy, load_torch_policy
-from mav_master.learner_config import load_learner
+from mav_master.lab.export import export_policy, load_torch_policy
+from mav_master.lab.learner_config import load_learner
+from mav_master.lab.train import train
 from mav_master.policies import SHIPPED_POLICY
 from mav_master.policy_file import LearnedPolicy
-from mav_master.train import train
 
 FRAME = load_learner().scenario.frame
 Q_TOLERANCE = 1e-5

@@ -8,8 +8,8 @@ import math
 import pytest
 
 from mav_master.config import load_master
-from mav_master.learner_config import load_learner
-from mav_master.reward import distance_reward, shaping
+from mav_master.lab.learner_config import load_learner
+from mav_master.lab.reward import distance_reward, shaping
 
 TABLE = load_learner().reward
 FORMULA = dataclasses.replace(TABLE, mode="formula")

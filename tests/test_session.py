@@ -18,7 +18,7 @@ from flightsim.link import tcp_port
 from mav_master.config import load_master
 from mav_master.policies import load_policy
 from mav_master.replay import replay
-from mav_master.session import Child
+from mav_master.stack.session import Child
 
 BEHIND = (-26.0, -15.0)  # 30 m from home, 150 deg left of the start heading
 

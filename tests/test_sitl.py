@@ -26,7 +26,7 @@ from flightsim.link import UDP_DATAGRAM_BYTES, tcp_port
 from flightsim.sim_params import SimParams
 from flightsim.world_config import DEFAULT_WORLD
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
-from mav_master.session import Child
+from mav_master.stack.session import Child
 
 ML = mavutil.mavlink
 ACCEPTED = ML.MAV_RESULT_ACCEPTED

@@ -18,10 +18,10 @@ import torch
 from mav_master.actions import MIRRORED, Action
 from mav_master.cli import main
 from mav_master.estimator import PairObservation
-from mav_master.evaluate import evaluation_seeds, run_episodes, summarise
-from mav_master.learner_config import load_learner
+from mav_master.lab.evaluate import evaluation_seeds, run_episodes, summarise
+from mav_master.lab.learner_config import load_learner
+from mav_master.lab.train import CHECKPOINT, train
 from mav_master.policy_file import LearnedPolicy
-from mav_master.train import CHECKPOINT, train
 
 SHORT_EPISODES, SHORT_DECAY = 120, 60  # the short run on the wide scenario
 

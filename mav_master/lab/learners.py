@@ -14,9 +14,9 @@ import numpy as np
 
 from mav_master.actions import MIRRORED, Action
 from mav_master.agents import IndependentLayout, IndependentSharedLayout, MasterLayout
-from mav_master.ddqn import DdqnAgent
 from mav_master.estimator import PairObservation, mirror_state
-from mav_master.learner_config import DdqnConfig
+from mav_master.lab.ddqn import DdqnAgent
+from mav_master.lab.learner_config import DdqnConfig
 
 # Each drone's forward (0) or backward (1) in a pair action (for demonstrations).
 _WHEELS = {Action.FORWARD: (0, 0), Action.RIGHT: (0, 1), Action.LEFT: (1, 0)}

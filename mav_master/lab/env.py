@@ -25,11 +25,11 @@ from flightsim.world_config import WorldConfig, load_world
 from mav_master.actions import Action, WheelSpeeds, wheel_speeds
 from mav_master.config import MasterConfig, StateConfig, load_master
 from mav_master.fly import GOAL, Mission
-from mav_master.learner_config import LearnerConfig, load_learner
+from mav_master.lab.learner_config import LearnerConfig, load_learner
+from mav_master.lab.reward import distance_reward, shaping
+from mav_master.lab.sim_bus import SimBus
 from mav_master.pair_link import PairLink
 from mav_master.policies import Situation
-from mav_master.reward import distance_reward, shaping
-from mav_master.sim_bus import SimBus
 
 ENV_ID = "MasterSlaveCarry-v0"
 # Streams neither the estimator nor the episode reads: switched off, for speed.
@@ -210,4 +210,4 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         }
 
 
-gymnasium.register(id=ENV_ID, entry_point="mav_master.env:MasterSlaveCarryEnv")
+gymnasium.register(id=ENV_ID, entry_point="mav_master.lab.env:MasterSlaveCarryEnv")

@@ -32,7 +32,7 @@ import numpy as np
 
 from mav_common.atomic import replace_text
 from mav_common.errors import UserError
-from mav_master.learner_config import LearnerConfig
+from mav_master.lab.learner_config import LearnerConfig
 from mav_master.policies import Policy
 
 SUCCESS_TARGET = 0.8
@@ -66,7 +66,7 @@ def _home_frame(config: LearnerConfig) -> LearnerConfig:
 @dataclass(frozen=True)
 class Variant:
     name: str
-    learner: str  # a key of mav_master.learners.LEARNERS, or the SB3 baseline's
+    learner: str  # a key of mav_master.lab.learners.LEARNERS, or the SB3 baseline's
     what: str
     configure: Callable[[LearnerConfig], LearnerConfig] = _same
 
@@ -160,7 +160,7 @@ def _run(job_and_config: tuple[Job, LearnerConfig]) -> dict[str, object]:
             return run
     else:
         run = _train(job, variant, config)
-    from mav_master.evaluate import evaluate  # the heavy imports, in the worker
+    from mav_master.lab.evaluate import evaluate  # the heavy imports, in the worker
 
     policy = _policy(job, variant, config)
     report = evaluate(policy, job.eval_episodes, job.eval_seed, config, oracle=False)
@@ -177,12 +177,12 @@ def _train(job: Job, variant: Variant, config: LearnerConfig) -> dict[str, objec
     """Train the run, or resume it from its checkpoint; its learning curves."""
     started = time.perf_counter()
     if variant.learner == "sb3-dqn":
-        from mav_master.sb3_baseline import HISTORY, train_sb3
+        from mav_master.lab.sb3_baseline import HISTORY, train_sb3
 
         resume = (job.out_dir / HISTORY).exists()
         result = train_sb3(config, job.out_dir, job.episodes, job.seed, resume)
     else:
-        from mav_master.train import CHECKPOINT, train
+        from mav_master.lab.train import CHECKPOINT, train
 
         resume = (job.out_dir / CHECKPOINT).exists()
         result = train(
@@ -202,11 +202,11 @@ def _train(job: Job, variant: Variant, config: LearnerConfig) -> dict[str, objec
 def _policy(job: Job, variant: Variant, config: LearnerConfig) -> Policy:
     """The run's trained policy, from its folder."""
     if variant.learner == "sb3-dqn":
-        from mav_master.sb3_baseline import Sb3Policy
+        from mav_master.lab.sb3_baseline import Sb3Policy
 
         return Sb3Policy(job.out_dir, config)
+    from mav_master.lab.train import POLICY
     from mav_master.policy_file import LearnedPolicy
-    from mav_master.train import POLICY
 
     return LearnedPolicy(job.out_dir / POLICY, config.scenario.frame)
 

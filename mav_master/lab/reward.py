@@ -5,7 +5,7 @@ from __future__ import annotations
 import bisect
 import math
 
-from mav_master.learner_config import RewardConfig
+from mav_master.lab.learner_config import RewardConfig
 
 
 def distance_reward(d_m: float, config: RewardConfig, goal_radius_m: float) -> float:

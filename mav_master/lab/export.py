@@ -13,8 +13,8 @@ import torch
 
 from mav_common.atomic import replace_whole
 from mav_common.errors import UserError
-from mav_master.ddqn import QNetwork, RunningNorm
-from mav_master.learners import LEARNERS
+from mav_master.lab.ddqn import QNetwork, RunningNorm
+from mav_master.lab.learners import LEARNERS
 from mav_master.policy_file import SUFFIX, flight_arrays
 
 

@@ -28,10 +28,10 @@ from tqdm import tqdm
 
 from mav_common.atomic import replace_whole
 from mav_common.errors import UserError
-from mav_master.env import MasterSlaveCarryEnv
-from mav_master.export import export_policy
-from mav_master.learner_config import LearnerConfig
-from mav_master.learners import LEARNERS, Learner
+from mav_master.lab.env import MasterSlaveCarryEnv
+from mav_master.lab.export import export_policy
+from mav_master.lab.learner_config import LearnerConfig
+from mav_master.lab.learners import LEARNERS, Learner
 from mav_master.policies import ScriptedPolicy
 
 LOG_COLUMNS = [

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mav_master.evaluate import SECTOR_DEG, sector_of
+from mav_master.lab.evaluate import SECTOR_DEG, sector_of
 
 ARC_STEPS = 12
 

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from mav_master.learner_config import DdqnConfig
+from mav_master.lab.learner_config import DdqnConfig
 from mav_master.policy_file import whiten
 
 VARIANCE_FLOOR = 1e-6  # whitening: no direction is scaled up beyond 1e3 of the largest one

@@ -26,7 +26,7 @@ from flightsim.link import tcp_port, udp_port
 from flightsim.plot import plot_tracks, read_truth, truth_tracks
 from mav_common.cli import SITL_FAULT_DEFAULTS, FaultSpec
 from mav_common.errors import UserError
-from mav_master import session_faults
+from mav_master.stack import session_faults
 
 STOP_WAIT_S = 20.0  # wall seconds a child gets to stop after SIGINT before it is killed
 # After a fault, simulated seconds the session waits at most for both drones disarmed once

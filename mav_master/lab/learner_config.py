@@ -10,7 +10,7 @@ from mav_common.config import PARAMS_DIR, load_toml, require
 from mav_master.config import FRAMES
 
 DEFAULT_LEARNER = PARAMS_DIR / "learner.toml"
-LEARNER_NAMES = ("master", "independent", "independent-shared")  # see mav_master/learners.py
+LEARNER_NAMES = ("master", "independent", "independent-shared")  # see mav_master/lab/learners.py
 SCENARIO_NAMES = ("wide", "paper")  # learner.toml's [scenario] and [paper_scenario]
 
 
@@ -90,7 +90,7 @@ class DdqnConfig:
 
 @dataclass(frozen=True)
 class Sb3Config:
-    """Stable-Baselines3's DQN, the baseline of ``compare`` (mav_master/sb3_baseline.py)."""
+    """Stable-Baselines3's DQN, the baseline of ``compare`` (mav_master/lab/sb3_baseline.py)."""
 
     hidden: int
     learning_rate: float

@@ -16,8 +16,8 @@ from tqdm import tqdm
 
 from flightsim.world_config import WorldConfig
 from mav_common.geo import wrap_pi
-from mav_master.env import MasterSlaveCarryEnv
-from mav_master.learner_config import LearnerConfig
+from mav_master.lab.env import MasterSlaveCarryEnv
+from mav_master.lab.learner_config import LearnerConfig
 from mav_master.policies import SCRIPTED, Policy, ScriptedPolicy
 
 EVAL_SEED_STRIDE = 7919  # evaluation episodes are seeded apart from training ones

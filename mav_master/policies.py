@@ -5,14 +5,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from mav_common.geo import wrap_pi
 from mav_master.actions import Action
 from mav_master.config import MasterConfig
-from mav_master.estimator import DroneEstimator, formation_heading
+
+if TYPE_CHECKING:  # the estimator brings filterpy and scipy: not for `mav-master --help`
+    from mav_master.estimator import DroneEstimator
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,8 @@ class Situation:
         cls, estimators: list[DroneEstimator], goal_ned_m: np.ndarray, config: MasterConfig
     ) -> Situation:
         """The pair's situation from the left and right drones' estimates."""
+        from mav_master.estimator import formation_heading
+
         mid = (estimators[0].pos_ned_m + estimators[1].pos_ned_m) / 2.0
         return cls(
             (float(mid[0]), float(mid[1])),

@@ -523,6 +523,11 @@ class MavlinkVehicle:
         """Build one message by id; empty if it cannot be sent (yet)."""
         return self.telemetry.build(msg_id)
 
+    def _companion_note(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        """A companion's STATUSTEXT or NAMED_VALUE_FLOAT: ArduCopter writes the one into its
+        log and routes the other on; neither is answered, nor a refusal."""
+        return []
+
 
 _HANDLERS = {
     "COMMAND_LONG": MavlinkVehicle._command,
@@ -539,4 +544,6 @@ _HANDLERS = {
     "PARAM_REQUEST_READ": MavlinkVehicle._param_request_read,
     "PARAM_SET": MavlinkVehicle._param_set,
     "REQUEST_DATA_STREAM": MavlinkVehicle._request_data_stream,
+    "STATUSTEXT": MavlinkVehicle._companion_note,
+    "NAMED_VALUE_FLOAT": MavlinkVehicle._companion_note,
 }

@@ -68,7 +68,11 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--policy", default=None, help="compare its actions with the recorded ones")
     rep.add_argument("--out", type=Path, default=Path("runs/replay"), help="output folder")
     rep.add_argument(
-        "--goal", type=goal_ne_alt, default=None, help="N,E[,ALT] metres from home (default: home)"
+        "--goal",
+        type=goal_ne_alt,
+        default=None,
+        help="N,E[,ALT] metres from home (default: the goal the master recorded in its logs; "
+        "home if none)",
     )
 
     keygen = sub.add_parser("keygen", help="write a fresh 32-byte signing key (owner-only file)")
@@ -172,6 +176,9 @@ def _replay(args: argparse.Namespace, config: MasterConfig) -> int:
     )
     for sysid, (accepted, rejected) in sorted(result.per_vehicle_gps.items()):
         print(f"  vehicle {sysid}: {accepted} GPS fixes fused, {rejected} rejected by the gate")
+    where = "recorded by the master" if result.goal_recorded else "given" if args.goal else "home"
+    north, east = result.goal_ne_m
+    print(f"goal {north:g} N, {east:g} E ({where})")
     print(f"wrote {result.rows} states to {args.out / 'states.csv'}")
     print(f"and the tracks to {args.out / 'trajectory.png'}")
     if policy is not None:

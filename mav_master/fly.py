@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -39,6 +40,7 @@ from mav_master.estimator import (
     PairObservation,
     formation_heading,
 )
+from mav_master.mission_record import record
 from mav_master.pair_failsafe import FaultWatch, Follower, PairFaultError
 from mav_master.pair_link import MissionError, PairLink
 from mav_master.policies import Policy, Situation
@@ -146,6 +148,7 @@ class Mission:
         """The whole mission; a MissionError on the way aborts it to a hold and a landing."""
         try:
             self.prepare()
+            self._record(policy)
             self.take_off()
             self._to_goal(policy)
             self._settle()
@@ -166,6 +169,14 @@ class Mission:
         return self.log
 
     # --- phases -----------------------------------------------------------------------------
+
+    def _record(self, policy: Policy) -> None:
+        """The goal, the policy and the state frame, said into the own autopilot's link."""
+        link = self.link
+        name = Path(policy.name).name
+        goal = tuple(float(v) for v in self.goal_ned_m)
+        for msg in record(goal, name, self.config.state.frame, int(link.time_s * 1000)):
+            link.send(link.master_sysid, msg)
 
     def prepare(self) -> None:
         """Both homes, the estimator's fast streams, a 3D fix and a converged estimate; and

@@ -28,6 +28,7 @@ from mav_common.protocol import AUTOPILOT_COMPID, GPS_FIX_3D, home_of
 from mav_master.actions import Action, PeriodGrid
 from mav_master.config import MasterConfig
 from mav_master.estimator import FAST_STREAMS, DroneEstimator, PairObservation, PaperState
+from mav_master.mission_record import read_record
 from mav_master.policies import Policy, Situation
 from mav_master.tlog_reader import read_tlog
 
@@ -38,6 +39,8 @@ WANTED = (
     mavlink.MAVLINK_MSG_ID_HOME_POSITION,
     mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
     mavlink.MAVLINK_MSG_ID_COMMAND_ACK,  # only to find where a master's estimators began
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,  # the master's record of its mission
+    mavlink.MAVLINK_MSG_ID_STATUSTEXT,
 )
 # One IMU stream feeds the estimator; the first of these a log holds.
 IMU_PREFERENCE = (
@@ -59,6 +62,8 @@ class ReplayResult:
     per_vehicle_gps: dict[int, tuple[int, int]] = field(default_factory=dict)
     tracks: list[Track] = field(default_factory=list)
     goal_ne_m: tuple[float, float] = (0.0, 0.0)
+    goal_recorded: bool = False  # read from the master's own record in the logs
+    decisions: list[np.ndarray] = field(default_factory=list)  # each compared one's 14-D input
 
     def plot(self, out_png: Path) -> None:
         plot_tracks(self.tracks, out_png, self.goal_ne_m)
@@ -82,7 +87,8 @@ def replay(
 ) -> ReplayResult:
     """Run an estimator per vehicle over ``logs``; with ``policy``, re-derive the recorded
     decisions of the first two vehicles from the same 14-D observation a live mission builds
-    (the goal is ``goal_ned_m``, default home)."""
+    (the goal is ``goal_ned_m``, else the one the master recorded in its logs; without either,
+    the states are measured from home and no decision is compared)."""
     messages: list[tuple[float, mavlink.MAVLink_message]] = []
     frames = bad = 0
     truncated = False
@@ -97,6 +103,22 @@ def replay(
         truncated |= log.truncated
     messages.sort(key=lambda tm: tm[0])
     origin, vehicles = _origin(messages, logs)
+    master = (config.link.sysid, config.link.compid)
+    said = read_record(
+        [m for _, m in messages if (m.get_srcSystem(), m.get_srcComponent()) == master]
+    )
+    if said.frame is not None and said.frame != config.state.frame:
+        raise UserError(
+            f"the master of these logs built its state in the {said.frame!r} frame, and "
+            f"master.toml's [state] frame is {config.state.frame!r}"
+        )
+    goal_recorded = goal_ned_m is None and said.goal_ned_m is not None
+    goal_ned_m = said.goal_ned_m if goal_ned_m is None else goal_ned_m
+    if policy is not None and goal_ned_m is None:
+        raise UserError(
+            "these logs record no goal (no master's mission record in them): "
+            "give the mission's --goal N,E to compare a policy's decisions"
+        )
     goal = np.array(goal_ned_m if goal_ned_m is not None else (0.0, 0.0, 0.0))
     estimators = {s: DroneEstimator(config.estimator, origin, imu_type) for s in vehicles}
     observation = PairObservation(config.state.frame)
@@ -105,6 +127,7 @@ def replay(
     tracks: dict[int, Track] = {s: Track(f"vehicle {s}", [], [], [], []) for s in vehicles}
     rows: list[list[float]] = []
     matches = compared = 0
+    decisions: list[np.ndarray] = []
     period = config.actions.period_s
     pair = vehicles[:2] if policy is not None and len(vehicles) >= 2 else None
     periods = PeriodGrid(period)  # the mission's own grid of decisions
@@ -127,6 +150,7 @@ def replay(
                     chosen = policy.act(obs, situation)
                     compared += 1
                     matches += chosen == recorded
+                    decisions.append(obs)
             continue
         est = estimators.get(sysid)
         if est is None or msg.get_srcComponent() != AUTOPILOT_COMPID:
@@ -160,6 +184,8 @@ def replay(
         {s: (e.gps_accepted, e.gps_rejected) for s, e in estimators.items()},
         [tracks[s] for s in vehicles],
         (float(goal[0]), float(goal[1])),
+        goal_recorded,
+        decisions,
     )
 
 

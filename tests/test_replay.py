@@ -41,6 +41,15 @@ def test_replay_of_an_arducopter_sitl_log(tmp_path, capsys) -> None:
     assert (out / "trajectory.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_a_policy_over_logs_that_record_no_goal_asks_for_one(tmp_path, capsys) -> None:
+    """Another ground station's log has no master's mission record: no decision is compared
+    against a goal that was never flown."""
+    argv = ["replay", str(GUIDED), "--policy", "scripted", "--out", str(tmp_path / "r")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "record no goal" in err and "--goal" in err and "Traceback" not in err
+
+
 def test_a_log_without_a_gps_fix_ends_with_a_clear_message(tmp_path, capsys) -> None:
     assert main(["replay", str(NOFIX), "--out", str(tmp_path / "nofix")]) == 2
     err = capsys.readouterr().err

@@ -10,13 +10,16 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
+import torch
 from processes import INSTANCE
 from truth import came_down_together
 
 from flightsim.link import tcp_port
 from mav_master.config import load_master
-from mav_master.policies import load_policy
+from mav_master.lab.export import load_torch_policy
+from mav_master.policies import SHIPPED_POLICY, load_policy
 from mav_master.replay import replay
 from mav_master.stack.session import Child
 
@@ -66,16 +69,22 @@ def test_the_main_job_delivers_and_leaves_a_complete_run_folder(
     assert (out / "truth.csv").exists() and (out / "tracks.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "radio.key").stat().st_mode & 0o777 == 0o600
     assert _port_free(tcp_port(0, INSTANCE)) and _port_free(tcp_port(1, INSTANCE))
-    policy = load_policy("default", "goal-heading")
     # Replay re-derives the shipped policy's decisions from the master's own two logs, from
-    # where the master's estimators started: all of them in 13 sessions measured, where from
-    # the logs' start near ties went the other way down to 86 %. One near tie may still go
-    # either way, since the logs do not say which of the frames read with the last stream
-    # acknowledgement came after it.
+    # where the master's estimators started, toward the goal the master recorded in them.
+    policy = load_policy("default", "goal-heading")
     config = load_master()
     logs = [out / "tlogs" / f"master-{link}.tlog" for link in ("autopilot", "radio")]
-    result = replay(logs, config, tmp_path / "replay", config.mission.goal_ned_m(goal), policy)
-    assert result.compared >= 10 and result.agreement >= 1.0 - 1.5 / result.compared, result
+    result = replay(logs, config, tmp_path / "replay", None, policy)
+    assert result.goal_recorded and result.compared >= 10 and result.agreement == 1.0, result
+    north, east, _ = config.mission.goal_ned_m(goal)
+    assert result.goal_ne_m == pytest.approx((north, east))
+    # The numpy policy that flew and the torch network it was exported from, on each decision.
+    _, [(net, norm)] = load_torch_policy(SHIPPED_POLICY.with_suffix(".pt"))
+    with torch.no_grad():
+        torch_q = net(torch.as_tensor(np.array([norm(o) for o in result.decisions]))).numpy()
+    numpy_q = np.array([policy.q_values(o)[0] for o in result.decisions])
+    assert np.abs(numpy_q - torch_q).max() < 1e-5
+    assert (numpy_q.argmax(axis=1) == torch_q.argmax(axis=1)).all()
 
 
 @pytest.mark.slow

@@ -7,8 +7,10 @@ import json
 import math
 import os
 import re
+import select
 import signal
 import socket
+import threading
 import time
 from pathlib import Path
 
@@ -259,6 +261,55 @@ def test_a_master_without_torch_flies_the_shipped_policy_and_delivers(
     master = master_fly(workdir, key, "--policy", "default", "--goal", f"{GOAL[0]},{GOAL[1]}")
     assert master.wait(180) == 0, master.text
     assert "torch is unimportable" in master.text
+    sim.stop()
+    best = truth.closest_carried_m(truth.rows(workdir / "truth.csv"), GOAL)
+    assert best < GOAL_RADIUS_M + truth.ESTIMATE_ERROR_M, f"the object came within {best:.2f} m"
+
+
+class SerialBridge:
+    """A pseudo-terminal whose far end is a SITL's TCP port: to the companion it is a flight
+    controller's serial port, opened with pymavlink's ``DEVICE,BAUD``."""
+
+    def __init__(self, tcp_port: int) -> None:
+        self._pty, far = os.openpty()
+        self.device = os.ttyname(far)
+        self._far = far  # held open, so the line stays up between the companion's opens
+        self._tcp = socket.create_connection(("127.0.0.1", tcp_port))
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._pump, daemon=True)
+        self._thread.start()
+
+    def _pump(self) -> None:
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self._pty, self._tcp], [], [], 0.1)
+            if self._pty in ready:
+                self._tcp.sendall(os.read(self._pty, 4096))
+            if self._tcp in ready:
+                data = self._tcp.recv(4096)
+                if not data:
+                    return
+                os.write(self._pty, data)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self._tcp.close()
+        os.close(self._pty)
+        os.close(self._far)
+
+
+@pytest.mark.slow
+def test_the_master_flies_its_drone_over_a_serial_port(stack) -> None:
+    """The master companion on a flight controller's UART (``--autopilot DEVICE,921600``), as
+    on a Raspberry Pi: the SITL's drone 1 behind a pseudo-terminal; the mission delivers."""
+    workdir, key, sim, relay = stack
+    bridge = SerialBridge(int(PORTS.autopilot(0).rsplit(":", 1)[1]))
+    try:
+        master = master_fly(workdir, key, "--autopilot", f"{bridge.device},921600")
+        assert master.wait(180) == 0, master.text
+        assert "goal reached" in master.text
+    finally:
+        bridge.close()
     sim.stop()
     best = truth.closest_carried_m(truth.rows(workdir / "truth.csv"), GOAL)
     assert best < GOAL_RADIUS_M + truth.ESTIMATE_ERROR_M, f"the object came within {best:.2f} m"

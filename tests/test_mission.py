@@ -299,15 +299,17 @@ class SerialBridge:
 
 
 @pytest.mark.slow
-def test_the_master_flies_its_drone_over_a_serial_port(stack) -> None:
-    """The master companion on a flight controller's UART (``--autopilot DEVICE,921600``), as
-    on a Raspberry Pi: the SITL's drone 1 behind a pseudo-terminal; the mission delivers."""
+@pytest.mark.parametrize("baud", [57600, 921600])
+def test_the_master_flies_its_drone_over_a_serial_port(stack, baud: int) -> None:
+    """The master companion on a flight controller's UART (``--autopilot DEVICE,BAUD``), as on
+    a Raspberry Pi: the SITL's drone 1 behind a pseudo-terminal; the mission takes off,
+    delivers and lands."""
     workdir, key, sim, relay = stack
     bridge = SerialBridge(int(PORTS.autopilot(0).rsplit(":", 1)[1]))
     try:
-        master = master_fly(workdir, key, "--autopilot", f"{bridge.device},921600")
+        master = master_fly(workdir, key, "--autopilot", f"{bridge.device},{baud}")
         assert master.wait(180) == 0, master.text
-        assert "goal reached" in master.text
+        assert "goal reached" in master.text and "both landed and disarmed" in master.text
     finally:
         bridge.close()
     sim.stop()

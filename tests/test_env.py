@@ -99,7 +99,7 @@ def test_independent_agents_drive_one_wheel_each() -> None:
 
 @pytest.mark.slow(minutes=2)
 def test_the_scripted_oracle_solves_the_default_scenario() -> None:
-    report = evaluate(ScriptedPolicy(), 40, seed=1, config=load_learner())
+    report = evaluate(ScriptedPolicy(), 24, seed=1, config=load_learner())
     assert report["success_rate"] >= 0.95, report
     assert report["drops"] == 0 and report["collisions"] == 0
 

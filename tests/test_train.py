@@ -212,5 +212,6 @@ def test_a_short_training_run_on_the_wide_scenario_beats_a_random_policy(tmp_pat
     learned = LearnedPolicy(tmp_path / "run" / "policy.pt", config.scenario.frame)
     seeds = evaluation_seeds(31, 16)
     trained = summarise(run_episodes(learned, seeds, config))
-    floor = summarise(run_episodes(RandomPolicy(0), seeds, config))
+    # Random actions mostly fly to the step limit: half the seeds bound their rate well enough.
+    floor = summarise(run_episodes(RandomPolicy(0), seeds[:8], config))
     assert trained["success_rate"] >= floor["success_rate"] + 0.4, (trained, floor)

@@ -42,14 +42,6 @@ EVAL_SEED_BASE = 1000
 RESULT = "result.json"
 LEARNER = "learner.json"  # the configuration a run was trained with, as compare gave it
 
-# Two-sided 95 % Student-t quantiles by degrees of freedom.
-_T95 = {
-    **{1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306},
-    **{9: 2.262, 10: 2.228, 11: 2.201, 12: 2.179, 13: 2.160, 14: 2.145, 15: 2.131},
-    **{16: 2.120, 17: 2.110, 18: 2.101, 19: 2.093, 20: 2.086, 25: 2.060, 30: 2.042},
-}
-
-
 def _same(config: LearnerConfig) -> LearnerConfig:
     return config
 
@@ -290,8 +282,9 @@ def ci95(values: list[float]) -> tuple[float, float]:
     mean = statistics.fmean(values)
     if len(values) < 2:
         return mean, math.nan
-    df = len(values) - 1
-    t = _T95[max(k for k in _T95 if k <= df)]  # between the listed ones: the wider
+    from scipy.stats import t as student_t  # scipy.stats takes a second to import
+
+    t = float(student_t.ppf(0.975, len(values) - 1))
     return mean, t * statistics.stdev(values) / math.sqrt(len(values))
 
 

@@ -152,7 +152,8 @@ def _train(args: argparse.Namespace, config: MasterConfig) -> int:
     last = result.history[-1] if result.history else {}
     print(
         f"trained {result.episodes} episodes; moving success {last.get('moving_success', 0):.0%}"
-        f"; policy {args.out / 'policy.pt'}, log {args.out / 'log.csv'}, "
+        f"; policy {args.out / 'policy.pt'} (its flight form policy.npz), "
+        f"log {args.out / 'log.csv'}, "
         f"curve {args.out / 'rewards.png'}"
     )
     return 0

@@ -199,12 +199,14 @@ def test_ray_local_gives_the_summary_the_process_pool_gives(tiny_config, tmp_pat
 
 
 def test_the_compare_statistics() -> None:
+    # Student's t, two-sided 95 %, for 2, 22 and 68 degrees of freedom (printed tables).
     mean, half = ci95([0.8, 0.9, 1.0])
-    assert mean == pytest.approx(0.9) and half == pytest.approx(4.303 * 0.1 / 3**0.5)
+    assert mean == pytest.approx(0.9) and half == pytest.approx(4.3027 * 0.1 / 3**0.5, rel=1e-4)
     assert ci95([0.5])[1] != ci95([0.5])[1]  # no interval from one seed: NaN, not 0
-    many = [float(i % 2) for i in range(23)]  # 22 degrees of freedom: t of 20's, the wider
-    assert ci95(many)[1] == pytest.approx(2.086 * statistics.stdev(many) / 23**0.5)
-    assert ci95(many * 3)[1] == pytest.approx(2.042 * statistics.stdev(many * 3) / 69**0.5)
+    many = [float(i % 2) for i in range(23)]
+    assert ci95(many)[1] == pytest.approx(2.0739 * statistics.stdev(many) / 23**0.5, rel=1e-4)
+    wide = many * 3
+    assert ci95(wide)[1] == pytest.approx(1.9955 * statistics.stdev(wide) / 69**0.5, rel=1e-4)
     guided_then_learned = [1.0] * 50 + [0.5] * 50 + [0.8] * 20
     assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=50) == 101
     assert episodes_to(0.8, guided_then_learned, window=10, unguided_from=0) == 10

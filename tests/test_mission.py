@@ -174,11 +174,12 @@ def test_killing_the_master_makes_the_slave_hold_then_land(stack) -> None:
     watcher = SimLink(2)
     master.proc.send_signal(signal.SIGKILL)
     master.wait(10)
-    watcher.drain()
     fs = load_master().mission  # the slave's FS_TIMEOUT is a few seconds; give it room
-    brake = watcher.wait_message("HEARTBEAT", 15.0, lambda m: m.custom_mode == 17)
+    # Read on from the kill, not from the present: on a busy machine this client may fall
+    # behind the few seconds drone 2 holds before it lands.
+    brake = watcher.wait_message("HEARTBEAT", 15.0, lambda m: m.custom_mode == 17, fresh=False)
     assert brake is not None
-    watcher.wait_message("HEARTBEAT", 20.0, lambda m: m.custom_mode == 9)
+    watcher.wait_message("HEARTBEAT", 20.0, lambda m: m.custom_mode == 9, fresh=False)
     watcher.wait_armed(False, 60.0 + fs.takeoff_alt_m / 0.5)
     relay.stop()
     out = relay.text

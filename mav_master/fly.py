@@ -80,9 +80,8 @@ class FlightLog:
     actions: list[tuple[float, str, float]] = field(default_factory=list)  # (t, action, d)
     delivered: bool = False
     aborted: str | None = None
-    fault: dict[str, object] | None = (
-        None  # a drone that left the master's control: which, what, when
-    )
+    # A drone that left the master's control: which, what, when.
+    fault: dict[str, object] | None = None
     takeoff_s: float | None = None
     goal_s: float | None = None
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import statistics
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -59,6 +60,8 @@ class FaultWatch:
         self.config = config
         self._texts_seen = 0
         self._failsafe_text: dict[int, tuple[float, str]] = {}  # each drone's first, and when
+        # Each drone's motor verdict, as of its newest SERVO_OUTPUT_RAW: (that one's time, it).
+        self._motors: dict[int, tuple[float, str | None]] = {}
 
     def check(self) -> PairFaultError | None:
         link = self.link
@@ -90,14 +93,22 @@ class FaultWatch:
         return None
 
     def _weak_motor(self, sysid: int) -> str | None:
-        """A motor whose output, averaged over ``motor_window_s``, is ``motor_imbalance_pwm``
-        above the mean of the other three's."""
-        cfg, link = self.config, self.link
-        samples = [
-            pwm
-            for t_s, pwm in link.motor_pwm.get(sysid, ())
-            if link.time_s - t_s <= cfg.motor_window_s
-        ]
+        """A motor whose output, averaged over ``motor_window_s`` up to the newest report, is
+        ``motor_imbalance_pwm`` above the mean of the other three's; judged once a report."""
+        kept = self.link.motor_pwm.get(sysid)
+        if not kept:
+            return None
+        newest_s = kept[-1][0]
+        judged = self._motors.get(sysid)
+        if judged is None or judged[0] != newest_s:
+            judged = self._motors[sysid] = (newest_s, self._judge_motors(kept, newest_s))
+        return judged[1]
+
+    def _judge_motors(
+        self, kept: Iterable[tuple[float, tuple[int, ...]]], now_s: float
+    ) -> str | None:
+        cfg = self.config
+        samples = [pwm for t_s, pwm in kept if now_s - t_s <= cfg.motor_window_s]
         if len(samples) < 3:
             return None
         means = [statistics.fmean(motor) for motor in zip(*samples, strict=True)]

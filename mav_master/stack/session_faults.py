@@ -21,6 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.cli import FaultSpec
 from mav_common.errors import UserError
+from mav_common.gcs_failsafe import ParamSetter
 from mav_common.protocol import AUTOPILOT_COMPID, Mode, set_mode
 
 KINDS = ("master-dies", "slave-dies", "gcs-rtl", "low-battery")
@@ -66,12 +67,16 @@ def ground_station(url: str, sysid: int, kind: str, clock: Clock) -> str:
         if kind == "gcs-rtl":
             _until(gcs, clock, lambda: [set_mode(sysid, Mode.RTL)], _mode_is(sysid, Mode.RTL))
             return "a ground station set RTL"
-        settings = {"BATT_FS_LOW_ACT": 2.0, "BATT_LOW_VOLT": LOW_BATTERY_V}
-        for name, value in settings.items():
-            msg = mavlink.MAVLink_param_set_message(
-                sysid, AUTOPILOT_COMPID, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32
-            )
-            _until(gcs, clock, lambda m=msg: [m], _param_is(name, value))
+        setter = ParamSetter(
+            sysid, AUTOPILOT_COMPID, {"BATT_FS_LOW_ACT": 2.0, "BATT_LOW_VOLT": LOW_BATTERY_V}
+        )
+
+        def confirmed(msg: mavlink.MAVLink_message) -> bool:
+            if msg.get_type() == "PARAM_VALUE":
+                setter.heard(msg, msg.get_srcSystem())
+            return setter.done
+
+        _until(gcs, clock, lambda: setter.due(clock.time_s), confirmed)
         return f"a ground station set BATT_FS_LOW_ACT 2 (RTL) and BATT_LOW_VOLT {LOW_BATTERY_V:g} V"
     finally:
         gcs.close()
@@ -83,14 +88,6 @@ def _mode_is(sysid: int, mode: Mode) -> Callable[[mavlink.MAVLink_message], bool
         and msg.get_srcSystem() == sysid
         and msg.get_srcComponent() == AUTOPILOT_COMPID
         and msg.custom_mode == mode
-    )
-
-
-def _param_is(name: str, value: float) -> Callable[[mavlink.MAVLink_message], bool]:
-    return lambda msg: (
-        msg.get_type() == "PARAM_VALUE"
-        and msg.param_id.rstrip("\x00") == name
-        and abs(msg.param_value - value) < 1e-4
     )
 
 

@@ -1,7 +1,7 @@
 """``mav-master``: the companion computer on drone 1, which decides for the pair.
 
 Each subcommand imports what it needs when it runs: ``fly``, ``replay``, ``map`` and ``keygen``
-load no torch, no simulator and no gymnasium; ``train``, ``eval``, ``compare`` and ``export``
+load no torch, no jsbsim and no gymnasium; ``train``, ``eval``, ``compare`` and ``export``
 are the lab's.
 """
 

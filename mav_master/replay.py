@@ -42,6 +42,7 @@ WANTED = (
     mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,  # the master's record of its mission
     mavlink.MAVLINK_MSG_ID_STATUSTEXT,
 )
+NOT_ESTIMATED = ("COMMAND_ACK", "NAMED_VALUE_FLOAT", "STATUSTEXT")  # read for the above only
 # One IMU stream feeds the estimator; the first of these a log holds.
 IMU_PREFERENCE = (
     mavlink.MAVLINK_MSG_ID_SCALED_IMU,
@@ -88,7 +89,7 @@ def replay(
     """Run an estimator per vehicle over ``logs``; with ``policy``, re-derive the recorded
     decisions of the first two vehicles from the same 14-D observation a live mission builds
     (the goal is ``goal_ned_m``, else the one the master recorded in its logs; without either,
-    the states are measured from home and no decision is compared)."""
+    the states are measured from home, and a policy is refused)."""
     messages: list[tuple[float, mavlink.MAVLink_message]] = []
     frames = bad = 0
     truncated = False
@@ -155,7 +156,7 @@ def replay(
         est = estimators.get(sysid)
         if est is None or msg.get_srcComponent() != AUTOPILOT_COMPID:
             continue
-        if msg.get_type() == "COMMAND_ACK":
+        if msg.get_type() in NOT_ESTIMATED:
             continue
         est.feed(msg)
         if not est.initialised:

@@ -42,6 +42,7 @@ EVAL_SEED_BASE = 1000
 RESULT = "result.json"
 LEARNER = "learner.json"  # the configuration a run was trained with, as compare gave it
 
+
 def _same(config: LearnerConfig) -> LearnerConfig:
     return config
 

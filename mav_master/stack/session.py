@@ -166,7 +166,7 @@ def run_session(
     children: list[Child] = []
     outcome = "interrupted"
     sitl_faults, own_faults = session_faults.split(faults or [], set(SITL_FAULT_DEFAULTS))
-    plan = FaultPlan(own_faults, ports, bool(faults)) if faults else None
+    plan = FaultPlan(own_faults, ports) if faults else None
     try:
 
         def launch(name: str, module: str, args: list[str], log: str, ready: str | None) -> Child:
@@ -230,7 +230,6 @@ class FaultPlan:
 
     faults: list[FaultSpec]
     ports: Ports
-    watch: bool
     children: dict[str, Child] = field(default_factory=dict)
     made: list[str] = field(default_factory=list)
     killed: set[str] = field(default_factory=set)
@@ -259,11 +258,15 @@ class FaultPlan:
     def both_disarmed(self) -> bool:
         return len(self.clock.armed) == 2 and not any(self.clock.armed.values())
 
-    def settle(self, report: Callable[[str], None]) -> None:
-        """Wait (AFTER_FAULT_S of simulated time at most) until both drones are disarmed."""
+    def settle(self, report: Callable[[str], None], sitl: Child) -> None:
+        """Wait (AFTER_FAULT_S of simulated time at most, and while the SITL runs: its clock
+        stops with it) until both drones are disarmed."""
         self.step(report)
         until_s = self.clock.time_s + AFTER_FAULT_S
         while not self.both_disarmed() and self.clock.time_s < until_s:
+            if sitl.proc.poll() is not None:
+                report(f"{sitl.name} exited ({sitl.proc.returncode}) before both drones disarmed")
+                return
             time.sleep(0.05)
             self.step(report)
         if not self.both_disarmed():
@@ -282,8 +285,8 @@ def _follow(
     master: Child, others: list[Child], report: Callable[[str], None], plan: FaultPlan | None
 ) -> str:
     """Show the master's progress (its JSON lines) until it exits; stop early if another
-    process dies (but for one the plan killed). With a plan, make its faults on the way, and
-    wait for both drones disarmed at the end."""
+    process dies (but for one the plan killed). ``others`` are the SITL, then the rest. With a
+    plan, make its faults on the way, and wait for both drones disarmed at the end."""
     while True:
         if plan is not None:
             plan.step(report)
@@ -296,7 +299,7 @@ def _follow(
         if line is None:
             if master.finished:
                 if plan is not None:
-                    plan.settle(report)
+                    plan.settle(report, others[0])
                 return "delivered" if master.proc.returncode == 0 else "aborted"
             continue
         try:

@@ -13,6 +13,7 @@ until the drone shows it done, within GCS_TIMEOUT_S of simulated time.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -28,6 +29,7 @@ KINDS = ("master-dies", "slave-dies", "gcs-rtl", "low-battery")
 GCS_SYSID = 255  # a ground station's, as MAVProxy's and Mission Planner's
 GCS_TIMEOUT_S = 10.0  # simulated seconds a ground station's command gets to take effect
 RESEND_S = 1.0
+CLOCK_STALL_S = 30.0  # wall seconds without the drones' clock moving: the SITL has gone
 LOW_BATTERY_V = 13.0  # BATT_LOW_VOLT raised to this: above a full 3S pack's 12.6 V
 
 
@@ -97,10 +99,16 @@ def _until(
     messages: Callable[[], list[mavlink.MAVLink_message]],
     done: Callable[[mavlink.MAVLink_message], bool],
 ) -> None:
-    """Send ``messages()`` every RESEND_S (simulated) until a message ``done`` arrives."""
+    """Send ``messages()`` every RESEND_S (simulated) until a message ``done`` arrives; the
+    drones' clock standing still for CLOCK_STALL_S of wall time (a SITL gone) ends it too."""
     clock.poll()
     start_s = next_s = clock.time_s
+    moved_s, moved_wall = clock.time_s, time.monotonic()
     while clock.time_s - start_s < GCS_TIMEOUT_S:
+        if clock.time_s != moved_s:
+            moved_s, moved_wall = clock.time_s, time.monotonic()
+        elif time.monotonic() - moved_wall > CLOCK_STALL_S:
+            raise UserError(f"the drones' clock stood still for {CLOCK_STALL_S:g} s (wall)")
         if clock.time_s >= next_s:
             for msg in messages():
                 gcs.mav.send(msg)

@@ -236,11 +236,17 @@ class FaultPlan:
 
     def __post_init__(self) -> None:
         self.faults = sorted(self.faults, key=lambda f: f.at_s)
-        self.clock = session_faults.Clock([self.ports.gcs_udp(i) for i in range(2)])
+        self.clock = session_faults.Clock(
+            [self.ports.gcs_udp(i) for i in range(2)], [self.ports.autopilot(i) for i in range(2)]
+        )
 
     def step(self, report: Callable[[str], None]) -> None:
+        """Make the faults that are due. The world waits for the session while one is still
+        to make, from the world's start (every drone has its companion by then) on."""
         clock = self.clock
         clock.poll()
+        if self.faults and clock.time_s > 0.0 and not clock.pacing:
+            clock.keep_pace()
         while self.faults and clock.time_s >= self.faults[0].at_s:
             fault, at_s = self.faults.pop(0), clock.time_s
             if fault.kind in self.children:
@@ -254,6 +260,8 @@ class FaultPlan:
             line = f"t = {at_s:.1f} s: {fault.kind} on drone {fault.drone} ({what})"
             self.made.append(line)
             report(f"fault: {line}")
+        if not self.faults:
+            clock.stop_pacing()
 
     def both_disarmed(self) -> bool:
         return len(self.clock.armed) == 2 and not any(self.clock.armed.values())

@@ -23,7 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from mav_common.cli import FaultSpec
 from mav_common.errors import UserError
 from mav_common.gcs_failsafe import ParamSetter
-from mav_common.protocol import AUTOPILOT_COMPID, Mode, set_mode
+from mav_common.protocol import AUTOPILOT_COMPID, Mode, read_in_turn, set_mode, timesync_answer
 
 KINDS = ("master-dies", "slave-dies", "gcs-rtl", "low-battery")
 GCS_SYSID = 255  # a ground station's, as MAVProxy's and Mission Planner's
@@ -35,9 +35,14 @@ LOW_BATTERY_V = 13.0  # BATT_LOW_VOLT raised to this: above a full 3S pack's 12.
 
 @dataclass
 class Clock:
-    """Each drone's simulated time and armed state, from its UDP telemetry stream."""
+    """Each drone's simulated time and armed state, from its UDP telemetry stream, as a ground
+    station hears it. While the session has a fault still to make, it also keeps a TCP
+    connection to each of ``autopilots`` and answers their TIMESYNC requests there, so that
+    the world waits for the session as for the companions (flightsim/pacing.py): the fault is
+    made at its simulated time, however late a busy machine lets the session look."""
 
     ports: list[int]
+    autopilots: list[str]
     time_s: float = 0.0
     armed: dict[int, bool] = field(default_factory=dict)
 
@@ -46,18 +51,41 @@ class Clock:
             mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=GCS_SYSID)
             for port in self.ports
         ]
+        self._pacing: list[mavutil.mavfile] = []
+
+    @property
+    def pacing(self) -> bool:
+        return bool(self._pacing)
+
+    def keep_pace(self) -> None:
+        """Connect to each autopilot and answer its TIMESYNC requests from the next poll on."""
+        if not self._pacing:
+            self._pacing = [
+                mavutil.mavlink_connection(url, source_system=GCS_SYSID, autoreconnect=False)
+                for url in self.autopilots
+            ]
+
+    def stop_pacing(self) -> None:
+        """Close the TCP connections: the world no longer waits for the session."""
+        for link in self._pacing:
+            link.close()
+        self._pacing = []
 
     def poll(self) -> None:
-        for link in self._links:
-            while (msg := link.recv_msg()) is not None:
-                boot_ms = getattr(msg, "time_boot_ms", None)
-                if boot_ms is not None:
-                    self.time_s = max(self.time_s, boot_ms / 1000.0)
-                if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID:
-                    armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                    self.armed[msg.get_srcSystem()] = armed
+        links = self._links + self._pacing
+        for index, msg in read_in_turn([link.recv_msg for link in links]):
+            answer = timesync_answer(msg) if index >= len(self._links) else None
+            if answer is not None:
+                links[index].mav.send(answer)
+            boot_ms = getattr(msg, "time_boot_ms", None)
+            if boot_ms is not None:
+                self.time_s = max(self.time_s, boot_ms / 1000.0)
+            if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID:
+                armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                self.armed[msg.get_srcSystem()] = armed
 
     def close(self) -> None:
+        self.stop_pacing()
         for link in self._links:
             link.close()
 

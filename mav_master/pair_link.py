@@ -246,8 +246,18 @@ class PairLink:
         finally:
             self._param_setter = None
 
-    def command(self, sysids: tuple[int, ...], command: int, *params: float) -> None:
+    def command(
+        self,
+        sysids: tuple[int, ...],
+        command: int,
+        *params: float,
+        stagger_s: float | None = None,
+    ) -> None:
         """COMMAND_LONG to each drone at once; return once each has done it.
+
+        With ``stagger_s``, in turn instead: each drone after the one before it has done it,
+        or ``stagger_s`` (simulated) after the one before was first sent, whichever comes
+        first; once one refuses, the drones after it are not sent it at all.
 
         Safe to repeat: a drone that has not answered is sent the command again after twice
         its round trip (at least ACK_RETRY_S), then after twice as long each time up to
@@ -268,8 +278,18 @@ class PairLink:
         first_serial = self._serial  # reports after it were sent after the command
         sent = dict.fromkeys(sysids, 0)
         next_send_s = dict.fromkeys(sysids, -math.inf)
+        first_sent_s: dict[int, float] = {}
         done: set[int] = set()
         refused: dict[int, int] = {}
+
+        def its_turn(index: int) -> bool:
+            if stagger_s is None or index == 0:
+                return True
+            before = sysids[index - 1]
+            started_s = first_sent_s.get(before)
+            return before in done or (
+                started_s is not None and self.time_s >= started_s + stagger_s
+            )
 
         def settle(sysid: int) -> None:
             results = self._acks.get((sysid, command), [])
@@ -288,13 +308,16 @@ class PairLink:
                 refused[sysid] = results[0][0]
 
         def answered() -> bool:
-            for sysid in sysids:
+            for index, sysid in enumerate(sysids):
+                if stagger_s is not None and refused:
+                    return True
                 if sysid not in done and sysid not in refused:
                     settle(sysid)
                 due = sysid not in done and not self._acks.get((sysid, command))
-                if due and self.time_s >= next_send_s[sysid]:
+                if due and self.time_s >= next_send_s[sysid] and its_turn(index):
                     n = sent[sysid]
                     self.send(sysid, command_long(sysid, command, *params, confirmation=n))
+                    first_sent_s.setdefault(sysid, self.time_s)
                     retry_s = max(ACK_RETRY_S, 2.0 * self.round_trip_s(sysid))
                     next_send_s[sysid] = self.time_s + min(retry_s * 2**n, ACK_RETRY_MAX_S)
                     sent[sysid] = n + 1

@@ -175,6 +175,12 @@ class PairLink:
         lags = [lag for _, s, lag in self.lags_s[-2 * ROUND_TRIPS_KEPT :] if s == sysid]
         return max(lags[-ROUND_TRIPS_KEPT:], default=0.0)
 
+    def least_round_trip_s(self, sysid: int) -> float:
+        """Drone ``sysid``'s quickest round trip of its latest TIMESYNC answers (0 before any):
+        the link's own latency, with the least queueing on the way."""
+        lags = [lag for _, s, lag in self.lags_s[-2 * ROUND_TRIPS_KEPT :] if s == sysid]
+        return min(lags[-ROUND_TRIPS_KEPT:], default=0.0)
+
     def lags_since(self, sysid: int, since_s: float) -> list[float]:
         """How late the master has heard drone ``sysid`` since ``since_s`` (the master's
         clock), by each TIMESYNC answer that came. A request unanswered is not counted: on a

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 from processes import INSTANCE
-from truth import came_down_together
+from truth import came_down_together, lift_off_s, rows
 
 from flightsim.link import tcp_port
 from mav_master.config import load_master
@@ -144,6 +144,20 @@ def test_a_lossy_slow_radio_link_with_an_outage_still_delivers(tmp_path) -> None
     assert 90.0 < channel["mean_delay_ms"]["down"] < 110.0
     slave_log = (out / "slave.log").read_text()
     assert "master silent, holding" in slave_log
+
+
+@pytest.mark.slow
+def test_a_slow_radio_link_takes_both_drones_off_together(tmp_path) -> None:
+    """800 ms each way on the radio link: drone 1 is told to take off as drone 2's command
+    reaches drone 2 (half its round trip after it), not once drone 2's answer is back, so
+    both leave the ground together, within what the SITL's pacing lets a busy machine's
+    master fall behind (drone 2 led by 0.8 s when drone 1 waited for the answer)."""
+    out = tmp_path / "run"
+    done = _session(out, "--radio-latency-ms", "800", "--goal", "10,0")
+    assert done.returncode == 0, done.stdout + done.stderr
+    log = rows(out / "truth.csv")
+    assert abs(lift_off_s(log, 1) - lift_off_s(log, 2)) < 0.5
+    assert "dropped" not in {r["payload_state"] for r in log}
 
 
 @pytest.mark.slow

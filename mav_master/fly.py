@@ -245,9 +245,9 @@ class Mission:
         link.command(self.both, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         # Drone 2 first, over the radio link, and the own drone over its wire once drone 2
         # has done it or once the command has had time to reach it (half drone 2's quickest
-        # recent round trip): so the two climbs start together, whether drone 2's answer comes back late
-        # (a flood up the link) or its command is lost and sent again. A drone climbing
-        # alone would snatch the object off by its tether.
+        # recent round trip): so the two climbs start together, whether drone 2's answer
+        # comes back late (a flood up the link) or its command is lost and sent again. A
+        # drone climbing alone would snatch the object off by its tether.
         link.command(
             (link.slave_sysid, link.master_sysid),
             mavlink.MAV_CMD_NAV_TAKEOFF,

@@ -72,4 +72,3 @@ def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_p
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
-

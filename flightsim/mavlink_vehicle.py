@@ -44,6 +44,9 @@ from mav_common.protocol import (
     Mode,
 )
 
+# Simulated time between an autopilot's looks at its streams, in the SITL and in-process
+# alike: no stream runs faster than 100 Hz, and each runs at the same rate in both.
+STREAM_CHECK_S = 0.01
 FORCE_DISARM_MAGIC = 21196  # ArduPilot's param2 for a forced arm/disarm
 MAX_TARGET_SPEED_MPS = 20.0  # a velocity target above this is absurd: refused
 MAX_TARGET_RANGE_M = 10_000.0  # likewise for a position target
@@ -491,6 +494,11 @@ class MavlinkVehicle:
         return [self._param_value(index)]
 
     # --- outgoing ------------------------------------------------------------------------------
+
+    @property
+    def next_due_s(self) -> float:
+        """No stream is due before this (simulated); 0 when a rate has just changed."""
+        return self._soonest_due_s
 
     def due(self, now_s: float) -> list[Spec]:
         """The stream messages due at ``now_s`` (simulated), and what the autopilot and the

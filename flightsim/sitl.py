@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from flightsim.clock import RealTime
 from flightsim.contacts import Event
 from flightsim.link import ALL_CLIENTS, LinkProcess, Outgoing, robust_parser
-from flightsim.mavlink_vehicle import MavlinkVehicle
+from flightsim.mavlink_vehicle import STREAM_CHECK_S, MavlinkVehicle
 from flightsim.message_spec import spec_of
 from flightsim.pacing import Pacing
 from flightsim.sim_params import fault_settings
@@ -28,7 +28,7 @@ from flightsim.world import World
 from mav_common.cli import FaultSpec
 from mav_common.errors import UserError
 
-POLL_EVERY_S = 0.01  # simulated time between stream checks and turns for the clients
+POLL_EVERY_S = STREAM_CHECK_S  # simulated time between stream checks and turns for the clients
 # Simulated time between hand-overs to the link while the world runs behind the wall clock:
 # the streams' messages wait meanwhile (their contents and stamps are unchanged), so that a
 # high speed-up is not spent on system calls.

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
 from mav_master.actions import MIRRORED, Action
+from mav_master.config import load_master
 from mav_master.estimator import PairObservation
 from mav_master.lab.env import ENV_ID, MasterSlaveCarryEnv
 from mav_master.lab.evaluate import evaluate
@@ -128,3 +131,30 @@ def test_the_shipped_policy_loads_and_picks_actions() -> None:
     env = MasterSlaveCarryEnv(start="airborne")
     obs, _ = env.reset(seed=2)
     assert policy.act(obs, env.situation()) in (0, 1, 2)
+
+
+@pytest.mark.parametrize("imu_rate_hz", [50.0, 100.0])
+def test_training_hears_each_stream_at_the_rate_the_master_asks(imu_rate_hz: float) -> None:
+    """The in-process link reads the links every 20 ms of simulated time, as flight does;
+    a stream faster than that still comes at its own rate, each sample once."""
+    master = load_master()
+    master = dataclasses.replace(
+        master, estimator=dataclasses.replace(master.estimator, imu_rate_hz=imu_rate_hz)
+    )
+    env = MasterSlaveCarryEnv(master=master, start="airborne")
+    env.reset(seed=3)
+    stamps_ms: dict[int, list[int]] = {1: [], 2: []}
+    receive = env.link.transport.receive
+
+    def counted(wait_s: float) -> list:
+        received = receive(wait_s)
+        for sysid, msg in received:
+            if msg.get_type() == "SCALED_IMU":
+                stamps_ms[sysid].append(msg.time_boot_ms)
+        return received
+
+    env.link.transport.receive = counted
+    env.step(int(Action.FORWARD))
+    for stamps in stamps_ms.values():
+        assert set(np.diff(stamps)) == {round(1000 / imu_rate_hz)}
+        assert len(stamps) == pytest.approx(imu_rate_hz * master.actions.period_s, abs=1)

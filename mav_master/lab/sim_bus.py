@@ -8,11 +8,12 @@ would on a link. Time is the world's: receiving advances it in lockstep.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.mavlink_vehicle import MavlinkVehicle
+from flightsim.mavlink_vehicle import STREAM_CHECK_S, MavlinkVehicle
 from flightsim.message_spec import message_of
 from flightsim.world import World
 from mav_common.protocol import pack_frame
@@ -42,14 +43,22 @@ class SimBus:
 
     def receive(self, wait_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
         """The replies to what was sent, then ``wait_s`` of simulated time of telemetry, each
-        message with the sysid of the vehicle that sent it."""
+        message with the sysid of the vehicle that sent it. The world stops at every look
+        at the streams that the SITL would make with one due (each STREAM_CHECK_S), so that
+        every stream comes at its own rate, however long the wait."""
         out, self._replies = self._replies, []
-        self.world.run(wait_s)
-        for face in self.faces:
-            for spec in face.due(self.world.time_s):
-                frame = pack_frame(face.mav, message_of(spec))
-                out += [(face.sysid, m) for m in self._roundtrip(frame)]
-        return out
+        world = self.world
+        end_s = world.time_s + wait_s
+        while True:
+            soonest_s = min(face.next_due_s for face in self.faces)
+            checks = max(1, math.ceil((soonest_s - world.time_s) / STREAM_CHECK_S - 1e-6))
+            world.run(min(end_s, world.time_s + checks * STREAM_CHECK_S) - world.time_s)
+            for face in self.faces:
+                for spec in face.due(world.time_s):
+                    frame = pack_frame(face.mav, message_of(spec))
+                    out += [(face.sysid, m) for m in self._roundtrip(frame)]
+            if world.time_s >= end_s - 1e-9:
+                return out
 
     def send(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
         """Deliver a message to vehicle ``sysid``; its replies come with the next receive."""

@@ -33,13 +33,14 @@ class SimBus:
         for face in self.faces:
             face.intervals_s.update(stream_intervals_s or {})
         self._decoder = mavlink.MAVLink(None)
-        self._decoder.robust_parsing = True
         self._encoder = mavlink.MAVLink(None, srcSystem=source[0], srcComponent=source[1])
         self._replies: list[tuple[int, mavlink.MAVLink_message]] = []
         self.dropped: Counter[str] = Counter()  # no radio in-process: nothing to refuse
 
     def _roundtrip(self, frame: bytes) -> list[mavlink.MAVLink_message]:
-        return self._decoder.parse_buffer(frame) or []
+        """The message a receiver decodes from one whole frame: the frame is known to start
+        and end where the buffer does, so it is decoded without a stream parser's search."""
+        return [self._decoder.decode(bytearray(frame))]
 
     def receive(self, wait_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
         """The replies to what was sent, then ``wait_s`` of simulated time of telemetry, each

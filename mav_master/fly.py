@@ -13,6 +13,7 @@ mission aborts and the pair comes down together (``Mission._abort``).
 
 from __future__ import annotations
 
+import enum
 import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -52,10 +53,19 @@ TAKEOFF_TIMEOUT_S = 60.0
 # lag by before the take-off (they come every 0.5 s, while the estimate converges).
 PACE_ANSWERS = 3
 # EXTENDED_SYS_STATE's rate: its landed state tells a refused repeat of a take-off or a
-# landing from a refusal (pair_link.py), and drone 2's take-off leads drone 1's by as long.
+# landing from a refusal (pair_link.py), and shows drone 2 climbing before its ACK is back.
 LANDED_STATE_INTERVAL_US = 1e5
 MOTOR_INTERVAL_US = 2.5e5  # SERVO_OUTPUT_RAW's, which the pair failsafe finds a weak motor by
-GOAL = "goal"  # what fly_period returns when the pair reached the goal
+
+
+class Outcome(enum.StrEnum):
+    """How a decision period, an episode or a mission ended; its value is what the logs and
+    reports show."""
+
+    GOAL = "goal"  # the estimated midpoint within the goal radius
+    FAILURE = "failure"  # a collision, a touch or a drop, which only a simulated world knows
+    OUT_OF_AREA = "out of area"  # the pair left the training area
+    TIMEOUT = "timeout"  # an episode's decisions ran out first
 
 
 @dataclass(frozen=True)
@@ -280,12 +290,12 @@ class Mission:
         return Situation.of(self._estimators(), self.goal_ned_m, self.config)
 
     def fly_period(
-        self, speeds: WheelSpeeds, watch: Callable[[], str | None] = lambda: None
-    ) -> str | None:
+        self, speeds: WheelSpeeds, watch: Callable[[], Outcome | None] = lambda: None
+    ) -> Outcome | None:
         """One decision period (on the ``PeriodGrid``): send ``speeds``, re-send them at
         ``resend_hz``, read the links.
 
-        Returns ``GOAL`` once the estimated midpoint is within the goal radius, or what
+        Returns ``Outcome.GOAL`` once the estimated midpoint is within the goal radius, or what
         ``watch`` (asked after every read) returns first; None when the period ends.
         """
         link, actions = self.link, self.config.actions
@@ -301,7 +311,7 @@ class Mission:
             if outcome is not None:
                 return outcome
             if self.situation().distance_m < self.config.mission.goal_radius_m:
-                return GOAL
+                return Outcome.GOAL
         return None
 
     def _to_goal(self, policy: Policy) -> None:
@@ -318,7 +328,7 @@ class Mission:
             self.log.actions.append((link.time_s, name, d_m))
             text = f"t = {link.time_s:6.1f} s  {name:7s} d = {d_m:5.1f} m"
             self._say("flying", text, action=name, d_m=d_m)
-            if self.fly_period(speeds) == GOAL:
+            if self.fly_period(speeds) is Outcome.GOAL:
                 break
         self.log.goal_s = link.time_s
 

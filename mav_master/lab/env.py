@@ -24,7 +24,7 @@ from flightsim.world import World
 from flightsim.world_config import WorldConfig, load_world
 from mav_master.actions import Action, WheelSpeeds, wheel_speeds
 from mav_master.config import MasterConfig, StateConfig, load_master
-from mav_master.fly import GOAL, Mission
+from mav_master.fly import Mission, Outcome
 from mav_master.lab.learner_config import LearnerConfig, load_learner
 from mav_master.lab.reward import distance_reward, shaping
 from mav_master.lab.sim_bus import SimBus
@@ -130,9 +130,9 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         d = self._distance_m()
         self._d_history.append(d)
         rc = self.learner.reward
-        if outcome == GOAL:
+        if outcome is Outcome.GOAL:
             reward = rc.goal_reward
-        elif outcome == "failure":
+        elif outcome is Outcome.FAILURE:
             reward = rc.collision
         else:
             radius = self.master.mission.goal_radius_m
@@ -140,12 +140,12 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         terminated = outcome is not None
         truncated = not terminated and self.steps >= self.learner.scenario.max_steps
         info = self._info()
-        info["outcome"] = outcome or ("timeout" if truncated else None)
+        info["outcome"] = outcome or (Outcome.TIMEOUT if truncated else None)
         return self.mission.observation(), float(reward), terminated, truncated, info
 
     # --- the loop's parts -------------------------------------------------------------------
 
-    def _watch(self) -> str | None:
+    def _watch(self) -> Outcome | None:
         """After every read of the links: the truth's path and swing, and the episode's ends
         that only the world knows (a collision, touch or drop; out of the area)."""
         mid = self._truth_midpoint()
@@ -154,10 +154,10 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         self._swing_m = max(self._swing_m, self._swing())
         for event in self.world.events[self._events_seen :]:
             if event.kind in FAILURE_EVENTS:
-                return "failure"
+                return Outcome.FAILURE
         self._events_seen = len(self.world.events)
         if math.hypot(*self.situation().midpoint_ne_m) > self.learner.scenario.area_radius_m:
-            return "out of area"
+            return Outcome.OUT_OF_AREA
         return None
 
     def _speeds(self, action: Any) -> WheelSpeeds:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mav_master.fly import Outcome
 from mav_master.lab.evaluate import SECTOR_DEG, sector_of
 
 ARC_STEPS = 12
@@ -33,7 +34,7 @@ def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_p
         if 0 <= band < len(edges) - 1:
             column = round((sector_of(e["bearing_deg"]) + 180.0) / SECTOR_DEG) % (len(theta) - 1)
             seen[band, column] += 1
-            won[band, column] += e["outcome"] == "goal"
+            won[band, column] += e["outcome"] == Outcome.GOAL
     rate = np.where(seen > 0, won / np.maximum(seen, 1), np.nan)
     fig = plt.figure(figsize=(6.5, 6.5))
     ax = fig.add_subplot(projection="polar")
@@ -50,7 +51,7 @@ def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_p
         vmax=1,
     )
     for won, marker in ((True, "o"), (False, "x")):
-        chosen = [e for e in episodes if (e["outcome"] == "goal") is won]
+        chosen = [e for e in episodes if (e["outcome"] == Outcome.GOAL) is won]
         ax.scatter(
             [math.radians(e["bearing_deg"]) for e in chosen],
             [e["distance_m"] for e in chosen],

@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from flightsim.world_config import WorldConfig
 from mav_common.geo import wrap_pi
+from mav_master.fly import Outcome
 from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.policies import SCRIPTED, Policy, ScriptedPolicy
@@ -29,7 +30,7 @@ class EpisodeResult:
     seed: int
     distance_m: float  # the goal's horizontal distance from home, the pair's start midpoint
     bearing_deg: float  # the goal's bearing from the start heading, right positive
-    outcome: str
+    outcome: Outcome
     time_s: float  # from the end of the take-off to the episode's end
     path_efficiency: float  # straight-line distance over the path flown (truth)
     truth_miss_m: float
@@ -39,7 +40,7 @@ class EpisodeResult:
 
     @property
     def success(self) -> bool:
-        return self.outcome == "goal"
+        return self.outcome == Outcome.GOAL
 
 
 def run_episodes(
@@ -68,7 +69,7 @@ def run_episodes(
                 seed,
                 math.hypot(dn, de),
                 math.degrees(wrap_pi(math.atan2(de, dn) - math.radians(env.heading_deg))),
-                str(info["outcome"]),
+                Outcome(info["outcome"]),
                 info["time_s"],
                 min(info["straight_m"] / max(info["path_m"], 1e-9), 1.0),
                 info["truth_distance_m"],

@@ -24,6 +24,7 @@ import torch
 from mav_common.atomic import replace_whole
 from mav_common.errors import UserError
 from mav_master.actions import Action
+from mav_master.fly import Outcome
 from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.lab.train import TrainResult, episode_seed
@@ -57,7 +58,7 @@ class SeededEpisodes(gymnasium.Wrapper):
                     "steps": self._steps,
                     "return": round(self._return, 3),
                     "outcome": info.get("outcome"),
-                    "success": int(info.get("outcome") == "goal"),
+                    "success": int(info.get("outcome") == Outcome.GOAL),
                 }
             )
         return obs, reward, terminated, truncated, info

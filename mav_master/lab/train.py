@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from mav_common.atomic import replace_whole
 from mav_common.errors import UserError
+from mav_master.fly import Outcome
 from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.lab.export import export_policy
 from mav_master.lab.learner_config import LearnerConfig
@@ -103,7 +104,7 @@ class FlownEpisode:
     actions: list[list[int]] = field(default_factory=list)
     rewards: list[float] = field(default_factory=list)
     terminated: bool = False
-    outcome: str | None = None
+    outcome: Outcome | None = None
 
 
 class EpisodeRunner:
@@ -350,7 +351,7 @@ def _learn_from(
         "steps": len(flown.rewards),
         "return": round(sum(flown.rewards), 3),
         "outcome": flown.outcome,
-        "success": int(flown.outcome == "goal"),
+        "success": int(flown.outcome == Outcome.GOAL),
         "moving_success": 0.0,
         "epsilon": round(plan.epsilon, 4),
         "loss": round(float(np.mean(losses)), 6) if losses else 0.0,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -65,6 +66,8 @@ MISSION_HANDLED = (
 GCS_BLOCK_BITS = {Mode.STABILIZE: 0, Mode.AUTO: 3, Mode.GUIDED: 4, Mode.LOITER: 5, Mode.BRAKE: 12}
 
 # SET_POSITION_TARGET_LOCAL_NED frames ArduCopter accepts in GUIDED.
+Params = tuple[float, float, float, float]  # a command's param1 to param4
+Replies = list[mavlink.MAVLink_message]
 _LOCAL_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
 
 
@@ -124,79 +127,97 @@ class MavlinkVehicle:
         return self.mav.command_ack_encode(command, result)
 
     def _command(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
-        cmd = msg.command
-        p = (msg.param1, msg.param2, msg.param3, msg.param4)
+        """COMMAND_LONG or COMMAND_INT, by its handler in _COMMANDS; UNSUPPORTED without one."""
+        handler = _COMMANDS.get(msg.command)
+        if handler is None:
+            return [self._ack(msg.command, mavlink.MAV_RESULT_UNSUPPORTED)]
+        return handler(self, msg, msg.command, (msg.param1, msg.param2, msg.param3, msg.param4))
+
+    # Each command's handler: (the message, its command, its params 1-4) -> the replies.
+
+    def _arm_disarm(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        if p[0] not in (0.0, 1.0):
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
         ap = self.vehicle.autopilot
-        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            if p[0] not in (0.0, 1.0):
+        force = p[1] == FORCE_DISARM_MAGIC
+        return self._result(cmd, ap.arm() if p[0] == 1.0 else ap.disarm(force))
+
+    def _takeoff(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        if msg.get_type() == "COMMAND_INT":
+            if msg.frame != mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT:
                 return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            force = p[1] == FORCE_DISARM_MAGIC
-            return self._result(cmd, ap.arm() if p[0] == 1.0 else ap.disarm(force))
-        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
-            if msg.get_type() == "COMMAND_INT":
-                if msg.frame != mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT:
-                    return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-                alt_m = msg.z
-            else:
-                alt_m = msg.param7
-            if not math.isfinite(alt_m):
-                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            return self._result(cmd, ap.takeoff(alt_m))
-        if cmd == mavlink.MAV_CMD_PREFLIGHT_CALIBRATION:
-            # The simulated sensors need no calibration, but never while armed.
-            if ap.armed:
-                return [self._ack(cmd, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
-            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
-        if cmd == mavlink.MAV_CMD_NAV_LAND:
-            return self._result(cmd, ap.set_mode(Mode.LAND))
-        if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            return self._result(cmd, ap.set_mode(Mode.RTL))
-        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
-            if not math.isfinite(p[0]):
-                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            return self._set_mode(cmd, int(p[0]), p[1])
-        if cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
-            if not (p[0] in (0, 1, 2, 3) and math.isfinite(p[1])):
-                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            if p[1] <= 0:  # ArduCopter changes no speed to 0 or below
-                return [self._ack(cmd, mavlink.MAV_RESULT_FAILED)]
-            return self._result(cmd, ap.set_speed(int(p[0]), p[1]))
-        if cmd == mavlink.MAV_CMD_DO_REPOSITION:
-            if msg.get_type() != "COMMAND_INT":  # ArduCopter takes it as COMMAND_INT only
-                return [self._ack(cmd, mavlink.MAV_RESULT_UNSUPPORTED)]
-            return self._reposition(msg)
-        if cmd == mavlink.MAV_CMD_MISSION_START:
-            if p[0] != 0 or p[1] != 0:  # ArduCopter starts from the current item only
-                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            return self._result(cmd, ap.start_mission())
-        if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
-            seq = int(p[0]) if math.isfinite(p[0]) else -1
-            if not 0 <= seq < self.mission.count:
-                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            ap.mission.set_current(seq)
-            current = self.build(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
-            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *current]
-        if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            version = self.build(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *version]
-        if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            msg_id, interval_us = int(p[0]) if math.isfinite(p[0]) else -1, p[1]
-            if msg_id not in BUILT or not math.isfinite(interval_us):
-                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            self._set_interval(msg_id, interval_us)
-            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
-        if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
-            msg_id = int(p[0]) if math.isfinite(p[0]) else -1
-            if msg_id not in BUILT:
-                return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-            built = self.build(msg_id)
-            if not built:
-                # Known, but not available yet (HOME_POSITION before the first fix).
-                return [self._ack(cmd, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
-            return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *built]
-        if cmd == mavlink.MAV_CMD_INJECT_FAILURE:
-            return [self._ack(cmd, self._inject_failure(p[0], p[1], p[2]))]
-        return [self._ack(cmd, mavlink.MAV_RESULT_UNSUPPORTED)]
+            alt_m = msg.z
+        else:
+            alt_m = msg.param7
+        if not math.isfinite(alt_m):
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+        return self._result(cmd, self.vehicle.autopilot.takeoff(alt_m))
+
+    def _calibration(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        """The simulated sensors need no calibration, but never while armed."""
+        if self.vehicle.autopilot.armed:
+            return [self._ack(cmd, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
+        return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
+
+    def _land(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        return self._result(cmd, self.vehicle.autopilot.set_mode(Mode.LAND))
+
+    def _return_to_launch(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        return self._result(cmd, self.vehicle.autopilot.set_mode(Mode.RTL))
+
+    def _set_mode_command(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        if not math.isfinite(p[0]):
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+        return self._set_mode(cmd, int(p[0]), p[1])
+
+    def _change_speed(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        if not (p[0] in (0, 1, 2, 3) and math.isfinite(p[1])):
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+        if p[1] <= 0:  # ArduCopter changes no speed to 0 or below
+            return [self._ack(cmd, mavlink.MAV_RESULT_FAILED)]
+        return self._result(cmd, self.vehicle.autopilot.set_speed(int(p[0]), p[1]))
+
+    def _reposition_command(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        if msg.get_type() != "COMMAND_INT":  # ArduCopter takes it as COMMAND_INT only
+            return [self._ack(cmd, mavlink.MAV_RESULT_UNSUPPORTED)]
+        return self._reposition(msg)
+
+    def _mission_start(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        if p[0] != 0 or p[1] != 0:  # ArduCopter starts from the current item only
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+        return self._result(cmd, self.vehicle.autopilot.start_mission())
+
+    def _mission_current(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        seq = int(p[0]) if math.isfinite(p[0]) else -1
+        if not 0 <= seq < self.mission.count:
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+        self.vehicle.autopilot.mission.set_current(seq)
+        current = self.build(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
+        return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *current]
+
+    def _capabilities(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        version = self.build(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *version]
+
+    def _message_interval(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        msg_id, interval_us = int(p[0]) if math.isfinite(p[0]) else -1, p[1]
+        if msg_id not in BUILT or not math.isfinite(interval_us):
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+        self._set_interval(msg_id, interval_us)
+        return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
+
+    def _request_message(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        msg_id = int(p[0]) if math.isfinite(p[0]) else -1
+        if msg_id not in BUILT:
+            return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
+        built = self.build(msg_id)
+        if not built:
+            # Known, but not available yet (HOME_POSITION before the first fix).
+            return [self._ack(cmd, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
+        return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED), *built]
+
+    def _failure(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
+        return [self._ack(cmd, self._inject_failure(p[0], p[1], p[2]))]
 
     def _inject_failure(self, unit: float, kind: float, instance: float) -> int:
         """MAV_CMD_INJECT_FAILURE (MAVSDK's failure plugin), as the SIM_ parameters that
@@ -536,6 +557,23 @@ class MavlinkVehicle:
         log and routes the other on; neither is answered, nor a refusal."""
         return []
 
+
+_COMMANDS: dict[int, Callable[[MavlinkVehicle, mavlink.MAVLink_message, int, Params], Replies]] = {
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM: MavlinkVehicle._arm_disarm,
+    mavlink.MAV_CMD_NAV_TAKEOFF: MavlinkVehicle._takeoff,
+    mavlink.MAV_CMD_PREFLIGHT_CALIBRATION: MavlinkVehicle._calibration,
+    mavlink.MAV_CMD_NAV_LAND: MavlinkVehicle._land,
+    mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: MavlinkVehicle._return_to_launch,
+    mavlink.MAV_CMD_DO_SET_MODE: MavlinkVehicle._set_mode_command,
+    mavlink.MAV_CMD_DO_CHANGE_SPEED: MavlinkVehicle._change_speed,
+    mavlink.MAV_CMD_DO_REPOSITION: MavlinkVehicle._reposition_command,
+    mavlink.MAV_CMD_MISSION_START: MavlinkVehicle._mission_start,
+    mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: MavlinkVehicle._mission_current,
+    mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: MavlinkVehicle._capabilities,
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: MavlinkVehicle._message_interval,
+    mavlink.MAV_CMD_REQUEST_MESSAGE: MavlinkVehicle._request_message,
+    mavlink.MAV_CMD_INJECT_FAILURE: MavlinkVehicle._failure,
+}
 
 _HANDLERS = {
     "COMMAND_LONG": MavlinkVehicle._command,

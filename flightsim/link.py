@@ -8,12 +8,12 @@ Vehicle i (from 0) of instance N has sysid i+1, serves MAVLink 2 on TCP 127.0.0.
 to any number of clients, and sends its streams to UDP 127.0.0.1:14550+10(N+i) as well, as
 ArduPilot SITL's instances (``-I N``) do.
 
-The physics process (sitl.py, through ``LinkProcess``) hands over messages as specs
-(message_spec.py), in the order it made them, each with the simulated time it was made at
-and whom it is for: every TCP client and the UDP port (a stream), or one client (a reply).
-The link packs each with its vehicle's sequence number, writes the tlog and sends it. What
-a client sends, it hands back frame by frame, and it says when a client joins or goes. The two
-speak marshal records over a Unix socket pair.
+The physics process (sitl.py, through link_process.py's ``LinkProcess``) hands over messages
+as specs (message_spec.py), in the order it made them, each with the simulated time it was
+made at and whom it is for: every TCP client and the UDP port (a stream), or one client (a
+reply). The link packs each with its vehicle's sequence number, writes the tlog and sends
+it. What a client sends, it hands back frame by frame, and it says when a client joins or
+goes. The two speak in link_records.py's records over a Unix socket pair.
 
 The link never blocks on the physics process. While idle it looks at the socket pair every
 IDLE_POLL_S of wall time rather than waiting on it, so that the physics process's sends
@@ -24,14 +24,11 @@ does. It stops when asked, or when the physics process's end of the pair closes.
 from __future__ import annotations
 
 import argparse
-import marshal
 import selectors
 import signal
 import socket
-import struct
-import subprocess
 import sys
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +36,7 @@ from select import select
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from flightsim.link_records import ALL_CLIENTS, Heard, Outgoing, Records, record
 from flightsim.message_spec import message_of
 from mav_common.errors import UserError
 from mav_common.protocol import AUTOPILOT_COMPID, pack_frame
@@ -47,7 +45,6 @@ from mav_common.tlog import TlogWriter
 TCP_BASE_PORT = 5760
 UDP_BASE_PORT = 14550
 PORT_STRIDE = 10
-ALL_CLIENTS = -1  # a message for every TCP client and the UDP port: a stream
 MAX_READ_BYTES = 512  # per read: small enough to keep a flood's parsing time in check
 MAX_OUTBOX_BYTES = 256 * 1024  # frames queued for a client that does not read, at most
 # Frames sent in one UDP datagram, at most: whole frames within an Ethernet MTU, as
@@ -60,18 +57,6 @@ IDLE_POLL_S = 0.001
 # Clients' frames the physics process has not taken yet, at most: beyond, the link stops
 # reading its clients until it does, so a flood backs up into the flooding client's socket.
 MAX_UNTAKEN_BYTES = 256 * 1024
-# Wall time the physics process gives the link process to start (its imports, on a busy
-# machine), and to flush its logs and stop and exit, before it is killed.
-START_TIMEOUT_S = 60.0
-STOP_TIMEOUT_S = 10.0
-
-_LENGTH = struct.Struct("<I")
-
-# A message to send: (simulated time s, vehicle index, client id or ALL_CLIENTS, msg id, args)
-Outgoing = tuple[float, int, int, int, tuple]
-# What a client sent, frame by frame: (the bytes, None) for a frame, or (the bytes, reason)
-# for data that is no frame, as pymavlink's parser reports it.
-Heard = tuple[bytes, str | None]
 
 
 def tcp_port(index: int, instance: int = 0) -> int:
@@ -81,32 +66,6 @@ def tcp_port(index: int, instance: int = 0) -> int:
 
 def udp_port(index: int, instance: int = 0) -> int:
     return UDP_BASE_PORT + PORT_STRIDE * (instance + index)
-
-
-def _record(obj: object) -> bytes:
-    data = marshal.dumps(obj)
-    return _LENGTH.pack(len(data)) + data
-
-
-class _Records:
-    """Splits the bytes of a socket-pair stream into the records ``_record`` made."""
-
-    def __init__(self) -> None:
-        self._buffer = bytearray()
-
-    def feed(self, data: bytes) -> list:
-        buffer = self._buffer
-        buffer += data
-        out, start = [], 0
-        while len(buffer) - start >= _LENGTH.size:
-            (size,) = _LENGTH.unpack_from(buffer, start)
-            end = start + _LENGTH.size + size
-            if end > len(buffer):
-                break
-            out.append(marshal.loads(buffer[start + _LENGTH.size : end]))
-            start = end
-        del buffer[:start]
-        return out
 
 
 # --- the link process ---------------------------------------------------------------------
@@ -278,7 +237,7 @@ class Link:
         self.time_s = 0.0  # the simulated time of the newest message handed over
         self.selector = selectors.DefaultSelector()
         self.endpoints: list[Endpoint] = []
-        self._records = _Records()
+        self._records = Records()
         self._untaken = bytearray()  # records for the physics process, not yet sent
         self._next_client_id = 0
         try:
@@ -294,7 +253,7 @@ class Link:
             raise
 
     def _client(self, kind: str, vehicle: int, client_id: int) -> None:
-        self._untaken += _record((kind, vehicle, client_id))
+        self._untaken += record((kind, vehicle, client_id))
 
     def _tlog_clock(self) -> int:
         """Tlog stamps on the simulated clock, from the wall time at start, so that a log
@@ -333,7 +292,7 @@ class Link:
             elif client_id in ep.clients:
                 heard = ep.read(client_id)
                 if heard:
-                    self._untaken += _record(("heard", ep.index, client_id, heard))
+                    self._untaken += record(("heard", ep.index, client_id, heard))
 
     def _receive(self) -> list | None:
         """The physics process's records that have arrived; None once it is gone."""
@@ -392,9 +351,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         link = Link(channel, args.vehicles, args.instance, args.tlog, args.epoch_us)
     except UserError as exc:
-        channel.sendall(_record(("error", str(exc))))
+        channel.sendall(record(("error", str(exc))))
         return 1
-    channel.sendall(_record(("ready",)))
+    channel.sendall(record(("ready",)))
     channel.setblocking(False)
     try:
         stopped = link.run()
@@ -402,112 +361,8 @@ def main(argv: list[str] | None = None) -> int:
         link.close()
     if stopped:
         channel.setblocking(True)
-        channel.sendall(_record(("stopped", [dict(ep.errors) for ep in link.endpoints])))
+        channel.sendall(record(("stopped", [dict(ep.errors) for ep in link.endpoints])))
     return 0
-
-
-# --- the physics process's end --------------------------------------------------------------
-
-
-class LinkProcess:
-    """Starts the link process for ``vehicles`` vehicles and speaks to it; UserError if it
-    cannot serve them (a port in use) or once it has ended."""
-
-    def __init__(
-        self, vehicles: int, tlog_dir: Path | None, epoch_us: int, instance: int = 0
-    ) -> None:
-        ours, theirs = socket.socketpair()
-        command = [sys.executable, "-m", "flightsim.link", "--channel-fd", str(theirs.fileno())]
-        command += ["--vehicles", str(vehicles), "--instance", str(instance)]
-        command += ["--epoch-us", str(epoch_us)]
-        if tlog_dir is not None:
-            command += ["--tlog", str(tlog_dir)]
-        # Its own session: a Ctrl-C at the terminal reaches the physics process only, which
-        # then stops the link in order.
-        self.proc = subprocess.Popen(command, pass_fds=(theirs.fileno(),), start_new_session=True)
-        theirs.close()
-        self._sock = ours
-        self._records = _Records()
-        self._inbox: deque = deque()
-        try:
-            first = self._next(START_TIMEOUT_S)
-        except UserError:
-            self._close()
-            raise
-        if first is None or first[0] != "ready":
-            self.proc.kill()
-            self._close()
-            raise UserError(
-                first[1]
-                if first is not None
-                else f"the SITL's link process did not start within {START_TIMEOUT_S:g} s"
-            )
-
-    def send(self, outgoing: list[Outgoing]) -> None:
-        """Hand over messages to pack and send, in order."""
-        try:
-            self._sock.sendall(_record(("send", outgoing)))
-        except OSError:
-            raise UserError(self._ended()) from None
-
-    def receive(self, timeout_s: float) -> tuple | None:
-        """What one client did, waiting at most ``timeout_s`` of wall time; None if nothing
-        came. Either ``("heard", vehicle index, client id, [Heard, ...])``, or ``("joined",
-        ...)`` or ``("gone", ...)`` with the vehicle index and client id."""
-        rec = self._next(timeout_s)
-        if rec is not None and rec[0] not in ("heard", "joined", "gone"):
-            raise UserError(f"the SITL's link process said {rec[0]!r} unasked")
-        return rec
-
-    def stop(self) -> list[dict[str, int]] | None:
-        """Stop the link process; its send errors per vehicle, or None if it had ended or
-        did not answer within STOP_TIMEOUT_S (it is killed then)."""
-        errors = None
-        try:
-            self._sock.sendall(_record(("stop",)))
-            # Frames heard after the last turn are passed over: the flight is over.
-            while (rec := self._next(STOP_TIMEOUT_S)) is not None and rec[0] != "stopped":
-                pass
-            if rec is not None:
-                errors = rec[1]
-        except (OSError, UserError):
-            pass
-        self._close()
-        return errors
-
-    def _next(self, timeout_s: float) -> tuple | None:
-        """The next record, waiting at most ``timeout_s``; None if none came in time.
-        UserError once the link process has ended."""
-        while not self._inbox:
-            if not select([self._sock], [], [], timeout_s)[0]:
-                return None
-            try:
-                data = self._sock.recv(65536)
-            except OSError:
-                data = b""
-            if not data:
-                raise UserError(self._ended())
-            self._inbox.extend(self._records.feed(data))
-        return self._inbox.popleft()
-
-    def _ended(self) -> str:
-        code = self._wait()
-        return (
-            f"the SITL's link process (its sockets and tlogs) ended with exit code {code}; "
-            "the vehicles cannot be served without it"
-        )
-
-    def _wait(self) -> int:
-        """The link process's exit code, killing it if it has not exited in STOP_TIMEOUT_S."""
-        try:
-            return self.proc.wait(STOP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            return self.proc.wait()
-
-    def _close(self) -> None:
-        self._sock.close()
-        self._wait()
 
 
 if __name__ == "__main__":

@@ -19,7 +19,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.clock import RealTime
 from flightsim.contacts import Event
-from flightsim.link import ALL_CLIENTS, LinkProcess, Outgoing, robust_parser
+from flightsim.link import robust_parser
+from flightsim.link_process import LinkProcess
+from flightsim.link_records import ALL_CLIENTS, Outgoing
 from flightsim.mavlink_vehicle import STREAM_CHECK_S, MavlinkVehicle
 from flightsim.message_spec import spec_of
 from flightsim.pacing import Pacing

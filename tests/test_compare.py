@@ -17,18 +17,11 @@ from pathlib import Path
 import pytest
 
 from mav_master.cli import main
-from mav_master.lab.compare import (
-    CONTRASTS,
-    LEARNER,
-    RESULT,
-    VARIANTS,
-    _contrast,
-    ci95,
-    episodes_to,
-    guided_episodes,
-)
+from mav_master.lab.compare_runs import LEARNER, RESULT
+from mav_master.lab.compare_stats import ci95, contrast_of, episodes_to
 from mav_master.lab.learner_config import DEFAULT_LEARNER, load_learner
 from mav_master.lab.train import CHECKPOINT
+from mav_master.lab.variants import CONTRASTS, VARIANTS, guided_episodes
 
 RAY = str(Path(sys.executable).with_name("ray"))
 
@@ -231,7 +224,7 @@ def test_a_contrast_pairs_the_runs_of_one_seed_and_counts_both_from_one_episode(
     runs = [run("master", 0, 1.0, 12), run("master", 1, 0.9, 15), run("master", 2, 0.8, 16)]
     runs += [run("master-plain", 1, 0.7, 4), run("master-plain", 0, 0.6, None)]
     oracle = next(c for c in CONTRASTS if (c.first, c.second) == ("master", "master-plain"))
-    c = _contrast(oracle, runs, window=2, guided=10)
+    c = contrast_of(oracle, runs, window=2, guided=10)
     assert c["seeds"] == [0, 1]  # seed 2 has no partner
     assert c["success_difference_per_seed"] == pytest.approx([0.4, 0.2])
     assert c["success_difference_mean_ci95"][0] == pytest.approx(0.3)

@@ -14,8 +14,8 @@ from pathlib import Path
 from mav_common.cli import WIND_HELP, goal_ne_alt, whole, wind_ne
 from mav_common.errors import UserError
 from mav_master.config import MasterConfig
-from mav_master.lab.compare import VARIANTS
 from mav_master.lab.learner_config import DEFAULT_LEARNER, LEARNER_NAMES, SCENARIO_NAMES
+from mav_master.lab.variants import VARIANTS
 from mav_master.policies import DEFAULT, load_policy
 
 

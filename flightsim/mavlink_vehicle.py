@@ -14,7 +14,6 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim import copter_params, sim_params
 from flightsim.message_spec import Spec, spec_of
 from flightsim.mission_protocol import (
     Item,
@@ -24,6 +23,7 @@ from flightsim.mission_protocol import (
     local_ne_m,
     on_globe,
 )
+from flightsim.param_protocol import ParamProtocol
 from flightsim.sim_params import MOTORS
 from flightsim.telemetry import (
     BUILT,
@@ -90,7 +90,9 @@ class MavlinkVehicle:
         self._soonest_due_s = 0.0  # the earliest of _next_due_s: no stream is due before it
         self.dropped: Counter[str] = Counter()  # messages ignored: malformed, misaddressed, bad
         self.refused: Counter[str] = Counter()  # valid commands the autopilot turned down
-        self._param_names = self.vehicle.param_names()
+        self.params = ParamProtocol(
+            world, index, self.mav, self._statustext, self.dropped, self.refused
+        )
 
     # --- incoming ------------------------------------------------------------------------------
 
@@ -469,50 +471,8 @@ class MavlinkVehicle:
             return []
         return [self.mav.timesync_encode(int(self.world.time_s * 1e9), msg.ts1)]
 
-    def _param_value(self, index: int) -> mavlink.MAVLink_message:
-        name = self._param_names[index]
-        return self.mav.param_value_encode(
-            name.encode(),
-            self.vehicle.get_param(name),
-            mavlink.MAV_PARAM_TYPE_REAL32,
-            len(self._param_names),
-            index,
-        )
-
-    def _param_request_list(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
-        return [self._param_value(i) for i in range(len(self._param_names))]
-
-    def _param_index(self, param_id: str | bytes) -> int | None:
-        name = param_id.decode(errors="replace") if isinstance(param_id, bytes) else param_id
-        name = name.rstrip("\x00")
-        return self._param_names.index(name) if name in self._param_names else None
-
-    def _param_request_read(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
-        index = msg.param_index if msg.param_index >= 0 else self._param_index(msg.param_id)
-        if index is None or index >= len(self._param_names):
-            self.dropped["unknown parameter"] += 1
-            return []
-        return [self._param_value(index)]
-
-    def _param_set(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
-        index = self._param_index(msg.param_id)
-        if index is None:
-            self.dropped["unknown parameter"] += 1
-            return []
-        if not math.isfinite(msg.param_value):
-            self.dropped["non-finite parameter"] += 1
-            return [self._param_value(index)]
-        name = self._param_names[index]
-        checks = sim_params if name in sim_params.NAMES else copter_params
-        refusal = checks.value_refusal(name, msg.param_value)
-        if refusal is not None:
-            self.refused[refusal] += 1
-            return [
-                self._statustext(mavlink.MAV_SEVERITY_WARNING, refusal),
-                self._param_value(index),
-            ]
-        self.world.set_param(self.vehicle.index, name, msg.param_value)
-        return [self._param_value(index)]
+    def _param_message(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
+        return self.params.handle(msg)
 
     # --- outgoing ------------------------------------------------------------------------------
 
@@ -586,9 +546,9 @@ _HANDLERS = {
     "MISSION_SET_CURRENT": MavlinkVehicle._mission_set_current,
     "TIMESYNC": MavlinkVehicle._timesync,
     **{kind: MavlinkVehicle._mission_message for kind in MISSION_HANDLED},
-    "PARAM_REQUEST_LIST": MavlinkVehicle._param_request_list,
-    "PARAM_REQUEST_READ": MavlinkVehicle._param_request_read,
-    "PARAM_SET": MavlinkVehicle._param_set,
+    "PARAM_REQUEST_LIST": MavlinkVehicle._param_message,
+    "PARAM_REQUEST_READ": MavlinkVehicle._param_message,
+    "PARAM_SET": MavlinkVehicle._param_message,
     "REQUEST_DATA_STREAM": MavlinkVehicle._request_data_stream,
     "STATUSTEXT": MavlinkVehicle._companion_note,
     "NAMED_VALUE_FLOAT": MavlinkVehicle._companion_note,

@@ -37,7 +37,7 @@ def test_every_telemetry_message_crosses_as_a_spec_and_packs_the_same(face, msg_
 def test_replies_with_strings_pack_the_same_after_the_round_trip(face) -> None:
     for msg in (
         face._statustext(mavlink.MAV_SEVERITY_WARNING, "Battery low"),
-        face._param_value(0),
+        face.params.value(0),
     ):
         again = message_of(marshal.loads(marshal.dumps(spec_of(msg))))
         assert _frame(again) == _frame(msg)

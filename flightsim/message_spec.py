@@ -55,9 +55,14 @@ def fitted(spec: Spec, clamped: Counter[str]) -> Spec:
         if i >= len(args):
             break
         value = args[i]
-        values = value if isinstance(value, (list, tuple)) else (value,)
-        if all(low <= v <= high for v in values):
+        if isinstance(value, (list, tuple)):
+            if all(low <= v <= high for v in value):
+                continue
+            values = value
+        elif low <= value <= high:
             continue
+        else:
+            values = (value,)
         clamped[f"{mavlink.mavlink_map[msg_id].msgname}.{name}"] += 1
         fit = [min(max(v, low), high) for v in values]
         out = list(args) if out is None else out

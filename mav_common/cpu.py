@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -73,3 +74,12 @@ class _Part:
         account.seconds[self._name] += took_s - inner_s
         account.calls[self._name] += 1
         account._open[-1][1] += took_s
+
+
+class Uncounted:
+    """An account that counts nothing, for a loop whose CPU no one reads (training's)."""
+
+    _nothing = contextlib.nullcontext()
+
+    def part(self, name: str) -> contextlib.nullcontext[None]:
+        return self._nothing

@@ -16,7 +16,7 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from mav_common.cpu import CpuAccount
+from mav_common.cpu import CpuAccount, Uncounted
 from mav_common.errors import UserError
 from mav_common.gcs_failsafe import ParamSetter, gcs_heartbeat
 from mav_common.geo import GeoOrigin
@@ -63,7 +63,8 @@ class PairLink:
     ) -> None:
         self.config = config
         self.transport = transport
-        self.cpu = cpu or CpuAccount()  # where the master's CPU goes (its --stats)
+        # Where the master's CPU goes (its --stats); without an account, it is not counted.
+        self.cpu: CpuAccount | Uncounted = cpu or Uncounted()
         self.master_sysid = config.link.sysid
         self.slave_sysid = config.link.slave_sysid
         self.time_s = 0.0

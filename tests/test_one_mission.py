@@ -12,7 +12,7 @@ from processes import make_key, master_fly, sitl, slave
 from flightsim.plot import read_truth
 from flightsim.world_config import load_world
 from mav_master.config import load_master
-from mav_master.fly import GOAL
+from mav_master.fly import Outcome
 from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.policies import ScriptedPolicy
 
@@ -48,7 +48,7 @@ def _env_actions() -> tuple[list[str], str | None, tuple[float, float]]:
 @pytest.mark.slow
 def test_the_env_and_a_live_flight_take_the_same_decisions(tmp_path) -> None:
     trained, outcome, env_end = _env_actions()
-    assert outcome == GOAL
+    assert outcome is Outcome.GOAL
     key = make_key(tmp_path)
     sim, relay = sitl(tmp_path, "--wait"), None  # time 0 once both companions are there
     try:

@@ -21,8 +21,17 @@ from flightsim.radio import Faults, Outage, RadioChannel
 from flightsim.sim_params import add_sitl_faults
 from flightsim.sitl import Sitl
 from flightsim.world import BrokenStateError, World
-from flightsim.world_config import DEFAULT_WORLD, HomeConfig, WorldConfig, load_world, with_wind
+from flightsim.world_config import (
+    DEFAULT_WORLD,
+    HomeConfig,
+    WorldConfig,
+    load_world,
+    with_object,
+    with_wind,
+)
 from mav_common.cli import (
+    OBJECT_HELP,
+    WIND_HELP,
     ArgumentParser,
     add_instance,
     add_radio_faults,
@@ -44,12 +53,9 @@ def _world_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seed", type=whole(0, 2**31 - 1), default=None, help="noise seed (default: world.toml)"
     )
+    parser.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
     parser.add_argument(
-        "--wind",
-        type=wind_ne,
-        default=None,
-        metavar="N,E",
-        help="steady wind, the air's velocity north and east in m/s (default: world.toml)",
+        "--object-kg", type=number(0.0, 5.0, low_open=True), default=None, help=OBJECT_HELP
     )
 
 
@@ -146,7 +152,7 @@ def _home(text: str) -> tuple[float, float, float, float]:
 
 
 def _world_config(args: argparse.Namespace) -> WorldConfig:
-    return with_wind(load_world(args.world), args.wind)
+    return with_object(with_wind(load_world(args.world), args.wind), args.object_kg)
 
 
 def _radio(args: argparse.Namespace) -> int:
@@ -214,6 +220,7 @@ def _sitl(args: argparse.Namespace) -> int:
                 f"(also sending to udp:127.0.0.1:{udp_port(i, args.instance)})",
                 flush=True,
             )
+        print(_world_line(config), flush=True)
         when = " once every vehicle has a TCP client" if args.wait else ""
         print(f"running at {args.speedup:g}x real time{when}; Ctrl-C stops", flush=True)
         if args.wait:
@@ -227,6 +234,21 @@ def _sitl(args: argparse.Namespace) -> int:
         print(line)
     print(f"flightsim sitl: stopped at t = {world.time_s:.1f} s (sim), logs flushed", flush=True)
     return 0
+
+
+def _world_line(config: WorldConfig) -> str:
+    """What the world flies that a user may have changed: the object and the air."""
+    p, w = config.payload, config.wind
+    turbulence = (
+        f"turbulence W20 {w.turbulence_w20_mps:g} m/s (severity {w.turbulence_severity})"
+        if w.turbulence_severity
+        else "no turbulence"
+    )
+    north, east = w.velocity_ne_mps
+    return (
+        f"world: object {p.mass_kg:g} kg on {p.tether_length_m:g} m tethers; air moving "
+        f"{north:g} N, {east:g} E m/s; {turbulence}"
+    )
 
 
 def _describe(event: Event) -> str:

@@ -199,6 +199,17 @@ def with_wind(config: WorldConfig, velocity_ne_mps: tuple[float, float] | None) 
     return dataclasses.replace(config, wind=wind)
 
 
+def with_object(config: WorldConfig, mass_kg: float | None) -> WorldConfig:
+    """``config`` with the object's mass replaced (None: as it is); checked as the file is."""
+    if mass_kg is None:
+        return config
+    try:
+        payload = dataclasses.replace(config.payload, mass_kg=mass_kg)
+    except ValueError as exc:
+        raise ConfigError(f"--object-kg: {exc}") from None
+    return dataclasses.replace(config, payload=payload)
+
+
 def load_world(path: Path = DEFAULT_WORLD) -> WorldConfig:
     config = load_toml(WorldConfig, Path(path))
     check_divides(

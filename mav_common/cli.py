@@ -68,6 +68,7 @@ def whole(low: int = 0, high: int = sys.maxsize) -> Callable[[str], int]:
 
 
 WIND_HELP = "steady wind, the air's velocity north and east in m/s (default: world.toml)"
+OBJECT_HELP = "the carried object's mass in kg (default: world.toml's payload.mass_kg)"
 
 
 def goal_ne_alt(text: str) -> tuple[float, ...]:

@@ -161,6 +161,20 @@ def test_a_slow_radio_link_takes_both_drones_off_together(tmp_path) -> None:
 
 
 @pytest.mark.slow
+def test_a_session_carries_a_heavier_object_through_a_crosswind(tmp_path) -> None:
+    """``--object-kg`` and ``--wind`` reach the SITL's world, which says what it flies; the
+    pair delivers twice the usual object across a 5 m/s wind and sets it down."""
+    out = tmp_path / "run"
+    done = _session(out, "--object-kg", "0.8", "--wind", "0,5", "--goal", "20,0")
+    assert done.returncode == 0, done.stdout + done.stderr
+    sitl_log = (out / "sitl.log").read_text()
+    assert "world: object 0.8 kg on 2 m tethers; air moving 0 N, 5 E m/s" in sitl_log
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "delivered"
+    came_down_together(out / "truth.csv")
+
+
+@pytest.mark.slow
 def test_an_outage_past_the_land_timeout_lands_both_and_names_it(tmp_path) -> None:
     """30 s without the radio link: both drones land, the object is set down, not dropped,
     and the master exits 3 with a sentence that names the outage."""

@@ -11,7 +11,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from mav_common.cli import WIND_HELP, goal_ne_alt, whole, wind_ne
+from mav_common.cli import OBJECT_HELP, WIND_HELP, goal_ne_alt, number, whole, wind_ne
 from mav_common.errors import UserError
 from mav_master.config import MasterConfig
 from mav_master.lab.learner_config import DEFAULT_LEARNER, LEARNER_NAMES, SCENARIO_NAMES
@@ -77,9 +77,23 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--world", type=Path, default=None, help="world TOML file (default: the bundled one)"
     )
     ev.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
+    ev.add_argument(
+        "--object-kg", type=number(0.0, 5.0, low_open=True), default=None, help=OBJECT_HELP
+    )
+    ev.add_argument(
+        "--randomize",
+        action="store_true",
+        help="draw each episode's wind, object, tether and GPS noise from its seed, as "
+        "learner.toml's [randomize] gives them, and show success by condition",
+    )
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument(
-        "--plot", type=Path, default=None, metavar="FILE", help="draw a polar success map (PNG)"
+        "--plot",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="draw a polar success map (PNG); with --randomize, success by condition beside it "
+        "(FILE-conditions.png)",
     )
     _scenario_argument(ev)
 
@@ -164,6 +178,10 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
     from mav_master.lab.learner_config import load_learner
 
     learner_config = load_learner(args.config).with_scenario(args.scenario)
+    if args.randomize:
+        if args.scenario == "paper":
+            raise UserError("--randomize: the paper's scenario flies world.toml's world")
+        learner_config = learner_config.randomized()
     goal = config.mission.goal_ned_m(args.goal) if args.goal is not None else None
     policy = load_policy(args.policy, learner_config.scenario.frame)
     if args.plot is not None:
@@ -171,16 +189,20 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
             args.plot.touch()
         except OSError as exc:
             raise UserError(f"cannot write the plot {args.plot}: {exc.strerror}") from None
-    from flightsim.world_config import load_world, with_wind
+    from flightsim.world_config import load_world, with_object, with_wind
 
     world = with_wind(load_world(*([args.world] if args.world else [])), args.wind)
+    world = with_object(world, args.object_kg)
     report = evaluate(
         policy, args.episodes, args.seed, learner_config, not args.json, goal, world=world
     )
+    conditions_png = args.plot.with_name(f"{args.plot.stem}-conditions.png") if args.plot else None
     if args.plot is not None:
-        from mav_master.lab.eval_plot import plot_success_map
+        from mav_master.lab.eval_plot import plot_conditions, plot_success_map
 
         plot_success_map(report, band_edges_m(learner_config), args.plot)
+        if args.randomize:
+            plot_conditions(report, conditions_png)
     if args.json:
         print(json.dumps(report))
         return 0
@@ -222,9 +244,30 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
                 f"  {label:10s} {row['episodes']:8d} {row['success_rate']:8.0%} "
                 f"{row['mean_time_to_goal_s']:7.1f} {row['path_efficiency']:8.3f}"
             )
+    _print_conditions(report)
     if args.plot is not None:
         print(f"success map: {args.plot}")
+        if args.randomize:
+            print(f"success by condition: {conditions_png}")
     return 0
+
+
+def _print_conditions(report: dict[str, object]) -> None:
+    """The by-condition tables of drawn worlds, the oracle's success beside each row."""
+    from mav_master.lab.eval_plot import CONDITION_TABLES
+
+    for key, title in CONDITION_TABLES.items():
+        if not report.get(key):
+            continue
+        print(f"by {title}:")
+        print(f"  {'':10s} {'episodes':>8s} {'success':>8s} {'oracle':>7s} {'time s':>7s}")
+        for row in report[key]:
+            oracle = row.get("oracle_success_rate")
+            oracle_text = f"{oracle:7.0%}" if oracle is not None else f"{'-':>7s}"
+            print(
+                f"  {row['condition']:10s} {row['episodes']:8d} {row['success_rate']:8.0%} "
+                f"{oracle_text} {row['mean_time_to_goal_s']:7.1f}"
+            )
 
 
 def _compare(args: argparse.Namespace, config: MasterConfig) -> int:

@@ -25,6 +25,7 @@ from flightsim.world_config import WorldConfig, load_world
 from mav_master.actions import Action, WheelSpeeds, wheel_speeds
 from mav_master.config import MasterConfig, StateConfig, load_master
 from mav_master.fly import Mission, Outcome
+from mav_master.lab import worlds
 from mav_master.lab.learner_config import LearnerConfig, load_learner
 from mav_master.lab.reward import distance_reward, shaping
 from mav_master.lab.sim_bus import SimBus
@@ -74,17 +75,18 @@ class MasterSlaveCarryEnv(gymnasium.Env):
             else gymnasium.spaces.MultiDiscrete([2, 2])  # per drone: 0 forward, 1 backward
         )
         self.world: World | None = None
+        self.world_draw: worlds.WorldDraw | None = None
 
     # --- episode ----------------------------------------------------------------------------
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """A new episode: the goal, the start heading and the world's noise seed drawn from
-        ``seed`` (``options`` may fix any of them: ``goal_ned_m``, ``heading_deg``,
-        ``world_seed``; ``goal_distance_max_m`` draws the goal nearer than the scenario's
-        farthest, for a curriculum), the pair on the ground, then the mission's readiness and
-        take-off."""
+        """A new episode: the goal, the start heading, the world's noise seed and (learner.toml's
+        ``[randomize]``) its wind, object and GPS, drawn from ``seed`` (``options`` may fix any
+        of the first three: ``goal_ned_m``, ``heading_deg``, ``world_seed``;
+        ``goal_distance_max_m`` draws the goal nearer than the scenario's farthest, for a
+        curriculum), the pair on the ground, then the mission's readiness and take-off."""
         super().reset(seed=seed)
         sc, mission = self.learner.scenario, self.master.mission
         options = options or {}
@@ -95,11 +97,20 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         distance = float(rng.uniform(sc.goal_distance_min_m, max(farthest, sc.goal_distance_min_m)))
         drawn = (distance * math.cos(bearing), distance * math.sin(bearing), -mission.takeoff_alt_m)
         world_seed = int(rng.integers(2**31))
+        randomize = self.learner.randomize
+        self.world_draw = (
+            worlds.draw(randomize, self.world_config, rng) if randomize.enabled else None
+        )
+        world_config = (
+            self.world_config
+            if self.world_draw is None
+            else worlds.apply(self.world_draw, self.world_config, randomize.turbulence_severity)
+        )
         self.goal_ned_m = np.array(options.get("goal_ned_m", drawn))
         self.heading_deg = float(options.get("heading_deg", heading_deg))
         airborne = mission.takeoff_alt_m if self.start == "airborne" else None
         self.world = World(
-            self.world_config,
+            world_config,
             self.copter,
             seed=options.get("world_seed", world_seed),
             heading_deg=self.heading_deg,
@@ -207,6 +218,7 @@ class MasterSlaveCarryEnv(gymnasium.Env):
             "path_m": self._path_m,
             "straight_m": straight,
             "peak_swing_m": self._swing_m,
+            "world": None if self.world_draw is None else dataclasses.asdict(self.world_draw),
         }
 
 

@@ -73,3 +73,34 @@ def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_p
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
     plt.close(fig)
+
+
+CONDITION_TABLES = {
+    "by_wind_band": "wind speed",
+    "by_wind_relative": "wind against the flight",
+    "by_mass": "object mass",
+}
+
+
+def plot_conditions(report: dict[str, object], out_png: Path) -> None:
+    """Success by each condition of the drawn worlds (eval's ``by_condition`` tables), the
+    policy's bars beside the oracle's on the same seeds, each labelled with its count."""
+    from flightsim.plot import plt
+
+    tables = [(key, title) for key, title in CONDITION_TABLES.items() if report.get(key)]
+    fig, axes = plt.subplots(1, len(tables), figsize=(5 * len(tables), 4), squeeze=False)
+    for ax, (key, title) in zip(axes[0], tables, strict=True):
+        rows = report[key]
+        x = np.arange(len(rows))
+        ax.bar(x - 0.2, [100 * r["success_rate"] for r in rows], 0.4, label=report["policy"])
+        if all("oracle_success_rate" in r for r in rows):
+            oracle = [100 * r["oracle_success_rate"] for r in rows]
+            ax.bar(x + 0.2, oracle, 0.4, label="scripted oracle", color="grey")
+        ax.set_xticks(x, [f"{r['condition']}\n({r['episodes']})" for r in rows])
+        ax.set_ylim(0, 105)
+        ax.set_ylabel("success (%)")
+        ax.set_title(f"by {title}")
+    axes[0][0].legend(loc="lower left")
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)

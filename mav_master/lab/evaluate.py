@@ -2,7 +2,9 @@
 
 Each episode is also filed under the Table I distance band of its goal and the 45° sector of
 the goal's bearing from the pair's start heading, so that ``by_band`` and ``by_sector`` show
-where a policy delivers and where it does not; their counts add up to the totals. Beside a
+where a policy delivers and where it does not; their counts add up to the totals. Over drawn
+worlds (``--randomize``), the wind's speed band, its direction against the flight and the
+object's mass file each episode too. Beside a
 learned policy, the scripted oracle flies the same seeds, for the ratio of times to goal.
 """
 
@@ -19,6 +21,7 @@ from mav_common.geo import wrap_pi
 from mav_master.fly import Outcome
 from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.lab.learner_config import LearnerConfig
+from mav_master.lab.worlds import WorldDraw, mass_band, wind_band, wind_relative
 from mav_master.policies import SCRIPTED, Policy, ScriptedPolicy
 
 EVAL_SEED_STRIDE = 7919  # evaluation episodes are seeded apart from training ones
@@ -37,6 +40,8 @@ class EpisodeResult:
     peak_swing_m: float
     dropped: bool
     collided: bool
+    goal_from_north_deg: float = 0.0  # the goal's bearing from home, clockwise from north
+    world: dict[str, float] | None = None  # the drawn world (worlds.WorldDraw), if drawn
 
     @property
     def success(self) -> bool:
@@ -76,6 +81,8 @@ def run_episodes(
                 info["peak_swing_m"],
                 "payload_dropped" in kinds,
                 any(k in kinds for k in ("drone_collision", "payload_touch", "drone_ground")),
+                math.degrees(math.atan2(de, dn)) % 360.0,
+                info["world"],
             )
         )
     return results
@@ -141,6 +148,36 @@ def by_sector(episodes: list[EpisodeResult]) -> list[dict[str, object]]:
     return rows
 
 
+def by_condition(
+    episodes: list[EpisodeResult], oracle: list[EpisodeResult] | None = None
+) -> dict[str, list[dict[str, object]]]:
+    """Over drawn worlds: the summary by wind-speed band, by the wind's direction against
+    the flight to the goal (head, tail, cross) and by object mass, each row with the oracle's
+    success on the same seeds beside it (``oracle``: its episodes, in the same order). Each
+    table's counts add up to the totals. Empty when no episode's world was drawn."""
+    drawn = [(i, e, WorldDraw(**e.world)) for i, e in enumerate(episodes) if e.world]
+    if not drawn:
+        return {}
+    keys = {
+        "by_wind_band": lambda e, w: wind_band(w.wind_speed_mps),
+        "by_wind_relative": lambda e, w: wind_relative(w, e.goal_from_north_deg),
+        "by_mass": lambda e, w: mass_band(w.mass_kg),
+    }
+    tables: dict[str, list[dict[str, object]]] = {}
+    for table, key in keys.items():
+        rows = []
+        for label in sorted({key(e, w) for _, e, w in drawn}):
+            inside = [(i, e) for i, e, w in drawn if key(e, w) == label]
+            row = {"condition": label, **summarise([e for _, e in inside])}
+            if oracle is not None:
+                row["oracle_success_rate"] = summarise([oracle[i] for i, _ in inside])[
+                    "success_rate"
+                ]
+            rows.append(row)
+        tables[table] = rows
+    return tables
+
+
 def time_vs_oracle(episodes: list[EpisodeResult], oracle: list[EpisodeResult]) -> float:
     """The policy's total time to goal over the oracle's, on the seeds both delivered on."""
     pairs = [(e, o) for e, o in zip(episodes, oracle, strict=True) if e.success and o.success]
@@ -164,8 +201,9 @@ def evaluate(
     world: WorldConfig | None = None,
 ) -> dict[str, object]:
     """The summary of ``policy`` over seeded episodes, its ``by_band`` and ``by_sector``
-    tables, and (``oracle``, for a policy other than the oracle) its time against the
-    scripted oracle's on the same seeds. ``"episode_results"`` holds each episode."""
+    tables (over drawn worlds, ``by_condition``'s too), and (``oracle``, for a policy other
+    than the oracle) its time against the scripted oracle's on the same seeds.
+    ``"episode_results"`` holds each episode."""
     seeds = evaluation_seeds(seed, episodes)
     results = run_episodes(policy, seeds, config, goal_ned_m, progress, world)
     report: dict[str, object] = {
@@ -175,11 +213,13 @@ def evaluate(
         "by_band": by_band(results, config),
         "by_sector": by_sector(results),
     }
+    reference = None
     if oracle and policy.name != SCRIPTED:
         reference = run_episodes(ScriptedPolicy(), seeds, config, goal_ned_m, progress, world)
         oracle_summary = summarise(reference)
         report["oracle_success_rate"] = oracle_summary["success_rate"]
         report["oracle_mean_time_to_goal_s"] = oracle_summary["mean_time_to_goal_s"]
         report["time_vs_oracle"] = time_vs_oracle(results, reference)
+    report.update(by_condition(results, reference))
     report["episode_results"] = [asdict(e) for e in results]
     return report

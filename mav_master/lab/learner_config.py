@@ -120,19 +120,53 @@ class TrainConfig:
 
 
 @dataclass(frozen=True)
+class RandomizeConfig:
+    """Each episode's world drawn from its seed, uniformly within each range, in place of
+    world.toml's own value of the key named (mav_master/lab/worlds.py)."""
+
+    enabled: bool
+    wind_speed_mps: tuple[float, float]  # [wind] velocity_ne_mps: this fast, from any bearing
+    turbulence_w20_mps: tuple[float, float]  # [wind] turbulence_w20_mps
+    turbulence_severity: int  # [wind] turbulence_severity, where the draw has turbulence
+    mass_kg: tuple[float, float]  # [payload] mass_kg
+    tether_length_scale: tuple[float, float]  # [payload] tether_length_m, times this
+    gps_noise_scale: tuple[float, float]  # [gps] pos_noise_m, alt_noise_m, vel_noise_mps, times
+
+    def __post_init__(self) -> None:
+        for name in ("wind_speed_mps", "turbulence_w20_mps", "mass_kg"):
+            low, high = getattr(self, name)
+            require(0.0 <= low <= high, f"randomize.{name} is [low, high], 0 <= low <= high")
+        for name in ("tether_length_scale", "gps_noise_scale"):
+            low, high = getattr(self, name)
+            require(0.0 < low <= high, f"randomize.{name} is [low, high], 0 < low <= high")
+        require(
+            1 <= self.turbulence_severity <= 7, "randomize.turbulence_severity lies within 1..7"
+        )
+
+
+@dataclass(frozen=True)
 class LearnerConfig:
     scenario: ScenarioConfig
     paper_scenario: ScenarioConfig
+    randomize: RandomizeConfig
     reward: RewardConfig
     ddqn: DdqnConfig
     sb3: Sb3Config
     train: TrainConfig
 
     def with_scenario(self, name: str) -> LearnerConfig:
-        """This config flying scenario ``name`` (one of SCENARIO_NAMES) as its ``scenario``."""
+        """This config flying scenario ``name`` (one of SCENARIO_NAMES) as its ``scenario``;
+        the paper's flies world.toml's world, never a drawn one."""
         if name == "paper":
-            return dataclasses.replace(self, scenario=self.paper_scenario)
+            randomize = dataclasses.replace(self.randomize, enabled=False)
+            return dataclasses.replace(self, scenario=self.paper_scenario, randomize=randomize)
         return self
+
+    def randomized(self, enabled: bool = True) -> LearnerConfig:
+        """This config with each episode's world drawn (or not)."""
+        return dataclasses.replace(
+            self, randomize=dataclasses.replace(self.randomize, enabled=enabled)
+        )
 
 
 def load_learner(path: Path = DEFAULT_LEARNER) -> LearnerConfig:

@@ -12,6 +12,7 @@ history) and are written atomically every ``checkpoint_every`` episodes and at t
 from __future__ import annotations
 
 import csv
+import dataclasses
 import multiprocessing
 import os
 import threading
@@ -33,6 +34,7 @@ from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.lab.export import export_policy
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.lab.learners import LEARNERS, Learner
+from mav_master.lab.worlds import WorldDraw
 from mav_master.policies import ScriptedPolicy
 
 LOG_COLUMNS = [
@@ -44,6 +46,8 @@ LOG_COLUMNS = [
     "moving_success",
     "epsilon",
     "loss",
+    # The episode's drawn world (learner.toml's [randomize]; empty when not drawn).
+    *(f.name for f in dataclasses.fields(WorldDraw)),
 ]
 CHECKPOINT = "checkpoint.pt"
 DEMO_SEED_OFFSET = 500_000  # demonstration episodes are seeded apart from training ones
@@ -105,6 +109,7 @@ class FlownEpisode:
     rewards: list[float] = field(default_factory=list)
     terminated: bool = False
     outcome: Outcome | None = None
+    world: dict[str, float] | None = None  # the drawn world, if drawn
 
 
 class EpisodeRunner:
@@ -147,6 +152,7 @@ class EpisodeRunner:
             flown.rewards.append(float(reward))
             done = terminated or truncated
             flown.terminated, flown.outcome = terminated, info.get("outcome")
+            flown.world = info["world"]
             if on_step is not None:
                 on_step(flown)
         return flown
@@ -355,6 +361,7 @@ def _learn_from(
         "moving_success": 0.0,
         "epsilon": round(plan.epsilon, 4),
         "loss": round(float(np.mean(losses)), 6) if losses else 0.0,
+        **{name: round(value, 4) for name, value in (flown.world or {}).items()},
     }
 
 

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from mav_common.cli import (
+    OBJECT_HELP,
     SITL_FAULT_DEFAULTS,
     WIND_HELP,
     add_instance,
@@ -34,6 +35,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     ses.add_argument("--goal", type=goal_ne_alt, default=None, help="N,E metres from home")
     ses.add_argument("--policy", default=DEFAULT, help="'default', 'scripted' or a file")
     ses.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
+    ses.add_argument(
+        "--object-kg", type=number(0.0, 5.0, low_open=True), default=None, help=OBJECT_HELP
+    )
     add_instance(ses, "the SITL's and the radio link's (14700): sessions side by side")
     radio = ses.add_argument_group("the radio link between the companions, made faulty (seeded)")
     add_radio_faults(radio, "radio-")
@@ -67,15 +71,15 @@ def _cpu_line(account: dict[str, object]) -> str:
 
 
 def _session(args: argparse.Namespace, config: MasterConfig) -> int:
-    from flightsim.world_config import load_world, with_wind
+    from flightsim.world_config import load_world, with_object, with_wind
     from mav_master.stack.session import Ports, run_session
 
-    # A bad goal, policy, radio fault or wind stops here, before any process starts.
+    # A bad goal, policy, radio fault, wind or object stops here, before any process starts.
     n, e, d = config.mission.goal_ned_m(args.goal)
     goal = (n, e, -d)
     load_policy(args.policy, config.state.frame)
     faults = radio_fault_argv(args, "radio-")
-    with_wind(load_world(), args.wind)
+    with_object(with_wind(load_world(), args.wind), args.object_kg)
     out = args.out or Path("runs") / time.strftime("session-%Y%m%d-%H%M%S")
     ports = Ports(args.instance)
     print(f"session in {out}: SITL at {args.speedup:g}x, goal {goal[0]:g} N, {goal[1]:g} E")
@@ -86,7 +90,7 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     signal.signal(signal.SIGTERM, _interrupt)  # stop the children as on Ctrl-C
     summary = run_session(
         out, args.speedup, goal, args.policy, lambda line: print(line, flush=True), args.wind,
-        faults, ports, args.fault,
+        faults, ports, args.fault, args.object_kg,
     )  # fmt: skip
     print("summary:")
     for key, value in summary.items():

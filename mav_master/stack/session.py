@@ -154,6 +154,7 @@ def run_session(
     radio_faults: list[str] | None = None,
     ports: Ports = Ports(),
     faults: list[FaultSpec] | None = None,
+    object_kg: float | None = None,
 ) -> dict[str, object]:
     """Fly the three processes (and, with ``radio_faults``, ``flightsim radio``'s arguments,
     the faulty radio channel between the companions) into ``out_dir``, on ``ports``, making
@@ -181,6 +182,8 @@ def run_session(
         sitl_args += ["--instance", str(ports.instance), "--wait", *sitl_faults]
         if wind_ne_mps is not None:
             sitl_args += ["--wind", ",".join(f"{w:g}" for w in wind_ne_mps)]
+        if object_kg is not None:
+            sitl_args += ["--object-kg", f"{object_kg:g}"]
         sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running at")
         slave_args = ["--key-file", str(key), "--tlog", str(tlogs)]
         slave_args += ["--stats", str(out_dir / "slave.json")]

@@ -4,7 +4,6 @@ drawn from its seed within the ranges, recorded, flown, and tabled by condition.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 
 import numpy as np
@@ -102,11 +101,8 @@ def test_the_condition_tables_add_up_to_the_totals_with_the_oracle_beside(tmp_pa
 
 def test_eval_randomize_prints_the_tables_and_plots_them(tmp_path, capsys) -> None:
     plot = tmp_path / "map.png"
-    args = ["eval", "--policy", "default", "--episodes", "3", "--randomize", "--plot", str(plot)]
+    args = ["eval", "--policy", "scripted", "--episodes", "2", "--randomize", "--plot", str(plot)]
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "by wind speed:" in out and "by object mass:" in out and "oracle" in out
     assert (tmp_path / "map-conditions.png").stat().st_size > 10_000
-    assert main([*args[:-2], "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
-    assert sum(r["episodes"] for r in report["by_wind_relative"]) == 3

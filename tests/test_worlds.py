@@ -106,3 +106,11 @@ def test_eval_randomize_prints_the_tables_and_plots_them(tmp_path, capsys) -> No
     out = capsys.readouterr().out
     assert "by wind speed:" in out and "by object mass:" in out and "oracle" in out
     assert (tmp_path / "map-conditions.png").stat().st_size > 10_000
+
+
+def test_the_paper_scenario_refuses_randomize_in_one_sentence(capsys) -> None:
+    for command in ("train", "eval"):
+        assert main([command, "--randomize", "--scenario", "paper"]) == 2
+        err = capsys.readouterr().err
+        assert "--randomize: the paper's scenario flies world.toml's world" in err
+        assert "Traceback" not in err

@@ -14,7 +14,12 @@ from pathlib import Path
 from mav_common.cli import OBJECT_HELP, WIND_HELP, goal_ne_alt, number, whole, wind_ne
 from mav_common.errors import UserError
 from mav_master.config import MasterConfig
-from mav_master.lab.learner_config import DEFAULT_LEARNER, LEARNER_NAMES, SCENARIO_NAMES
+from mav_master.lab.learner_config import (
+    DEFAULT_LEARNER,
+    LEARNER_NAMES,
+    SCENARIO_NAMES,
+    LearnerConfig,
+)
 from mav_master.lab.variants import VARIANTS
 from mav_master.policies import DEFAULT, load_policy
 
@@ -39,6 +44,27 @@ def _scenario_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _randomize_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument(
+        "--randomize",
+        action="store_true",
+        help=f"draw each episode's wind, object, tether and GPS noise from its seed, as "
+        f"learner.toml's [randomize] gives them{what}",
+    )
+
+
+def _learner_config(args: argparse.Namespace) -> LearnerConfig:
+    """The learner file's config for ``--scenario``, its worlds drawn with ``--randomize``."""
+    from mav_master.lab.learner_config import load_learner
+
+    learner_config = load_learner(args.config).with_scenario(args.scenario)
+    if args.randomize:
+        if args.scenario == "paper":
+            raise UserError("--randomize: the paper's scenario flies world.toml's world")
+        learner_config = learner_config.randomized()
+    return learner_config
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
     tr = sub.add_parser("train", help="learn the master's policy with Double DQN")
     tr.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
@@ -60,6 +86,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="env processes flying each round's episodes at once (up to ddqn.round_episodes "
         "of them); the run is the same on any number",
     )
+    _randomize_argument(tr, "")
     _scenario_argument(tr)
 
     ev = sub.add_parser("eval", help="a policy over seeded episodes of the scenario")
@@ -80,12 +107,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     ev.add_argument(
         "--object-kg", type=number(0.0, 5.0, low_open=True), default=None, help=OBJECT_HELP
     )
-    ev.add_argument(
-        "--randomize",
-        action="store_true",
-        help="draw each episode's wind, object, tether and GPS noise from its seed, as "
-        "learner.toml's [randomize] gives them, and show success by condition",
-    )
+    _randomize_argument(ev, ", and show success by condition")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument(
         "--plot",
@@ -149,10 +171,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _train(args: argparse.Namespace, config: MasterConfig) -> int:
-    from mav_master.lab.learner_config import load_learner
     from mav_master.lab.train import train
 
-    learner_config = load_learner(args.config).with_scenario(args.scenario)
+    learner_config = _learner_config(args)
     episodes = args.episodes if args.episodes is not None else learner_config.train.episodes
     result = train(
         learner_config,
@@ -175,13 +196,8 @@ def _train(args: argparse.Namespace, config: MasterConfig) -> int:
 
 def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
     from mav_master.lab.evaluate import band_edges_m, evaluate
-    from mav_master.lab.learner_config import load_learner
 
-    learner_config = load_learner(args.config).with_scenario(args.scenario)
-    if args.randomize:
-        if args.scenario == "paper":
-            raise UserError("--randomize: the paper's scenario flies world.toml's world")
-        learner_config = learner_config.randomized()
+    learner_config = _learner_config(args)
     goal = config.mission.goal_ned_m(args.goal) if args.goal is not None else None
     policy = load_policy(args.policy, learner_config.scenario.frame)
     if args.plot is not None:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from flightsim.world_config import load_world
 from mav_master.actions import MIRRORED, Action
 from mav_master.config import load_master
 from mav_master.estimator import PairObservation
@@ -158,3 +159,18 @@ def test_training_hears_each_stream_at_the_rate_the_master_asks(imu_rate_hz: flo
     for stamps in stamps_ms.values():
         assert set(np.diff(stamps)) == {round(1000 / imu_rate_hz)}
         assert len(stamps) == pytest.approx(imu_rate_hz * master.actions.period_s, abs=1)
+
+
+def test_an_object_dropped_in_the_take_off_ends_the_episode_as_a_failure() -> None:
+    """A tether that cannot hold the lift-off (its limit below the object's weight): the
+    drop during reset's take-off is the first step's outcome, not a goal reached later."""
+    world = load_world()
+    weak = dataclasses.replace(
+        world, payload=dataclasses.replace(world.payload, tension_limit_n=1.0)
+    )
+    env = MasterSlaveCarryEnv(world=weak)
+    _, info = env.reset(seed=2)
+    assert "payload_dropped" in [kind for _, kind, _ in info["events"]]
+    _, reward, terminated, _, info = env.step(int(Action.FORWARD))
+    assert terminated and info["outcome"] == "failure"
+    assert reward == load_learner().reward.collision

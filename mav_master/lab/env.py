@@ -125,7 +125,8 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         if self.start == "ground":
             self.mission.take_off()
         self.steps = 0
-        self._events_seen = len(self.world.events)
+        # From the world's start: a drop in the take-off ends the episode at its first step.
+        self._events_seen = 0
         self._d_history = [self._distance_m()]
         self._start_mid = self._truth_midpoint()
         self._last_mid = self._start_mid

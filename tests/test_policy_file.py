@@ -4,6 +4,7 @@ and a damaged or foreign flight form is refused with a sentence."""
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from mav_common.errors import UserError
 from mav_master.lab.export import export_policy, load_torch_policy
 from mav_master.lab.learner_config import load_learner
 from mav_master.lab.train import train
-from mav_master.policies import SHIPPED_POLICY
+from mav_master.policies import SHIPPED, SHIPPED_POLICY, VARIED
 from mav_master.policy_file import LearnedPolicy
 
 FRAME = load_learner().scenario.frame
@@ -32,15 +33,28 @@ def _observations(policy: LearnedPolicy, n: int, seed: int) -> np.ndarray:
     return agent.mean + z @ np.linalg.inv(agent.matrix).T
 
 
-def test_the_shipped_flight_form_decides_as_its_torch_network() -> None:
-    flight = LearnedPolicy(SHIPPED_POLICY, FRAME)
-    _, [(net, norm)] = load_torch_policy(SHIPPED_POLICY.with_suffix(".pt"))
+def _both_q(shipped: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A shipped policy's Q-values in numpy and in torch, on 10,000 random observations."""
+    flight = LearnedPolicy(shipped, FRAME)
+    _, [(net, norm)] = load_torch_policy(shipped.with_suffix(".pt"))
     observations = _observations(flight, 10_000, seed=0)
     numpy_q = np.array([flight.q_values(o)[0] for o in observations])
     torch_q = _torch_q(net, norm, observations)
-    assert np.abs(numpy_q - torch_q).max() < Q_TOLERANCE
     assert (numpy_q.argmax(axis=1) == torch_q.argmax(axis=1)).all()
     assert len(set(numpy_q.argmax(axis=1))) == 3  # the observations reach every action
+    return numpy_q, torch_q
+
+
+def test_the_shipped_flight_form_decides_as_its_torch_network() -> None:
+    numpy_q, torch_q = _both_q(SHIPPED_POLICY)
+    assert np.abs(numpy_q - torch_q).max() < Q_TOLERANCE
+
+
+def test_the_varied_worlds_flight_form_decides_as_its_torch_network() -> None:
+    """Its Q-values run larger than the default's; torch's float32 rounds them to about
+    1e-7 of their size, so they agree within 1e-5 of it (1e-5 absolute below 1)."""
+    numpy_q, torch_q = _both_q(SHIPPED[VARIED])
+    assert (np.abs(numpy_q - torch_q) < Q_TOLERANCE * np.maximum(1.0, np.abs(torch_q))).all()
 
 
 def test_an_independent_policy_exports_and_decides_as_its_networks(tmp_path) -> None:

@@ -41,6 +41,7 @@ class MissionConfig:
     goal_e_m: float
     takeoff_alt_m: float
     takeoff_tolerance_m: float
+    takeoff_climb_mps: float
     goal_radius_m: float
     settle_s: float
     stale_s: float
@@ -61,6 +62,7 @@ class MissionConfig:
             "mission.takeoff_alt_m must be positive and at most max_goal_alt_m",
         )
         require(self.takeoff_tolerance_m > 0.0, "mission.takeoff_tolerance_m must be positive")
+        require(0.0 < self.takeoff_climb_mps <= 2.5, "mission.takeoff_climb_mps lies within 0..2.5")
         require(
             self.lost_pos_sigma_m > self.ready_pos_sigma_m,
             "mission.lost_pos_sigma_m must be above ready_pos_sigma_m",

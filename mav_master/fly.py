@@ -252,6 +252,8 @@ class Mission:
         self._say("take-off", f"GUIDED, arm and take off both to {alt:g} m")
         self.phase = "take-off"
         link.command(self.both, mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED))
+        # A slow climb: the tethers take the object up without snatching it off.
+        link.command(self.both, mavlink.MAV_CMD_DO_CHANGE_SPEED, 2, mission.takeoff_climb_mps)
         link.command(self.both, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         # Drone 2 first, over the radio link, and the own drone over its wire once drone 2
         # has done it or once the command has had time to reach it (half drone 2's quickest

@@ -23,6 +23,7 @@ class LimitsConfig:
     max_speed_mps: float
     max_yaw_rate_dps: float
     max_takeoff_alt_m: float
+    max_climb_mps: float
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,7 @@ _ALLOWED_COMMANDS = frozenset(
         mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
         mavlink.MAV_CMD_NAV_TAKEOFF,
         mavlink.MAV_CMD_NAV_LAND,
+        mavlink.MAV_CMD_DO_CHANGE_SPEED,
         mavlink.MAV_CMD_DO_SET_MODE,
         mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
     }
@@ -272,6 +273,10 @@ def _check_command(msg: mavlink.MAVLink_message, limits: LimitsConfig) -> str | 
         return "forced arming refused"
     if cmd == mavlink.MAV_CMD_NAV_TAKEOFF and not 0.0 < msg.param7 <= limits.max_takeoff_alt_m:
         return "take-off altitude over limit"
+    if cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED and not (
+        msg.param1 == 2 and 0.0 < msg.param2 <= limits.max_climb_mps
+    ):
+        return "only a climb speed within the limit"
     if cmd == mavlink.MAV_CMD_DO_SET_MODE and not _mode_allowed(msg.param2):
         return "mode not allowed"
     return None

@@ -68,3 +68,20 @@ ARM, INTERVAL = mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_SET_MESSAG
 )
 def test_nan_passes_only_where_mavlink_gives_it_a_meaning(what, msg, reason) -> None:
     assert check(_over_the_radio(msg), load_slave()) == reason, what
+
+
+SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
+ONLY_CLIMB = "only a climb speed within the limit"
+
+
+@pytest.mark.parametrize(
+    ("what", "msg", "reason"),
+    [
+        ("the take-off's climb speed", _command(SPEED, 2, 0.75, -1, 0, 0, 0, 0), None),
+        ("a climb over the limit", _command(SPEED, 2, 3.0, -1, 0, 0, 0, 0), ONLY_CLIMB),
+        ("a ground speed", _command(SPEED, 1, 3.0, -1, 0, 0, 0, 0), ONLY_CLIMB),
+        ("a climb speed of 0", _command(SPEED, 2, 0.0, -1, 0, 0, 0, 0), ONLY_CLIMB),
+    ],
+)
+def test_the_master_may_set_drone_2s_climb_speed_and_nothing_faster(what, msg, reason) -> None:
+    assert check(_over_the_radio(msg), load_slave()) == reason, what

@@ -173,14 +173,17 @@ class PairLink:
     def round_trip_s(self, sysid: int) -> float:
         """Drone ``sysid``'s round trip of late, by its latest TIMESYNC answers (0 before
         any)."""
-        lags = [lag for _, s, lag in self.lags_s[-2 * ROUND_TRIPS_KEPT :] if s == sysid]
-        return max(lags[-ROUND_TRIPS_KEPT:], default=0.0)
+        return max(self._recent_lags_s(sysid), default=0.0)
 
     def least_round_trip_s(self, sysid: int) -> float:
         """Drone ``sysid``'s quickest round trip of its latest TIMESYNC answers (0 before any):
         the link's own latency, with the least queueing on the way."""
+        return min(self._recent_lags_s(sysid), default=0.0)
+
+    def _recent_lags_s(self, sysid: int) -> list[float]:
+        """Drone ``sysid``'s latest ROUND_TRIPS_KEPT TIMESYNC round trips."""
         lags = [lag for _, s, lag in self.lags_s[-2 * ROUND_TRIPS_KEPT :] if s == sysid]
-        return min(lags[-ROUND_TRIPS_KEPT:], default=0.0)
+        return lags[-ROUND_TRIPS_KEPT:]
 
     def lags_since(self, sysid: int, since_s: float) -> list[float]:
         """How late the master has heard drone ``sysid`` since ``since_s`` (the master's

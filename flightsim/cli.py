@@ -26,8 +26,7 @@ from flightsim.world_config import (
     HomeConfig,
     WorldConfig,
     load_world,
-    with_object,
-    with_wind,
+    with_overrides,
 )
 from mav_common.cli import (
     OBJECT_HELP,
@@ -152,7 +151,7 @@ def _home(text: str) -> tuple[float, float, float, float]:
 
 
 def _world_config(args: argparse.Namespace) -> WorldConfig:
-    return with_object(with_wind(load_world(args.world), args.wind), args.object_kg)
+    return with_overrides(load_world(args.world), args.wind, args.object_kg)
 
 
 def _radio(args: argparse.Namespace) -> int:

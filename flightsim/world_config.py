@@ -188,26 +188,26 @@ def check_divides(physics_hz: int, rates_hz: dict[str, float]) -> None:
             )
 
 
-def with_wind(config: WorldConfig, velocity_ne_mps: tuple[float, float] | None) -> WorldConfig:
-    """``config`` with its steady wind replaced (None: as it is); checked as the file is."""
-    if velocity_ne_mps is None:
-        return config
-    try:
-        wind = dataclasses.replace(config.wind, velocity_ne_mps=tuple(velocity_ne_mps))
-    except ValueError as exc:
-        raise ConfigError(f"--wind: {exc}") from None
-    return dataclasses.replace(config, wind=wind)
+def with_overrides(
+    config: WorldConfig,
+    velocity_ne_mps: tuple[float, float] | None = None,
+    mass_kg: float | None = None,
+) -> WorldConfig:
+    """``config`` with the command line's ``--wind`` (its steady wind) and ``--object-kg``
+    (the object's mass) in place of its own (None: as it is); checked as the file is."""
+    if velocity_ne_mps is not None:
+        config = _replaced(config, "wind", "--wind", velocity_ne_mps=tuple(velocity_ne_mps))
+    if mass_kg is not None:
+        config = _replaced(config, "payload", "--object-kg", mass_kg=mass_kg)
+    return config
 
 
-def with_object(config: WorldConfig, mass_kg: float | None) -> WorldConfig:
-    """``config`` with the object's mass replaced (None: as it is); checked as the file is."""
-    if mass_kg is None:
-        return config
+def _replaced(config: WorldConfig, section: str, flag: str, **changes: object) -> WorldConfig:
     try:
-        payload = dataclasses.replace(config.payload, mass_kg=mass_kg)
+        part = dataclasses.replace(getattr(config, section), **changes)
     except ValueError as exc:
-        raise ConfigError(f"--object-kg: {exc}") from None
-    return dataclasses.replace(config, payload=payload)
+        raise ConfigError(f"{flag}: {exc}") from None
+    return dataclasses.replace(config, **{section: part})
 
 
 def load_world(path: Path = DEFAULT_WORLD) -> WorldConfig:

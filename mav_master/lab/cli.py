@@ -207,10 +207,10 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
             args.plot.touch()
         except OSError as exc:
             raise UserError(f"cannot write the plot {args.plot}: {exc.strerror}") from None
-    from flightsim.world_config import load_world, with_object, with_wind
+    from flightsim.world_config import load_world, with_overrides
 
-    world = with_wind(load_world(*([args.world] if args.world else [])), args.wind)
-    world = with_object(world, args.object_kg)
+    world = load_world(*([args.world] if args.world else []))
+    world = with_overrides(world, args.wind, args.object_kg)
     report = evaluate(
         policy, args.episodes, args.seed, learner_config, not args.json, goal, world=world
     )

@@ -71,7 +71,7 @@ def _cpu_line(account: dict[str, object]) -> str:
 
 
 def _session(args: argparse.Namespace, config: MasterConfig) -> int:
-    from flightsim.world_config import load_world, with_object, with_wind
+    from flightsim.world_config import load_world, with_overrides
     from mav_master.stack.session import Ports, run_session
 
     # A bad goal, policy, radio fault, wind or object stops here, before any process starts.
@@ -79,7 +79,7 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     goal = (n, e, -d)
     load_policy(args.policy, config.state.frame)
     faults = radio_fault_argv(args, "radio-")
-    with_object(with_wind(load_world(), args.wind), args.object_kg)
+    with_overrides(load_world(), args.wind, args.object_kg)
     out = args.out or Path("runs") / time.strftime("session-%Y%m%d-%H%M%S")
     ports = Ports(args.instance)
     print(f"session in {out}: SITL at {args.speedup:g}x, goal {goal[0]:g} N, {goal[1]:g} E")

@@ -23,7 +23,7 @@ from flightsim.mission_protocol import (
     local_ne_m,
     on_globe,
 )
-from flightsim.param_protocol import ParamProtocol
+from flightsim.param_protocol import ParamProtocol, Replies
 from flightsim.sim_params import MOTORS
 from flightsim.telemetry import (
     BUILT,
@@ -65,9 +65,8 @@ MISSION_HANDLED = (
 # FLTMODE_GCSBLOCK's bit for each mode it can block (ArduCopter's numbering of its bitmask).
 GCS_BLOCK_BITS = {Mode.STABILIZE: 0, Mode.AUTO: 3, Mode.GUIDED: 4, Mode.LOITER: 5, Mode.BRAKE: 12}
 
-# SET_POSITION_TARGET_LOCAL_NED frames ArduCopter accepts in GUIDED.
 Params = tuple[float, float, float, float]  # a command's param1 to param4
-Replies = list[mavlink.MAVLink_message]
+# SET_POSITION_TARGET_LOCAL_NED frames ArduCopter accepts in GUIDED.
 _LOCAL_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
 
 

@@ -68,12 +68,13 @@ def run_episodes(
             obs, _, terminated, truncated, info = env.step(policy.act(obs, env.situation()))
             done = terminated or truncated
         dn, de = info["goal_ned_m"][:2]
+        goal_from_north_rad = math.atan2(de, dn)
         kinds = [kind for _, kind, _ in info["events"]]
         results.append(
             EpisodeResult(
                 seed,
                 math.hypot(dn, de),
-                math.degrees(wrap_pi(math.atan2(de, dn) - math.radians(env.heading_deg))),
+                math.degrees(wrap_pi(goal_from_north_rad - math.radians(env.heading_deg))),
                 Outcome(info["outcome"]),
                 info["time_s"],
                 min(info["straight_m"] / max(info["path_m"], 1e-9), 1.0),
@@ -81,7 +82,7 @@ def run_episodes(
                 info["peak_swing_m"],
                 "payload_dropped" in kinds,
                 any(k in kinds for k in ("drone_collision", "payload_touch", "drone_ground")),
-                math.degrees(math.atan2(de, dn)) % 360.0,
+                math.degrees(goal_from_north_rad) % 360.0,
                 info["world"],
             )
         )

@@ -133,8 +133,8 @@ class EpisodeRunner:
             for agent, snapshot in zip(learner.agents, plan.snapshots, strict=True):
                 agent.act_as(snapshot)
         rng = np.random.default_rng(plan.explore_seed)
-        obs, _ = env.reset(seed=plan.seed, options=plan.options)
-        flown = FlownEpisode([learner.split(obs)])
+        obs, info = env.reset(seed=plan.seed, options=plan.options)
+        flown = FlownEpisode([learner.split(obs)], world=info["world"])
         done = False
         while not done:
             if rng.random() < plan.epsilon * plan.guided:
@@ -152,7 +152,6 @@ class EpisodeRunner:
             flown.rewards.append(float(reward))
             done = terminated or truncated
             flown.terminated, flown.outcome = terminated, info.get("outcome")
-            flown.world = info["world"]
             if on_step is not None:
                 on_step(flown)
         return flown

@@ -248,7 +248,7 @@ class FaultPlan:
         to make, from the world's start (every drone has its companion by then) on."""
         clock = self.clock
         clock.poll()
-        if self.faults and clock.time_s > 0.0 and not clock.pacing:
+        if self.faults and clock.time_s > 0.0:
             clock.keep_pace()
         while self.faults and clock.time_s >= self.faults[0].at_s:
             fault, at_s = self.faults.pop(0), clock.time_s

@@ -53,12 +53,9 @@ class Clock:
         ]
         self._pacing: list[mavutil.mavfile] = []
 
-    @property
-    def pacing(self) -> bool:
-        return bool(self._pacing)
-
     def keep_pace(self) -> None:
-        """Connect to each autopilot and answer its TIMESYNC requests from the next poll on."""
+        """Connect to each autopilot and answer its TIMESYNC requests from the next poll on
+        (once: connected, it stays so until ``stop_pacing``)."""
         if not self._pacing:
             self._pacing = [
                 mavutil.mavlink_connection(url, source_system=GCS_SYSID, autoreconnect=False)

@@ -43,8 +43,7 @@ def _parser() -> argparse.ArgumentParser:
     fly.add_argument(
         "--policy",
         default=DEFAULT,
-        help="'default' (the shipped policy), 'varied' (beside it, trained over varied worlds), "
-        "'scripted' (the geometric oracle) or a file",
+        help="'default' (the shipped policy), 'scripted' (the geometric oracle) or a file",
     )
     fly.add_argument("--autopilot", default="tcp:127.0.0.1:5760", help="own autopilot URL")
     fly.add_argument("--slave", default="udpout:127.0.0.1:14700", help="radio link to the slave")

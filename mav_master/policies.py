@@ -83,15 +83,12 @@ class ScriptedPolicy:
 
 
 SCRIPTED = "scripted"
-DEFAULT = "default"  # the shipped policy, trained in still air
-VARIED = "varied"  # shipped beside it: trained over varied worlds (train --randomize)
+DEFAULT = "default"  # the shipped policy, trained over varied worlds (train --randomize)
 SHIPPED_POLICY = Path(__file__).resolve().parent / "policy" / "default.npz"  # its flight form
-SHIPPED = {DEFAULT: SHIPPED_POLICY, VARIED: SHIPPED_POLICY.with_name("varied.npz")}
 
 
 def load_policy(name: str, frame: str) -> Policy:
-    """'scripted', 'default' (the shipped policy), 'varied' (the one beside it, trained over
-    varied worlds) or the path of a policy file, for a state
+    """'scripted', 'default' (the shipped policy) or the path of a policy file, for a state
     built in ``frame`` (a policy file trained in another is refused).
 
     A policy file flies in its flight form (policy_file.py), with numpy alone.
@@ -100,4 +97,4 @@ def load_policy(name: str, frame: str) -> Policy:
         return ScriptedPolicy()
     from mav_master.policy_file import LearnedPolicy
 
-    return LearnedPolicy(SHIPPED.get(name, Path(name)), frame)
+    return LearnedPolicy(SHIPPED_POLICY if name == DEFAULT else Path(name), frame)

@@ -14,7 +14,7 @@ from mav_common.errors import UserError
 from mav_master.lab.export import export_policy, load_torch_policy
 from mav_master.lab.learner_config import load_learner
 from mav_master.lab.train import train
-from mav_master.policies import SHIPPED, SHIPPED_POLICY, VARIED
+from mav_master.policies import SHIPPED_POLICY
 from mav_master.policy_file import LearnedPolicy
 
 FRAME = load_learner().scenario.frame
@@ -46,14 +46,9 @@ def _both_q(shipped: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_the_shipped_flight_form_decides_as_its_torch_network() -> None:
+    """torch's float32 rounds each Q-value to about 1e-7 of its size, so the two forms agree
+    within 1e-5 of it (1e-5 absolute below 1)."""
     numpy_q, torch_q = _both_q(SHIPPED_POLICY)
-    assert np.abs(numpy_q - torch_q).max() < Q_TOLERANCE
-
-
-def test_the_varied_worlds_flight_form_decides_as_its_torch_network() -> None:
-    """Its Q-values run larger than the default's; torch's float32 rounds them to about
-    1e-7 of their size, so they agree within 1e-5 of it (1e-5 absolute below 1)."""
-    numpy_q, torch_q = _both_q(SHIPPED[VARIED])
     assert (np.abs(numpy_q - torch_q) < Q_TOLERANCE * np.maximum(1.0, np.abs(torch_q))).all()
 
 

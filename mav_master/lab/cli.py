@@ -90,9 +90,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     _scenario_argument(tr)
 
     ev = sub.add_parser("eval", help="a policy over seeded episodes of the scenario")
-    ev.add_argument(
-        "--policy", default=DEFAULT, help="'default', 'varied', 'scripted' or a policy file"
-    )
+    ev.add_argument("--policy", default=DEFAULT, help="'default', 'scripted' or a policy file")
     ev.add_argument("--episodes", type=whole(1), default=50)
     ev.add_argument("--seed", type=whole(0, 2**31 - 1), default=0)
     ev.add_argument(

@@ -33,7 +33,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="simulation speed (default 10)",
     )
     ses.add_argument("--goal", type=goal_ne_alt, default=None, help="N,E metres from home")
-    ses.add_argument("--policy", default=DEFAULT, help="'default', 'varied', 'scripted' or a file")
+    ses.add_argument("--policy", default=DEFAULT, help="'default', 'scripted' or a file")
     ses.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
     ses.add_argument(
         "--object-kg", type=number(0.0, 5.0, low_open=True), default=None, help=OBJECT_HELP

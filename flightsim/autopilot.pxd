@@ -17,6 +17,9 @@ cdef class Autopilot:
     cdef public double yaw_rate_target_rps, last_velocity_target_s, throttle, time_s
     cdef public object landed_since_s, land_check_since_s
     cdef public int gps_fix_type
+    cdef public object fix_since_s
+    cdef public bint position_ok
+    cdef public double _next_prearm_text_s
     cdef public object nav, speed_xy_mps, rtl, mission, battery, battery_low
     cdef public object _battery_low_since_s
     cdef public list messages
@@ -37,5 +40,9 @@ cdef class Autopilot:
     cdef void _use_speed(self, object speed_mps)
 
     cdef void _check_battery(self, double time_s, object battery)
+
+    cdef void _settle_ekf(self, double time_s, int fix_type)
+
+    cdef void _say_prearm(self, double time_s)
 
     cdef void _detect_landing(self, double time_s, object nav, double accel_d)

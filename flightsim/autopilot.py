@@ -44,6 +44,10 @@ ARMABLE_MODES = frozenset({Mode.STABILIZE, Mode.GUIDED, Mode.LOITER})
 LANDING_MODES = frozenset({Mode.LAND, Mode.RTL, Mode.AUTO})  # these disarm on touching down
 LEG_MODES = frozenset({Mode.RTL, Mode.AUTO})  # these fly navigation.py's legs
 AUTO_TAKEOFF_WITHOUT_THROTTLE = 2  # AUTO_OPTIONS bit 1
+# EKF3 takes the GPS as its origin this long after a steady 3D fix ("EKF3 IMU0 origin set");
+# before then it has no position estimate, and arming is refused.
+EKF_SETTLE_S = 5.0
+PREARM_DISPLAY_S = 30.0  # AP_Arming's PREARM_DISPLAY_PERIOD: a failing check said this often
 BATT_FS_ACTIONS = {0: None, 1: Mode.LAND, 2: Mode.RTL}  # BATT_FS_LOW_ACT: what is supported
 
 
@@ -91,6 +95,9 @@ class Autopilot:
         self.land_check_since_s: float | None = None
         self.throttle = 0.0
         self.gps_fix_type = 0
+        self.fix_since_s: float | None = None  # the current run of 3D fixes began then
+        self.position_ok = False  # EKF3's origin set: it has a position estimate
+        self._next_prearm_text_s = 0.0
         self.nav: AirframeState | None = None
         self.time_s = 0.0
         self.speed_xy_mps: float | None = None  # DO_CHANGE_SPEED's, until the next mode
@@ -113,22 +120,25 @@ class Autopilot:
     # --- commands: each returns None when accepted, else the reason it was refused ----------
 
     def prearm_failure(self) -> str | None:
-        """Why the pre-arm checks fail (None: they pass); SYS_STATUS reports the same."""
+        """Why the pre-arm checks fail, in ArduCopter's words without their "PreArm: " or
+        "Arm: " (None: they pass); SYS_STATUS reports the same."""
         p = self.params
         if not p.ARMING_CHECK:
             return None
         if self.gps_fix_type < GPS_FIX_3D:
-            return "PreArm: GPS 1: Bad fix"
+            return "GPS 1: Bad fix"
+        if not self.position_ok:
+            return "Need Position Estimate"
         if not self.landed:
-            return "PreArm: Vehicle not on the ground"
+            return "Vehicle not on the ground"
         if self.battery is not None:
             volts = self.battery.voltage_v
             if p.BATT_ARM_VOLT > 0 and volts < p.BATT_ARM_VOLT:
-                return f"PreArm: Battery 1 below minimum arming voltage {volts:.2f}V"
+                return f"Battery 1 below minimum arming voltage {volts:.2f}V"
             if p.BATT_LOW_VOLT > 0 and volts < p.BATT_LOW_VOLT:
-                return f"PreArm: Battery 1 low voltage failsafe {volts:.2f}V"
+                return f"Battery 1 low voltage failsafe {volts:.2f}V"
             if self.battery_low is not None:
-                return "PreArm: Battery 1 low battery failsafe"
+                return "Battery 1 low battery failsafe"
         return None
 
     def arm(self) -> str | None:
@@ -138,7 +148,7 @@ class Autopilot:
             return f"Arm: Mode not armable ({self.mode.name})"
         reason = self.prearm_failure()
         if reason is not None:
-            return reason
+            return f"Arm: {reason}"
         self.armed = True
         self.landed_since_s = self.time_s
         return None
@@ -328,11 +338,13 @@ class Autopilot:
         self.time_s = time_s
         self.nav = nav
         self.gps_fix_type = fix_type
+        self._settle_ekf(time_s, fix_type)
         self._check_battery(time_s, battery)
         self.failsafes.check(self, time_s, fix_type)
         if not self.armed:
             self.landed = True
             self.throttle = 0.0
+            self._say_prearm(time_s)
             return Output(False, 0.0, (0.0, 0.0, 0.0), True)
         if self.landed and self.mode == Mode.AUTO:
             leg = self.mission.leg(time_s, nav.pos_ned_m, landed=True)
@@ -429,6 +441,27 @@ class Autopilot:
         speed = self.gains.speed_xy_mps if speed_mps is None else speed_mps
         if self.pos_ctrl.gains.speed_xy_mps != speed:
             self.pos_ctrl.gains = dataclasses.replace(self.gains, speed_xy_mps=speed)
+
+    def _settle_ekf(self, time_s: float, fix_type: int) -> None:
+        """EKF3's origin, EKF_SETTLE_S into a steady 3D fix, and what it says then."""
+        if fix_type < GPS_FIX_3D:
+            self.fix_since_s = None
+            return
+        if self.fix_since_s is None:
+            self.fix_since_s = time_s
+        if not self.position_ok and time_s - self.fix_since_s >= EKF_SETTLE_S:
+            self.position_ok = True
+            self.messages.append((mavlink.MAV_SEVERITY_INFO, "EKF3 IMU0 origin set"))
+            self.messages.append((mavlink.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS"))
+
+    def _say_prearm(self, time_s: float) -> None:
+        """A failing pre-arm check, said every PREARM_DISPLAY_S while disarmed, as AP_Arming."""
+        if time_s < self._next_prearm_text_s:
+            return
+        reason = self.prearm_failure()
+        if reason is not None:
+            self.messages.append((mavlink.MAV_SEVERITY_CRITICAL, f"PreArm: {reason}"))
+            self._next_prearm_text_s = time_s + PREARM_DISPLAY_S
 
     def _check_battery(self, time_s: float, battery: Battery | None) -> None:
         """The low-battery failsafe, once: warn, then BATT_FS_LOW_ACT's mode while flying, or

@@ -40,6 +40,7 @@ from mav_common.cli import (
     wind_ne,
 )
 from mav_common.errors import UserError
+from mav_common.firmware import DEFAULT_FIRMWARE, Firmware
 
 DEMO_ALT_M = 5.0
 
@@ -99,6 +100,14 @@ def _parser() -> argparse.ArgumentParser:
         help="hold simulated time at 0 until every vehicle has a TCP client, as ArduPilot SITL "
         "waits on SERIAL0 (at most 10 min)",
     )
+    sitl.add_argument(
+        "--firmware",
+        type=_firmware,
+        default=DEFAULT_FIRMWARE,
+        metavar="MAJOR.MINOR",
+        help=f"the ArduCopter release to answer as: its AUTOPILOT_VERSION and parameter names "
+        f"(4.7 has MAV_GCS_SYSID, 4.6 and 4.5 SYSID_MYGCS; default {DEFAULT_FIRMWARE})",
+    )
     add_sitl_faults(sitl)
     sitl.add_argument("--tlog", type=Path, default=None, metavar="DIR", help="write tlogs here")
     sitl.add_argument("--truth-log", type=Path, default=None, metavar="FILE", help="truth CSV")
@@ -157,7 +166,9 @@ def _world_config(args: argparse.Namespace) -> WorldConfig:
 def _radio(args: argparse.Namespace) -> int:
     try:
         outages = tuple(Outage(*o) for o in args.outage)
-        faults = Faults(args.loss, args.latency_ms, args.jitter_ms, outages)
+        faults = Faults(
+            args.loss, args.latency_ms, args.jitter_ms, outages, args.baud, args.air_kbps
+        )
     except ValueError as exc:
         raise UserError(f"radio: {exc}") from None
     try:
@@ -166,7 +177,8 @@ def _radio(args: argparse.Namespace) -> int:
         raise UserError(f"radio: cannot listen on UDP {args.listen} ({exc.strerror})") from None
     signal.signal(signal.SIGINT, lambda *_: channel.stop())
     signal.signal(signal.SIGTERM, lambda *_: channel.stop())
-    print(f"radio: relaying UDP {args.listen} <-> {args.to}", flush=True)
+    link = f", as SiK radios on {args.baud} baud UARTs, {args.air_kbps:g} kbit/s on air"
+    print(f"radio: relaying UDP {args.listen} <-> {args.to}{link if args.baud else ''}", flush=True)
     try:
         channel.run()
     finally:
@@ -176,6 +188,13 @@ def _radio(args: argparse.Namespace) -> int:
     if args.stats is not None:
         args.stats.write_text(json.dumps(stats, indent=2))
     return 0
+
+
+def _firmware(text: str) -> Firmware:
+    try:
+        return Firmware.parse(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _build_world(args: argparse.Namespace, truth_log: Path | None = None) -> World:
@@ -208,6 +227,7 @@ def _sitl(args: argparse.Namespace) -> int:
         pace=not args.no_client_pacing,
         report=lambda line: print(line, flush=True),
         faults=args.fault,
+        firmware=args.firmware,
     )
     stop = lambda *_: sim.stop()  # noqa: E731
     signal.signal(signal.SIGINT, stop)
@@ -221,6 +241,7 @@ def _sitl(args: argparse.Namespace) -> int:
             )
         print(_world_line(config), flush=True)
         when = " once every vehicle has a TCP client" if args.wait else ""
+        print(f"answering as ArduCopter {args.firmware}", flush=True)
         print(f"running at {args.speedup:g}x real time{when}; Ctrl-C stops", flush=True)
         if args.wait:
             sim.wait_for_clients()

@@ -80,7 +80,7 @@ class CopterParams:
     GUID_TIMEOUT: float
     FS_GCS_ENABLE: float
     FS_GCS_TIMEOUT: float
-    SYSID_MYGCS: float
+    MAV_GCS_SYSID: float
     FS_EKF_ACTION: float
     FS_EKF_THRESH: float
 
@@ -103,7 +103,7 @@ _RANGES = {
     "MOT_THST_HOVER": (0.2, 0.8),
     "BATT_CAPACITY": (0.0, 1e6),
     "FS_GCS_TIMEOUT": (2.0, 120.0),
-    "SYSID_MYGCS": (1.0, 255.0),
+    "MAV_GCS_SYSID": (1.0, 255.0),
     "FS_EKF_THRESH": (0.0, 1.0),
 }
 

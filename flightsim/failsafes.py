@@ -1,7 +1,7 @@
 """The autopilot's failsafes that a companion computer relies on, as ArduCopter's
 (events.cpp, ekf_check.cpp), checked at 10 Hz:
 
-- *GCS*: with FS_GCS_ENABLE set, once a HEARTBEAT from SYSID_MYGCS has been heard, none for
+- *GCS*: with FS_GCS_ENABLE set, once a HEARTBEAT from MAV_GCS_SYSID has been heard, none for
   FS_GCS_TIMEOUT lands (5) or returns (1) a flying vehicle, lets a landing go on, and disarms
   one on the ground. A heartbeat again clears it; the vehicle stays in the failsafe's mode.
 - *EKF*: the position estimate's variance ratio over FS_EKF_THRESH for a second, in a mode
@@ -36,7 +36,7 @@ class Failsafes:
     """The GCS and EKF failsafes' state for one autopilot."""
 
     def __init__(self) -> None:
-        self.gcs_heard_s: float | None = None  # the last HEARTBEAT from SYSID_MYGCS
+        self.gcs_heard_s: float | None = None  # the last HEARTBEAT from MAV_GCS_SYSID
         self.gcs_active = False
         self.ekf_variance = 0.0  # the position variance ratio
         self.ekf_over_since_s: float | None = None
@@ -45,8 +45,8 @@ class Failsafes:
         self._next_check_s = 0.0
 
     def heard(self, ap: Autopilot, sysid: int) -> None:
-        """A HEARTBEAT from ``sysid`` arrived: the GCS's, if it is SYSID_MYGCS."""
-        if sysid != int(ap.params.SYSID_MYGCS):
+        """A HEARTBEAT from ``sysid`` arrived: the GCS's, if it is MAV_GCS_SYSID."""
+        if sysid != int(ap.params.MAV_GCS_SYSID):
             return
         self.gcs_heard_s = ap.time_s
         if self.gcs_active:

@@ -30,9 +30,11 @@ from flightsim.telemetry import (
     DEFAULT_INTERVALS_S,
     ON_REQUEST_INTERVAL_S,
     STREAM_GROUPS,
+    UNASKED_INTERVALS_S,
     Telemetry,
 )
 from flightsim.world import Vehicle, World
+from mav_common.firmware import DEFAULT_FIRMWARE, Firmware
 from mav_common.geo import wrap_pi
 from mav_common.protocol import (
     AUTOPILOT_COMPID,
@@ -73,8 +75,11 @@ _LOCAL_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
 class MavlinkVehicle:
     """Answers MAVLink for one vehicle of ``world``; sysid is its index + 1."""
 
-    def __init__(self, world: World, index: int, epoch_us: int = 0) -> None:
-        """``epoch_us``: the Unix time (µs) at simulated time 0, for SYSTEM_TIME."""
+    def __init__(
+        self, world: World, index: int, epoch_us: int = 0, firmware: Firmware = DEFAULT_FIRMWARE
+    ) -> None:
+        """``epoch_us``: the Unix time (µs) at simulated time 0, for SYSTEM_TIME; ``firmware``:
+        the ArduCopter release it shows itself as (its version and parameter names)."""
         self.world = world
         self.vehicle: Vehicle = world.vehicles[index]
         self.sysid = index + 1
@@ -83,14 +88,16 @@ class MavlinkVehicle:
         self.mission = MissionProtocol(
             self.mav, self.vehicle.origin, ap.load_mission, self._home, self._flying_mission
         )
-        self.telemetry = Telemetry(world, index, self.mission, epoch_us)
-        self.intervals_s = dict(DEFAULT_INTERVALS_S)  # changed before due() or by _set_interval
+        self.telemetry = Telemetry(world, index, self.mission, epoch_us, firmware)
+        # Nothing but the heartbeat streams until a link asks (SET_MESSAGE_INTERVAL,
+        # REQUEST_DATA_STREAM), as ArduCopter's MAVn_ stream rates default to 0.
+        self.intervals_s = dict(UNASKED_INTERVALS_S)
         self._next_due_s: dict[int, float] = {}
         self._soonest_due_s = 0.0  # the earliest of _next_due_s: no stream is due before it
         self.dropped: Counter[str] = Counter()  # messages ignored: malformed, misaddressed, bad
         self.refused: Counter[str] = Counter()  # valid commands the autopilot turned down
         self.params = ParamProtocol(
-            world, index, self.mav, self._statustext, self.dropped, self.refused
+            world, index, self.mav, self._statustext, self.dropped, self.refused, firmware
         )
 
     # --- incoming ------------------------------------------------------------------------------

@@ -5,7 +5,8 @@ name when the index is -1) with one, each a PARAM_VALUE carrying its index and t
 PARAM_SET sets a known parameter to a finite value that it accepts and answers with the
 PARAM_VALUE that now holds; a value the parameter refuses is answered with a STATUSTEXT that
 says why and the value unchanged. A request for an unknown name, or a NaN, is counted in
-``dropped`` and changes nothing.
+``dropped`` and changes nothing. Names are the firmware release's (firmware.py): a 4.6
+autopilot knows ``SYSID_MYGCS`` and not ``MAV_GCS_SYSID``, a 4.7 one the reverse.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim import copter_params, sim_params
 from flightsim.world import World
+from mav_common.firmware import Firmware
 
 Replies = list[mavlink.MAVLink_message]
 
@@ -35,12 +37,14 @@ class ParamProtocol:
         statustext: Callable[[int, str], mavlink.MAVLink_message],
         dropped: Counter[str],
         refused: Counter[str],
+        firmware: Firmware,
     ) -> None:
         self.world = world
         self.vehicle = world.vehicles[index]
         self.mav = mav
         self.statustext = statustext
-        self.names = self.vehicle.param_names()
+        self.names = self.vehicle.param_names()  # the autopilot's own (4.7) names
+        self.shown = [firmware.param_name(name) for name in self.names]  # the release's
         self.dropped = dropped
         self.refused = refused
 
@@ -54,10 +58,9 @@ class ParamProtocol:
 
     def value(self, index: int) -> mavlink.MAVLink_message:
         """PARAM_VALUE of parameter ``index``."""
-        name = self.names[index]
         return self.mav.param_value_encode(
-            name.encode(),
-            self.vehicle.get_param(name),
+            self.shown[index].encode(),
+            self.vehicle.get_param(self.names[index]),
             mavlink.MAV_PARAM_TYPE_REAL32,
             len(self.names),
             index,
@@ -66,7 +69,7 @@ class ParamProtocol:
     def _index(self, param_id: str | bytes) -> int | None:
         name = param_id.decode(errors="replace") if isinstance(param_id, bytes) else param_id
         name = name.rstrip("\x00")
-        return self.names.index(name) if name in self.names else None
+        return self.shown.index(name) if name in self.shown else None
 
     def _read(self, msg: mavlink.MAVLink_message) -> Replies:
         index = msg.param_index if msg.param_index >= 0 else self._index(msg.param_id)

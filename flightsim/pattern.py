@@ -60,9 +60,13 @@ def run_until(
 
 
 def take_off(world: World, alt_m: float, clock: Clock | None = None) -> None:
-    """Wait for a GPS fix, then GUIDED, arm and take off every vehicle together."""
+    """Wait for every autopilot's position estimate (EKF3's origin, a few seconds after the
+    GPS fix), then GUIDED, arm and take off every vehicle together."""
     run_until(
-        world, lambda: all(v.gps_sample.fix_type >= 3 for v in world.vehicles), 30.0, "GPS fix"
+        world,
+        lambda: all(v.autopilot.position_ok for v in world.vehicles),
+        30.0,
+        "a position estimate",
     )
     for v in world.vehicles:
         _accept(v.autopilot.set_mode(Mode.GUIDED), "GUIDED")

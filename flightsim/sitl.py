@@ -29,6 +29,7 @@ from flightsim.sim_params import fault_settings
 from flightsim.world import World
 from mav_common.cli import FaultSpec
 from mav_common.errors import UserError
+from mav_common.firmware import DEFAULT_FIRMWARE, Firmware
 
 POLL_EVERY_S = STREAM_CHECK_S  # simulated time between stream checks and turns for the clients
 # Simulated time between hand-overs to the link while the world runs behind the wall clock:
@@ -47,7 +48,8 @@ class Sitl:
     """Runs ``world`` at ``speedup`` times real time and serves every vehicle through the
     link process on the ports of ``instance``; UserError if that cannot start (a port in use).
     With ``pace``, the world waits for the clients that keep pace with it. Each of ``faults``
-    is made at its simulated time, by the SIM_ parameters that make it (sim_params.py)."""
+    is made at its simulated time, by the SIM_ parameters that make it (sim_params.py);
+    ``firmware`` is the ArduCopter release the autopilots answer as."""
 
     def __init__(
         self,
@@ -59,6 +61,7 @@ class Sitl:
         pace: bool = True,
         report: Callable[[str], None] = lambda line: None,
         faults: list[FaultSpec] | None = None,
+        firmware: Firmware = DEFAULT_FIRMWARE,
     ) -> None:
         self.world = world
         self._faults = sorted(faults or [], key=lambda f: f.at_s)  # not made yet
@@ -67,7 +70,9 @@ class Sitl:
         self.report = report
         self.speedup = speedup
         epoch_us = int(time.time() * 1e6)
-        self.faces = [MavlinkVehicle(world, i, epoch_us) for i in range(len(world.vehicles))]
+        self.faces = [
+            MavlinkVehicle(world, i, epoch_us, firmware) for i in range(len(world.vehicles))
+        ]
         self._decoders = [robust_parser() for _ in self.faces]  # a client's frames, whole
         self._outgoing: list[Outgoing] = []  # made, not yet handed to the link
         self.link_errors: list[Counter[str]] | None = None  # the link's, once it has stopped

@@ -13,9 +13,13 @@ from flightsim.autopilot import Guided
 from flightsim.message_spec import Spec, fitted, message_of
 from flightsim.mission_protocol import MissionProtocol
 from flightsim.world import Vehicle, World
+from mav_common.firmware import Firmware
 from mav_common.protocol import GPS_FIX_3D, Mode
 
-# Default stream intervals (s), like an ArduCopter SITL serial0 after a GCS asks for streams.
+# What a link hears before it asks for anything: ArduCopter's MAVn_ stream rates default to 0,
+# and its heartbeat goes out on every link once a second regardless.
+UNASKED_INTERVALS_S: dict[int, float] = {mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0}
+# Each stream's interval (s) when a link asks for it at its default rate (interval 0).
 DEFAULT_INTERVALS_S: dict[int, float] = {
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
@@ -70,8 +74,6 @@ STREAM_GROUPS[mavlink.MAV_DATA_STREAM_ALL] = tuple(
 INT16_MAX = 32767
 PWM_MIN, PWM_RANGE = 1000, 1000  # MOT_PWM_MIN and its span to MOT_PWM_MAX, ArduCopter's defaults
 UINT16_MAX = 65535
-# The ArduCopter release whose behaviour this autopilot follows, as AUTOPILOT_VERSION packs it.
-COPTER_VERSION = (4, 5, 7)
 CAPABILITIES = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
@@ -132,8 +134,16 @@ class Telemetry:
     (see message_spec.py); ``epoch_us`` is the Unix time (µs) at simulated time 0, for
     SYSTEM_TIME."""
 
-    def __init__(self, world: World, index: int, mission: MissionProtocol, epoch_us: int) -> None:
+    def __init__(
+        self,
+        world: World,
+        index: int,
+        mission: MissionProtocol,
+        epoch_us: int,
+        firmware: Firmware,
+    ) -> None:
         self.world = world
+        self.firmware = firmware
         self.vehicle: Vehicle = world.vehicles[index]
         self.sysid = index + 1
         self.mission = mission
@@ -161,7 +171,8 @@ class Telemetry:
         return [] if spec is None else [message_of(spec)]
 
     def _time_boot_ms(self) -> int:
-        return int(self.world.time_s * 1000.0)
+        # Whole microseconds first: a step's float sum (4.019999...) is not a millisecond early.
+        return round(self.world.time_s * 1e6) // 1000
 
     def heartbeat(self) -> tuple:
         ap = self.vehicle.autopilot
@@ -255,8 +266,10 @@ class Telemetry:
 
     def ekf_status_report(self) -> tuple:
         """The flags, and the variance ratios: the velocity's and horizontal position's are
-        the EKF failsafe's (failsafes.py), which grow without a fix."""
+        the EKF failsafe's (failsafes.py), which grow without a fix. Until EKF3 has set its
+        origin (autopilot.py, EKF_SETTLE_S), the flags are those without a fix."""
         fix = self.vehicle.gps_sample.fix_type >= GPS_FIX_3D
+        fix = fix and self.vehicle.autopilot.position_ok
         grown = max(self.vehicle.autopilot.failsafes.ekf_variance, 0.02)
         return (EKF_GOOD if fix else EKF_NO_GPS, grown, grown, 0.02, 0.02, 0.0, 0.0)
 
@@ -301,8 +314,7 @@ class Telemetry:
         return (mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
 
     def autopilot_version(self) -> tuple:
-        major, minor, patch = COPTER_VERSION
-        version = major << 24 | minor << 16 | patch << 8 | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
+        version = self.firmware.packed()
         return (
             CAPABILITIES,
             version,

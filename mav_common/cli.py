@@ -104,7 +104,7 @@ def outage(text: str) -> tuple[float, float]:
     return start, duration
 
 
-RADIO_FAULTS = ("loss", "latency_ms", "jitter_ms", "outage", "seed")
+RADIO_FAULTS = ("loss", "latency_ms", "jitter_ms", "outage", "baud", "air_kbps", "seed")
 
 
 # The ``--fault`` kinds the SITL makes by its SIM_ parameters (flightsim/sim_params.py), and
@@ -191,6 +191,20 @@ def add_radio_faults(parser: argparse._ActionsContainer, prefix: str = "") -> No
         metavar="START_S:DURATION_S",
         help="no frame passes, either way, from START_S for DURATION_S (simulated); repeatable",
     )
+    parser.add_argument(
+        f"--{prefix}baud",
+        type=whole(0, 4_000_000),
+        default=0,
+        help="a SiK telemetry radio pair on UARTs at this rate (57600 is the usual): each "
+        "frame through its UART, then its turn on the half-duplex air; beyond the radio's "
+        "buffer, lost (default 0: no bandwidth limit)",
+    )
+    parser.add_argument(
+        f"--{prefix}air-kbps",
+        type=number(1.0, 1000.0),
+        default=64.0,
+        help="the SiK radios' AIR_SPEED, kbit/s (default 64, SiK's own)",
+    )
     parser.add_argument(f"--{prefix}seed", type=whole(0, 2**31 - 1), default=0, help="its seed")
 
 
@@ -198,7 +212,7 @@ def radio_fault_argv(args: argparse.Namespace, prefix: str) -> list[str]:
     """``flightsim radio``'s arguments for the faults in ``args`` (read with ``prefix``);
     empty when there are none."""
     values = {name: getattr(args, prefix.replace("-", "_") + name) for name in RADIO_FAULTS}
-    if not (values["loss"] or values["latency_ms"] or values["outage"]):
+    if not (values["loss"] or values["latency_ms"] or values["outage"] or values["baud"]):
         return []
     if values["jitter_ms"] > values["latency_ms"]:
         raise UserError(f"--{prefix}jitter-ms must not exceed --{prefix}latency-ms")
@@ -206,6 +220,8 @@ def radio_fault_argv(args: argparse.Namespace, prefix: str) -> list[str]:
     argv += ["--latency-ms", f"{values['latency_ms']:g}", "--jitter-ms", f"{values['jitter_ms']:g}"]
     for start, duration in values["outage"]:
         argv += ["--outage", f"{start:g}:{duration:g}"]
+    if values["baud"]:
+        argv += ["--baud", str(values["baud"]), "--air-kbps", f"{values['air_kbps']:g}"]
     return argv
 
 

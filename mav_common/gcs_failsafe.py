@@ -1,8 +1,10 @@
 """What a companion computer sets on its own drone's autopilot at start-up, so that the drone
 lands by itself if the companion dies: ArduCopter's GCS failsafe, with the companion as the
-GCS it watches (SYSID_MYGCS), and the PARAM_SET exchange that sets it. It also sets the
-drone's RTL to one that the partner can follow down beside it (CARRY_RTL): a ground station's
-RTL, or the battery failsafe's, then returns at the pair's height and speed.
+GCS it watches (MAV_GCS_SYSID, SYSID_MYGCS before 4.7), and the PARAM_SET exchange that sets
+it. It also sets the drone's RTL to one that the partner can follow down beside it
+(CARRY_RTL): a ground station's RTL, or the battery failsafe's, then returns at the pair's
+height and speed. The parameters are named as in 4.7; ``Firmware.param_names`` gives the
+release's names.
 
 The failsafe's LAND holds its height for FAILSAFE_LAND_PAUSE_S first, so FS_GCS_TIMEOUT is
 that much shorter than the silence after which the companion wants its drone descending:
@@ -16,6 +18,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from mav_common.firmware import Firmware
 from mav_common.protocol import FAILSAFE_LAND_PAUSE_S
 
 FS_GCS_LAND = 5  # FS_GCS_ENABLE's "Land"
@@ -27,21 +30,24 @@ CARRY_RTL = {"RTL_ALT": 0.0, "RTL_SPEED": 100.0}
 
 
 def gcs_failsafe_params(sysid: int, descend_after_s: float) -> dict[str, float]:
-    """The parameters that land a drone whose companion ``sysid`` has been silent for
-    ``descend_after_s`` (the failsafe's pause included), and its carrying pair's RTL."""
+    """The parameters (4.7 names) that land a drone whose companion ``sysid`` has been
+    silent for ``descend_after_s`` (the failsafe's pause included), and its carrying pair's
+    RTL."""
     return {
-        "SYSID_MYGCS": float(sysid),
+        "MAV_GCS_SYSID": float(sysid),
         "FS_GCS_TIMEOUT": descend_after_s - FAILSAFE_LAND_PAUSE_S,
         "FS_GCS_ENABLE": float(FS_GCS_LAND),
         **CARRY_RTL,
     }
 
 
-def describe(sysid: int, params: dict[str, float]) -> str:
+def describe(sysid: int, params: dict[str, float], firmware: Firmware) -> str:
+    """``params`` (4.7 names) as set on ArduCopter ``firmware``."""
     timeout_s = params["FS_GCS_TIMEOUT"]
     return (
-        f"drone {sysid}'s autopilot set: FS_GCS_ENABLE 5 (LAND), FS_GCS_TIMEOUT {timeout_s:g} s, "
-        f"SYSID_MYGCS {params['SYSID_MYGCS']:g}: it lands by itself "
+        f"drone {sysid}'s autopilot (ArduCopter {firmware}) set: FS_GCS_ENABLE 5 (LAND), "
+        f"FS_GCS_TIMEOUT {timeout_s:g} s, {firmware.param_name('MAV_GCS_SYSID')} "
+        f"{params['MAV_GCS_SYSID']:g}: it lands by itself "
         f"{timeout_s + FAILSAFE_LAND_PAUSE_S:g} s after this companion falls silent; "
         f"RTL_ALT {params['RTL_ALT']:g}, RTL_SPEED {params['RTL_SPEED']:g} cm/s: "
         "an RTL returns at the pair's height and speed"

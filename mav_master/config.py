@@ -48,6 +48,7 @@ class MissionConfig:
     radio_lost_land_s: float
     takeoff_radio_lost_s: float
     ready_timeout_s: float
+    arm_ready_timeout_s: float
     ready_pos_sigma_m: float
     lost_pos_sigma_m: float
     max_link_lag_s: float
@@ -102,6 +103,7 @@ class EstimatorConfig:
     gps_vel_noise_mps: float
     gate_sigma: float
     imu_rate_hz: float
+    radio_imu_rate_hz: float
 
 
 @dataclass(frozen=True)

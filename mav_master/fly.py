@@ -35,7 +35,6 @@ from mav_master.actions import (
 )
 from mav_master.config import MasterConfig
 from mav_master.estimator import (
-    FAST_STREAMS,
     MAX_IMU_GAP_S,
     DroneEstimator,
     PairObservation,
@@ -49,13 +48,9 @@ from mav_master.policies import Policy, Situation
 ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort in flight
 LAND_TIMEOUT_S = 120.0
 TAKEOFF_TIMEOUT_S = 60.0
-# TIMESYNC answers from each drone, with the fast streams on, that the master judges its
-# lag by before the take-off (they come every 0.5 s, while the estimate converges).
+# TIMESYNC answers from each drone, with every stream on, that the master judges its lag by
+# before the take-off (they come every 0.5 s, while the estimate converges).
 PACE_ANSWERS = 3
-# EXTENDED_SYS_STATE's rate: its landed state tells a refused repeat of a take-off or a
-# landing from a refusal (pair_link.py), and shows drone 2 climbing before its ACK is back.
-LANDED_STATE_INTERVAL_US = 1e5
-MOTOR_INTERVAL_US = 2.5e5  # SERVO_OUTPUT_RAW's, which the pair failsafe finds a weak motor by
 
 
 class Outcome(enum.StrEnum):
@@ -188,26 +183,19 @@ class Mission:
             link.send(link.master_sysid, msg)
 
     def prepare(self) -> None:
-        """Both homes, the estimator's fast streams, a 3D fix and a converged estimate; and
-        a master that reads its autopilot in time, before any command and again with the
-        fast streams on."""
+        """Every stream asked of both autopilots arriving, both homes, a 3D fix and a
+        converged estimate, each autopilot's own readiness to arm; and a master that reads
+        its autopilot in time, before any command and again with every stream on."""
         link, cfg = self.link, self.config
-        self._say("waiting", "waiting for both drones: GPS fix, home, estimator")
-        interval_us = 1e6 / cfg.estimator.imu_rate_hz
-        link.wait_until(lambda: len(link.homes) == 2, cfg.mission.ready_timeout_s, "both homes")
+        self._say("waiting", "waiting for both drones: their streams, GPS fix, home, estimator")
+        self._wait_for_streams()
         self._require_pace(link.first_time_s, answers=0)
+        streams_since_s = link.time_s
         # The own autopilot lands by itself if this master dies, when drone 2's relay would.
+        firmware = link.requests[link.master_sysid].firmware
         gcs = gcs_failsafe_params(link.master_sysid, cfg.mission.radio_lost_land_s)
-        link.set_params(link.master_sysid, gcs)
-        self._say("waiting", describe_gcs_failsafe(link.master_sysid, gcs))
-        fast_since_s = link.time_s
-        for msg_id in FAST_STREAMS:
-            link.command(self.both, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
-        for msg_id, stream_us in (
-            (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, LANDED_STATE_INTERVAL_US),
-            (mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, MOTOR_INTERVAL_US),
-        ):
-            link.command(self.both, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, stream_us)
+        link.set_params(link.master_sysid, firmware.param_names(gcs))
+        self._say("waiting", describe_gcs_failsafe(link.master_sysid, gcs, firmware))
         link.start_estimators()
         sigma = cfg.mission.ready_pos_sigma_m
 
@@ -221,7 +209,53 @@ class Mission:
             )
 
         link.wait_until(healthy, cfg.mission.ready_timeout_s, "a converged estimate")
-        self._require_pace(fast_since_s)
+        self._wait_ready_to_arm()
+        self._require_pace(streams_since_s)
+
+    def _wait_for_streams(self) -> None:
+        """Until every message asked of both autopilots has come (ArduCopter streams nothing
+        unasked), and both homes are known; each missing one named if not."""
+        link = self.link
+        try:
+            link.wait_until(
+                lambda: len(link.homes) == 2 and all(r.complete for r in link.requests.values()),
+                self.config.mission.ready_timeout_s,
+                "both drones' streams and homes",
+            )
+        except MissionError as exc:
+            missing = [r.describe_missing() for r in link.requests.values() if not r.complete]
+            if not missing:
+                raise
+            raise MissionError(f"{exc}: {'; '.join(missing)}") from None
+
+    def _wait_ready_to_arm(self) -> None:
+        """Until both autopilots would arm (SYS_STATUS's pre-arm check, EKF_STATUS_REPORT's
+        position), saying each PreArm text that comes meanwhile; the last ones said name what
+        held a drone back when the wait runs out."""
+        link, timeout_s = self.link, self.config.mission.arm_ready_timeout_s
+        shown = len(link.texts)
+
+        def ready() -> bool:
+            nonlocal shown
+            for _, sysid, _, text in link.texts[shown:]:
+                if text.startswith("PreArm"):
+                    self._say("waiting", f"drone {sysid}: {text}")
+            shown = len(link.texts)
+            return all(link.ready_to_arm(s) for s in self.both)
+
+        try:
+            link.wait_until(ready, timeout_s, "both autopilots ready to arm")
+        except MissionError:
+            held = [s for s in self.both if not link.ready_to_arm(s)]
+            said = {s: [t for t in link.texts_of(s) if t.startswith("PreArm")] for s in held}
+            why = "; ".join(
+                f"drone {s}" + (f' said "{said[s][-1]}"' if said[s] else " gave no reason")
+                for s in held
+            )
+            raise MissionError(
+                f"not ready to arm after {timeout_s:g} s (sim) (mission.arm_ready_timeout_s): "
+                f"{why}"
+            ) from None
 
     def _require_pace(self, since_s: float, answers: int = PACE_ANSWERS) -> None:
         """How late this master hears each drone, by the TIMESYNC answers since ``since_s``

@@ -21,8 +21,10 @@ from mav_common.errors import UserError
 from mav_common.gcs_failsafe import ParamSetter, gcs_heartbeat
 from mav_common.geo import GeoOrigin
 from mav_common.protocol import AUTOPILOT_COMPID, command_long, home_of
+from mav_common.requests import AutopilotRequests
 from mav_master.config import MasterConfig
 from mav_master.estimator import FAST_STREAMS, DroneEstimator
+from mav_master.streams import master_streams
 
 POLL_S = 0.02  # the longest wait for input: wall time live, simulated time in-process
 ACK_TIMEOUT_S = 5.0  # simulated seconds for every addressed drone to acknowledge a command
@@ -39,6 +41,16 @@ LAG_PROBE_EVERY_S = 0.5  # simulated time between TIMESYNC requests to each auto
 MOTOR_SAMPLES_KEPT = 64  # SERVO_OUTPUT_RAW reports kept per drone
 _ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 _UP = (mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR)
+# EKF_STATUS_REPORT flags an autopilot's estimate needs for arming in GUIDED (ArduCopter's
+# "Need Position Estimate" until they are set), and those that mean it cannot be trusted.
+EKF_NEEDED = (
+    mavlink.EKF_ATTITUDE
+    | mavlink.EKF_VELOCITY_HORIZ
+    | mavlink.EKF_VELOCITY_VERT
+    | mavlink.EKF_POS_HORIZ_ABS
+    | mavlink.EKF_POS_VERT_ABS
+)
+EKF_UNTRUSTED = mavlink.EKF_CONST_POS_MODE | mavlink.EKF_UNINITIALIZED | mavlink.EKF_GPS_GLITCHING
 _COMING_DOWN = (mavlink.MAV_LANDED_STATE_LANDING, mavlink.MAV_LANDED_STATE_ON_GROUND)
 
 
@@ -77,6 +89,15 @@ class PairLink:
         self.armed: dict[int, bool] = {}
         self.modes: dict[int, int] = {}  # each drone's Copter mode, from its heartbeat
         self.landed_states: dict[int, int] = {}  # MAV_LANDED_STATE, from EXTENDED_SYS_STATE
+        # SYS_STATUS's pre-arm check (enabled and healthy, or not enabled), and EKF_STATUS_REPORT's
+        # flags: each autopilot's own readiness to arm.
+        self.prearm_ok: dict[int, bool] = {}
+        self.ekf_flags: dict[int, int] = {}
+        # What the master asks of each autopilot (streams, and the own one's firmware release).
+        self.requests = {
+            sysid: AutopilotRequests(sysid, intervals, ask_version=sysid == self.master_sysid)
+            for sysid, intervals in master_streams(config).items()
+        }
         self.estimators: dict[int, DroneEstimator] = {}
         self.origin: GeoOrigin | None = None
         # Per (sysid, command): the results of its acknowledgements since it was last sent
@@ -132,6 +153,10 @@ class PairLink:
         if msg.get_srcComponent() != AUTOPILOT_COMPID:
             return
         kind = msg.get_type()
+        requests = self.requests.get(sysid)
+        if requests is not None:
+            for ask in requests.on_message(msg):
+                self.send(sysid, ask)
         if hasattr(msg, "time_boot_ms"):
             self.clocks_s[sysid] = msg.time_boot_ms / 1000.0
             if sysid == self.master_sysid:
@@ -157,6 +182,12 @@ class PairLink:
             self.homes[sysid] = home_of(msg)
         elif kind == "GPS_RAW_INT":
             self.gps_fix[sysid] = msg.fix_type
+        elif kind == "SYS_STATUS":
+            prearm = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+            checked = msg.onboard_control_sensors_enabled & prearm
+            self.prearm_ok[sysid] = not checked or bool(msg.onboard_control_sensors_health & prearm)
+        elif kind == "EKF_STATUS_REPORT":
+            self.ekf_flags[sysid] = msg.flags
         elif kind == "STATUSTEXT":
             self.texts.append((self.time_s, sysid, msg.severity, msg.text))
         elif kind == "SERVO_OUTPUT_RAW":
@@ -169,6 +200,21 @@ class PairLink:
         if estimator is not None:
             with self.cpu.part(f"ekf drone {sysid}"):
                 estimator.feed(msg)
+
+    def ready_to_arm(self, sysid: int) -> bool:
+        """Drone ``sysid``'s autopilot says it would arm: its pre-arm checks pass, and its
+        EKF has a position it trusts."""
+        flags = self.ekf_flags.get(sysid, 0)
+        return (
+            self.prearm_ok.get(sysid, False)
+            and flags & EKF_NEEDED == EKF_NEEDED
+            and not flags & EKF_UNTRUSTED
+        )
+
+    def texts_of(self, sysid: int, since: int = 0) -> list[str]:
+        """What drone ``sysid``'s autopilot said (STATUSTEXT), from entry ``since`` of
+        ``texts`` on."""
+        return [text for _, s, _, text in self.texts[since:] if s == sysid]
 
     def round_trip_s(self, sysid: int) -> float:
         """Drone ``sysid``'s round trip of late, by its latest TIMESYNC answers (0 before
@@ -282,6 +328,7 @@ class PairLink:
         ACK_TIMEOUT_S."""
         for sysid in sysids:
             self._acks.pop((sysid, command), None)
+        texts_since = len(self.texts)  # a refusal's reasons are said after the command
         name = mavlink.enums["MAV_CMD"][command].name
         self.commands[name] += len(sysids)
         effect = _EFFECTS.get(command)
@@ -340,7 +387,9 @@ class PairLink:
             self.sends[name] += sum(sent.values())
         if refused:
             results = ", ".join(
-                f"drone {s}: {mavlink.enums['MAV_RESULT'][r].name}" for s, r in refused.items()
+                f"drone {s}: {mavlink.enums['MAV_RESULT'][r].name}"
+                + "".join(f' "{text}"' for text in self.texts_of(s, texts_since))
+                for s, r in refused.items()
             )
             raise MissionError(f"{name} refused ({results})")
 

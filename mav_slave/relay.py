@@ -6,9 +6,14 @@ allow-list with finite values inside the limits; everything else is dropped and 
 nothing valid arrives from the master for FS_TIMEOUT (the autopilot's simulated clock), the
 relay holds its drone in BRAKE, and lands it after ``land_after_s`` more.
 
-At start-up the relay sets its autopilot's GCS failsafe, with itself as the GCS
-(gcs_failsafe.py), and keeps it fed with a heartbeat a second: if this companion dies, the
-autopilot lands the drone after the same silence as the relay's own failsafe would.
+At start-up the relay asks its autopilot for its firmware's release and for the clock it
+runs its failsafe on (ArduCopter sends nothing unasked but its heartbeat), then sets its GCS
+failsafe, with itself as the GCS (gcs_failsafe.py), by the release's parameter names, and
+keeps it fed with a heartbeat a second: if this companion dies, the autopilot lands the drone
+after the same silence as the relay's own failsafe would.
+
+Up the radio goes only what the master uses (``uplink`` in slave.toml), each stream thinned
+to ``max_stream_hz``: a 57600-baud radio carries 5.7 kB/s, shared by both directions.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.cpu import CpuAccount
+from mav_common.firmware import Firmware
 from mav_common.gcs_failsafe import (
     HEARTBEAT_S,
     ParamSetter,
@@ -39,10 +45,14 @@ from mav_common.protocol import (
     timesync_answer,
 )
 from mav_common.radio import refusal, signed_forward
+from mav_common.requests import AutopilotRequests
 from mav_common.tlog import TlogWriter
 from mav_slave.config import LimitsConfig, SlaveConfig
 
 _IGNORE_POS_ACC = IGNORE_POS | IGNORE_ACC
+CLOCK_INTERVAL_S = 0.1  # SYSTEM_TIME: the relay's own clock, its failsafe's, asked of its autopilot
+# Up the radio whatever their rate: answers and events, not streams.
+_EVENTS = frozenset({"HEARTBEAT", "COMMAND_ACK", "STATUSTEXT", "TIMESYNC"})
 _ALLOWED_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.BRAKE, Mode.LAND})
 _ALLOWED_COMMANDS = frozenset(
     {
@@ -60,6 +70,9 @@ _ALLOWED_COMMANDS = frozenset(
 class RelayStats:
     relayed: Counter[str] = field(default_factory=Counter)
     dropped: Counter[str] = field(default_factory=Counter)
+    kept_off_radio: Counter[str] = field(default_factory=Counter)  # by message: not for the master
+    thinned: Counter[str] = field(default_factory=Counter)  # by stream: over max_stream_hz
+    radio_bytes: Counter[str] = field(default_factory=Counter)  # "up" and "down", whole frames
     telemetry_up: int = 0
     commands: int = 0
     failsafe: list[str] = field(default_factory=list)
@@ -74,7 +87,15 @@ class RelayStats:
         return {
             "relayed": dict(self.relayed),
             "dropped": dict(self.dropped),
+            "kept_off_radio": dict(self.kept_off_radio),
+            "thinned": dict(self.thinned),
             "telemetry_up": self.telemetry_up,
+            "radio_bytes": dict(self.radio_bytes),
+            "radio_bytes_per_s": (
+                {k: round(n / span_s, 1) for k, n in self.radio_bytes.items()}
+                if span_s
+                else None
+            ),
             "commands": self.commands,
             "cpu_per_command_us": 1e6 * command_s / self.commands if self.commands else None,
             "failsafe": self.failsafe,
@@ -111,9 +132,17 @@ class Relay:
         self.holding_since_s: float | None = None
         self.landing = False
         fs = config.failsafe
-        self.gcs_params = gcs_failsafe_params(config.link.sysid, fs.fs_timeout_s + fs.land_after_s)
-        self._gcs_setter = ParamSetter(config.link.sysid, AUTOPILOT_COMPID, self.gcs_params)
+        sysid = config.link.sysid
+        self.requests = AutopilotRequests(
+            sysid, {mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: CLOCK_INTERVAL_S}, ask_version=True
+        )
+        self.gcs_params = gcs_failsafe_params(sysid, fs.fs_timeout_s + fs.land_after_s)
+        self._gcs_setter: ParamSetter | None = None  # once the firmware's release is known
+        self._gcs_said = False
         self._next_heartbeat_s = 0.0
+        self._uplink = frozenset(config.uplink.messages)
+        self._stream_gap_s = 1.0 / config.uplink.max_stream_hz
+        self._last_up_s: dict[str, float] = {}  # by stream: when it last went up
 
     # --- the loop ---------------------------------------------------------------------------
 
@@ -135,15 +164,29 @@ class Relay:
         now = self.time_s
         if now is None:
             return
-        setter = self._gcs_setter
-        was_done = setter.done
-        for msg in setter.due(now):
-            self._to_autopilot(msg)
         if now >= self._next_heartbeat_s:
             self._next_heartbeat_s = now + HEARTBEAT_S
             self._to_autopilot(gcs_heartbeat())
-        if setter.done and not was_done:
-            self.say(describe(self.config.link.sysid, self.gcs_params))
+        firmware = self.requests.firmware
+        if firmware is None:
+            return
+        setter = self._gcs_setter
+        if setter is None:
+            names = firmware.param_names(self.gcs_params)
+            setter = self._gcs_setter = ParamSetter(self.config.link.sysid, AUTOPILOT_COMPID, names)
+        for msg in setter.due(now):
+            self._to_autopilot(msg)
+        if setter.done and not self._gcs_said:
+            self._gcs_said = True
+            self.say(describe(self.config.link.sysid, self.gcs_params, firmware))
+
+    @property
+    def firmware(self) -> Firmware | None:
+        return self.requests.firmware
+
+    @property
+    def gcs_failsafe_set(self) -> bool:
+        return self._gcs_setter is not None and self._gcs_setter.done
 
     def _to_autopilot(self, msg: mavlink.MAVLink_message) -> None:
         self.autopilot.mav.send(msg)
@@ -166,26 +209,50 @@ class Relay:
                 self.time_s = self.stats.time_s = boot_ms / 1000.0
                 if self.stats.first_time_s is None:
                     self.stats.first_time_s = self.time_s
+            for ask in self.requests.on_message(msg):
+                self._to_autopilot(ask)
             if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == AUTOPILOT_COMPID:
                 self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            elif msg.get_type() == "PARAM_VALUE":
+            elif msg.get_type() == "PARAM_VALUE" and self._gcs_setter is not None:
                 self._gcs_setter.heard(msg, self.config.link.sysid)
             answer = timesync_answer(msg)
             if answer is not None:  # the autopilot's question to this link: not for the radio
                 self._to_autopilot(answer)
                 return
+        if not self._for_the_master(msg):
+            return
         # Up the radio link, as the autopilot sent it, signed for the radio link.
         with self.stats.cpu.part("telemetry forwarding"):
             up = signed_forward(self.radio.mav, msg)
             self.radio.write(up)
         self._log("radio", up)
         self.stats.telemetry_up += 1
+        self.stats.radio_bytes["up"] += len(up)
+
+    def _for_the_master(self, msg: mavlink.MAVLink_message) -> bool:
+        """Whether ``msg`` goes up the radio: on the uplink's list, and a stream no faster
+        than max_stream_hz of the autopilot's clock (counted otherwise)."""
+        kind = msg.get_type()
+        if kind not in self._uplink:
+            self.stats.kept_off_radio[kind] += 1
+            return False
+        if kind in _EVENTS or self.time_s is None:
+            return True
+        last_s = self._last_up_s.get(kind)
+        # A stream's own jitter (a sample a millisecond early) is no excess.
+        if last_s is not None and self.time_s - last_s < 0.9 * self._stream_gap_s:
+            self.stats.thinned[kind] += 1
+            return False
+        self._last_up_s[kind] = self.time_s
+        return True
 
     def _from_radio(self, msg: mavlink.MAVLink_message) -> None:
         if msg.get_type() == "BAD_DATA":
             self.stats.dropped[refusal(msg, self.key)] += 1
             return
-        self._log("radio", bytes(msg.get_msgbuf()))
+        frame = bytes(msg.get_msgbuf())
+        self.stats.radio_bytes["down"] += len(frame)
+        self._log("radio", frame)
         with self.stats.cpu.part("command checks"):
             reason = check(msg, self.config)
         if reason is not None:

@@ -16,6 +16,7 @@ from processes import INSTANCE
 from pymavlink import mavutil
 
 from flightsim.link import tcp_port
+from flightsim.telemetry import DEFAULT_INTERVALS_S
 from mav_common.protocol import timesync_answer
 
 WALL_BACKSTOP_S = 60.0
@@ -42,6 +43,25 @@ class SimLink:
         self.clock_at: float | None = None  # None until a timestamped message arrives
         self.last: dict[str, object] = {}
         SimLink._open.append(self)
+        self.ask_for_streams()
+
+    def ask_for_streams(self) -> None:
+        """As a ground station does on connecting (ArduCopter streams nothing unasked but its
+        heartbeat): each stream at its default rate."""
+        for msg_id, interval_s in DEFAULT_INTERVALS_S.items():
+            self.conn.mav.command_long_send(
+                self.sysid,
+                1,
+                mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                0,
+                msg_id,
+                interval_s * 1e6,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
 
     def close(self) -> None:
         if self in SimLink._open:
@@ -129,6 +149,13 @@ class SimLink:
     def wait_gps_fix(self, timeout_s: float = 10.0):
         return self.wait_message("GPS_RAW_INT", timeout_s, lambda m: m.fix_type >= 3)
 
+    def wait_ready_to_arm(self, timeout_s: float = 20.0):
+        """SYS_STATUS's pre-arm check healthy: the autopilot would arm."""
+        prearm = mavutil.mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        return self.wait_message(
+            "SYS_STATUS", timeout_s, lambda m: bool(m.onboard_control_sensors_health & prearm)
+        )
+
     def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int:
         """COMMAND_LONG; returns the COMMAND_ACK result."""
         p = list(params) + [0.0] * (7 - len(params))
@@ -177,7 +204,7 @@ def take_off_together(links: list[SimLink], alt_m: float) -> None:
     evenly."""
     ok = mavutil.mavlink.MAV_RESULT_ACCEPTED
     for link in links:
-        link.wait_gps_fix()
+        link.wait_ready_to_arm()
     for link in links:
         assert link.set_mode("GUIDED") == ok
     for link in links:

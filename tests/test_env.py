@@ -137,7 +137,8 @@ def test_the_shipped_policy_loads_and_picks_actions() -> None:
 @pytest.mark.parametrize("imu_rate_hz", [50.0, 100.0])
 def test_training_hears_each_stream_at_the_rate_the_master_asks(imu_rate_hz: float) -> None:
     """The in-process link reads the links every 20 ms of simulated time, as flight does;
-    a stream faster than that still comes at its own rate, each sample once."""
+    a stream faster than that still comes at its own rate, each sample once; drone 2's comes
+    at the radio's rate, as in flight."""
     master = load_master()
     master = dataclasses.replace(
         master, estimator=dataclasses.replace(master.estimator, imu_rate_hz=imu_rate_hz)
@@ -156,9 +157,11 @@ def test_training_hears_each_stream_at_the_rate_the_master_asks(imu_rate_hz: flo
 
     env.link.transport.receive = counted
     env.step(int(Action.FORWARD))
-    for stamps in stamps_ms.values():
-        assert set(np.diff(stamps)) == {round(1000 / imu_rate_hz)}
-        assert len(stamps) == pytest.approx(imu_rate_hz * master.actions.period_s, abs=1)
+    # The own drone's at the asked rate, drone 2's at the radio's (mav_master/streams.py).
+    for sysid, rate_hz in ((1, imu_rate_hz), (2, master.estimator.radio_imu_rate_hz)):
+        stamps = stamps_ms[sysid]
+        assert set(np.diff(stamps)) == {round(1000 / rate_hz)}
+        assert len(stamps) == pytest.approx(rate_hz * master.actions.period_s, abs=1)
 
 
 def test_an_object_dropped_in_the_take_off_ends_the_episode_as_a_failure() -> None:

@@ -9,6 +9,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim import pattern
+from flightsim.autopilot import EKF_SETTLE_S
 from flightsim.copter_params import load_parm
 from flightsim.mavlink_vehicle import MavlinkVehicle
 from flightsim.sensors import ImuSample
@@ -18,8 +19,9 @@ from mav_common.protocol import Mode, pack_frame
 from mav_master.config import load_master
 from mav_master.estimator import DroneEstimator, PaperState, frame_position
 from mav_master.lab.sim_bus import SimBus
+from mav_master.streams import stream_intervals_s
 
-FAST_STREAMS = {mavlink.MAVLINK_MSG_ID_SCALED_IMU: 0.02, mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.02}
+OWN_STREAMS = stream_intervals_s(50.0, "wire")  # what the master asks of its own autopilot
 
 
 class Flight:
@@ -28,7 +30,7 @@ class Flight:
     def __init__(self, world: World) -> None:
         self.world = world
         link = load_master().link
-        self.bus = SimBus(world, (link.sysid, link.compid), FAST_STREAMS)
+        self.bus = SimBus(world, (link.sysid, link.compid), OWN_STREAMS)
         self.estimator = DroneEstimator(load_master().estimator, world.vehicles[0].origin)
         self.ekf_err: list[np.ndarray] = []
         self.gps_err: list[np.ndarray] = []
@@ -63,17 +65,21 @@ def _rms(errors: list[np.ndarray]) -> float:
     return float(np.sqrt(np.mean([e @ e for e in errors])))
 
 
-@pytest.fixture
-def flight(pair: World) -> Flight:
+def _airborne(world: World) -> Flight:
     """Airborne at 5 m, the estimator having listened since power-on."""
-    f = Flight(pair)
-    f.fly(4.0)
-    for v in pair.vehicles:
+    f = Flight(world)
+    f.fly(world.config.gps.fix_delay_s + EKF_SETTLE_S + 1.0)  # the autopilots' estimates set
+    for v in world.vehicles:
         assert v.autopilot.set_mode(Mode.GUIDED) is None
         assert v.autopilot.arm() is None
         assert v.autopilot.takeoff(5.0) is None
     f.fly(8.0)
     return f
+
+
+@pytest.fixture
+def flight(pair: World) -> Flight:
+    return _airborne(pair)
 
 
 def test_ekf_error_is_at_most_half_the_raw_gps_error(flight: Flight) -> None:
@@ -128,16 +134,15 @@ def test_the_gate_rejects_a_gps_outlier(flight: Flight) -> None:
 
 
 def test_a_flood_of_forged_fixes_between_real_ones_cannot_move_the_estimate(
-    flight: Flight,
+    flight: Flight, world_config, copter_params
 ) -> None:
     """Eight fixes 12 m east for every real one, as fast as the real ones come: the gate
     rejects them all, and since each real fix agrees with the IMU-predicted motion, the
-    estimate never restarts on the forgery. Its error stays what it was without them."""
+    estimate never restarts on the forgery. It stays the estimate of the same flight without
+    them (a twin of the same seed)."""
+    twin_world = World(world_config, copter_params)
+    twin = _airborne(twin_world)
     est = flight.estimator
-    normal_m = 0.0
-    for _ in range(4):
-        flight.fly(0.5)
-        normal_m = max(normal_m, flight.error_m())
     forged = 0
 
     def feed_with_forgeries(msg: mavlink.MAVLink_message) -> None:
@@ -156,12 +161,17 @@ def test_a_flood_of_forged_fixes_between_real_ones_cannot_move_the_estimate(
 
     flight._feed = feed_with_forgeries  # type: ignore[method-assign]
     worst_m = 0.0
-    for _ in range(20):
-        flight.fly(0.5)
-        worst_m = max(worst_m, flight.error_m())
+    try:
+        for _ in range(20):
+            flight.fly(0.5)
+            twin.fly(0.5)
+            apart = est.pos_ned_m - twin.estimator.pos_ned_m
+            worst_m = max(worst_m, float(np.linalg.norm(apart)))
+    finally:
+        twin_world.close()
     assert forged >= 8 * 40
     assert est.resets == 0 and est.gps_rejected >= forged
-    assert worst_m < max(1.0, 2 * normal_m), f"the estimate moved {worst_m:.2f} m"
+    assert worst_m < 1e-6, f"the forgeries moved the estimate {worst_m:.3f} m"
 
 
 def test_a_real_jump_of_the_gps_restarts_the_estimate_after_two_seconds(flight: Flight) -> None:

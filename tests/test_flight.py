@@ -12,6 +12,7 @@ from conftest import HOVER_ALT_M
 from waits import height_m, wait_disarmed, wait_event, wait_groundspeed
 
 from flightsim import pattern
+from flightsim.autopilot import EKF_SETTLE_S
 from flightsim.cli import main as flightsim_main
 from flightsim.world import World
 from mav_common.geo import wrap_pi
@@ -212,13 +213,19 @@ def test_drones_flying_together_report_a_collision(airborne_pair: World) -> None
 
 
 def test_arming_checks(pair: World) -> None:
-    """Arming needs a 3D GPS fix and an armable mode, as ArduCopter's pre-arm checks."""
+    """Arming needs a 3D GPS fix, then EKF3's position estimate, and an armable mode, as
+    ArduCopter's pre-arm checks; each refusal in ArduCopter's words."""
     world = pair
     ap = world.vehicles[0].autopilot
     assert ap.set_mode(Mode.GUIDED) is None
-    reason = ap.arm()
-    assert reason is not None and reason.startswith("PreArm") and not ap.armed
+    assert ap.arm() == "Arm: GPS 1: Bad fix" and not ap.armed
     world.run(world.config.gps.fix_delay_s + 0.5)
+    assert world.vehicles[0].gps_sample.fix_type >= 3
+    assert ap.arm() == "Arm: Need Position Estimate" and not ap.armed
+    said = [text for _, text in ap.messages]
+    assert "PreArm: GPS 1: Bad fix" in said and "EKF3 IMU0 origin set" not in said
+    world.run(EKF_SETTLE_S)
+    assert "EKF3 IMU0 origin set" in [text for _, text in ap.messages]
     assert ap.set_mode(Mode.LAND) is None
     assert "not armable" in ap.arm()
     assert ap.set_mode(Mode.GUIDED) is None
@@ -229,7 +236,7 @@ def test_arming_checks(pair: World) -> None:
 def test_idle_on_the_ground_disarms_after_disarm_delay(pair: World) -> None:
     """Armed on the ground without taking off, the drone disarms after DISARM_DELAY."""
     world = pair
-    world.run(world.config.gps.fix_delay_s + 0.5)
+    world.run(world.config.gps.fix_delay_s + EKF_SETTLE_S + 0.5)
     ap = world.vehicles[1].autopilot
     assert ap.set_mode(Mode.GUIDED) is None and ap.arm() is None
     world.run(ap.params.DISARM_DELAY - 1.0)

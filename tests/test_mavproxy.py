@@ -84,7 +84,7 @@ def _flying(tmp_path: Path, *sitl_args: str, speedup: float, modules: str):
     try:
         mavproxy.expect(f"Received {len(load_parm().names()) + len(SimParams.names())} parameters")
         watcher = SimLink(1, pace=False)  # read now and then, as MAVProxy works
-        watcher.wait_gps_fix()
+        watcher.wait_ready_to_arm()
         yield mavproxy, watcher
     finally:
         if watcher is not None:

@@ -160,7 +160,7 @@ def test_mavsdks_failure_plugin_turns_the_gps_off_and_on(tmp_path) -> None:
     system = None
     link = SimLink(1)
     try:
-        link.wait_gps_fix()
+        link.wait_ready_to_arm()
         sdk = mavsdk.Mavsdk(
             mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
         )

@@ -14,7 +14,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.radio import Faults, Outage, RadioChannel
+from flightsim.radio import SIK_BUFFER_BYTES, Faults, Outage, RadioChannel, SikLink
 
 
 class Ends:
@@ -190,3 +190,35 @@ def test_jitter_delays_frames_but_keeps_their_order(ends_factory) -> None:
     _clock_until(ends, 1_000, got)
     assert frames == sent
     assert 10.0 < ends.channel.stats.as_dict()["mean_delay_ms"]["down"] < 190.0
+
+
+def _offer(sik: SikLink, rates: dict[str, float], size: int, seconds: float) -> dict:
+    """Frames of ``size`` bytes offered each way at ``rates`` (frames/s of simulated time)
+    for ``seconds``: per way, those through and the bytes a second that got through."""
+    events = sorted(
+        (k / rate, way) for way, rate in rates.items() for k in range(int(seconds * rate))
+    )
+    through = {way: [] for way in rates}
+    for t_s, way in events:
+        done_s = sik.through_s(way, t_s, size)
+        if done_s is not None:
+            through[way].append(done_s - t_s)
+    return {
+        way: {"passed": len(d), "bytes_per_s": len(d) * size / seconds, "worst_s": max(d)}
+        for way, d in through.items()
+    }
+
+
+def test_a_57600_baud_sik_radio_carries_what_fits_and_loses_what_does_not() -> None:
+    """5.0 kB/s up passes whole, each frame within 0.3 s; 8 kB/s up is held to the UART's
+    5.76 kB/s, the rest lost; 3.5 kB/s each way, which either way alone fits, overfills the
+    half-duplex air (64 kbit/s with each packet's overhead) and loses frames."""
+    fits = _offer(SikLink(57600, 64.0), {"up": 100.0}, 50, 20.0)["up"]
+    assert fits["passed"] == 2000 and fits["worst_s"] < 0.3
+    flood = _offer(SikLink(57600, 64.0), {"up": 160.0}, 50, 20.0)["up"]
+    # What the UART carried in the 20 s, and what still waited in the radio's buffer.
+    assert 5400 * 20 < flood["passed"] * 50 <= 5760 * 20 + SIK_BUFFER_BYTES
+    both = _offer(SikLink(57600, 64.0), {"up": 70.0, "down": 70.0}, 50, 20.0)
+    assert sum(w["passed"] for w in both.values()) < 2800
+    alone = _offer(SikLink(57600, 64.0), {"up": 70.0}, 50, 20.0)["up"]
+    assert alone["passed"] == 1400

@@ -76,7 +76,7 @@ def test_the_gcs_failsafe_lands_once_its_gcs_falls_silent_and_clears_when_heard(
     world = hovering
     face = MavlinkVehicle(world, 1)
     ap = world.vehicles[1].autopilot
-    for name, value in (("FS_GCS_ENABLE", 5.0), ("FS_GCS_TIMEOUT", 4.0), ("SYSID_MYGCS", 2.0)):
+    for name, value in (("FS_GCS_ENABLE", 5.0), ("FS_GCS_TIMEOUT", 4.0), ("MAV_GCS_SYSID", 2.0)):
         assert _set(face, name, value).param_value == value
     heartbeat = mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3)
     heartbeat.pack(mavlink.MAVLink(None, srcSystem=2, srcComponent=191))  # the companion's

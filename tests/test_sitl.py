@@ -100,7 +100,7 @@ def test_heartbeat_is_an_arducopter_on_the_ground(sitl) -> None:
     assert conn.mode_mapping()["GUIDED"] == 4
     assert conn.flightmode == "STABILIZE"
     assert not conn.motors_armed()
-    link1.wait_gps_fix()
+    link1.wait_ready_to_arm()
     conn.set_mode("GUIDED")
     link1.wait_message("HEARTBEAT", 5, lambda m: m.custom_mode == 4)
     conn.arducopter_arm()
@@ -208,16 +208,16 @@ def test_command_acks(tmp_path) -> None:
 
 
 def _command_acks(link: SimLink) -> None:
-    # Arming before the GPS fix fails, with a PreArm STATUSTEXT.
+    # Arming before the GPS fix fails, with ArduCopter's STATUSTEXT.
     assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ML.MAV_RESULT_FAILED
-    assert link.last["STATUSTEXT"].text.startswith("PreArm:")  # sent just before the ACK
+    assert link.last["STATUSTEXT"].text == "Arm: GPS 1: Bad fix"  # sent just before the ACK
     assert link.command(ML.MAV_CMD_COMPONENT_ARM_DISARM, 7) == ML.MAV_RESULT_DENIED
     assert link.command(ML.MAV_CMD_DO_SET_MODE, 1, 99) == ML.MAV_RESULT_DENIED
     assert link.command(ML.MAV_CMD_DO_FENCE_ENABLE, 1) == ML.MAV_RESULT_UNSUPPORTED
     assert link.command(ML.MAV_CMD_REQUEST_MESSAGE, ML.MAVLINK_MSG_ID_HOME_POSITION) == (
         ML.MAV_RESULT_TEMPORARILY_REJECTED
     )
-    link.wait_gps_fix(70.0)
+    link.wait_ready_to_arm(75.0)
     assert link.command(ML.MAV_CMD_REQUEST_MESSAGE, ML.MAVLINK_MSG_ID_HOME_POSITION) == ACCEPTED
     assert link.wait_message("HOME_POSITION", 2.0, fresh=False).latitude != 0
     # Take-off outside GUIDED fails; calibration while armed is temporarily rejected.
@@ -396,7 +396,11 @@ def test_a_killed_sitl_takes_its_link_process_and_ports_with_it(tmp_path) -> Non
 def test_a_ground_station_on_udp_gets_whole_frames_and_every_stream(sitl) -> None:
     """Vehicle 2's UDP telemetry, read by a raw socket: each datagram holds whole frames (a
     poll's frames share datagrams, as ArduPilot's do), none larger than UDP_DATAGRAM_BYTES,
-    and the default streams all arrive, each in order of its sender's sequence numbers."""
+    and the streams a client asked for all arrive, each in order of its sender's sequence
+    numbers."""
+    asking = SimLink(2, pace=False)  # over TCP: the UDP side only listens
+    # The answers to its asking (on TCP alone) are sent before the streams come.
+    asking.wait_message("GLOBAL_POSITION_INT", 5.0, fresh=False)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", PORTS.gcs_udp(1)))
     sock.settimeout(5.0)
@@ -415,6 +419,7 @@ def test_a_ground_station_on_udp_gets_whole_frames_and_every_stream(sitl) -> Non
                 seqs.append(msg.get_seq())
     finally:
         sock.close()
+        asking.close()
     assert parser.total_receive_errors == 0 and min(frames_per_datagram) >= 1
     assert max(frames_per_datagram) > 1
     assert {"HEARTBEAT", "SYS_STATUS", "GPS_RAW_INT", "ATTITUDE", "GLOBAL_POSITION_INT"} <= kinds

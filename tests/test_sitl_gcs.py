@@ -46,7 +46,7 @@ def sitl(tmp_path):
 @pytest.fixture
 def link(sitl):
     client = SimLink(1)
-    client.wait_gps_fix()
+    client.wait_ready_to_arm()
     yield client
     client.close()
 

@@ -253,8 +253,7 @@ class Mission:
                 for s in held
             )
             raise MissionError(
-                f"not ready to arm after {timeout_s:g} s (sim) (mission.arm_ready_timeout_s): "
-                f"{why}"
+                f"not ready to arm after {timeout_s:g} s (sim) (mission.arm_ready_timeout_s): {why}"
             ) from None
 
     def _require_pace(self, since_s: float, answers: int = PACE_ANSWERS) -> None:

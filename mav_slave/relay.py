@@ -92,9 +92,7 @@ class RelayStats:
             "telemetry_up": self.telemetry_up,
             "radio_bytes": dict(self.radio_bytes),
             "radio_bytes_per_s": (
-                {k: round(n / span_s, 1) for k, n in self.radio_bytes.items()}
-                if span_s
-                else None
+                {k: round(n / span_s, 1) for k, n in self.radio_bytes.items()} if span_s else None
             ),
             "commands": self.commands,
             "cpu_per_command_us": 1e6 * command_s / self.commands if self.commands else None,

@@ -269,27 +269,60 @@ def test_a_master_without_torch_flies_the_shipped_policy_and_delivers(
 
 class SerialBridge:
     """A pseudo-terminal whose far end is a SITL's TCP port: to the companion it is a flight
-    controller's serial port, opened with pymavlink's ``DEVICE,BAUD``."""
+    controller's serial port, opened with pymavlink's ``DEVICE,BAUD``. A pseudo-terminal
+    ignores the baud rate, so the bridge holds each direction to it, as a UART would, on the
+    SITL's clock (the time_boot_ms of what it sends): bytes beyond ``baud`` / 10 a second of
+    it, and a UART_BUFFER_BYTES buffer, are dropped and counted."""
 
-    def __init__(self, tcp_port: int) -> None:
+    UART_BUFFER_BYTES = 1024
+
+    def __init__(self, tcp_port: int, baud: int) -> None:
         self._pty, far = os.openpty()
         self.device = os.ttyname(far)
         self._far = far  # held open, so the line stays up between the companion's opens
         self._tcp = socket.create_connection(("127.0.0.1", tcp_port))
+        self.bytes_per_s = baud / 10.0  # 8N1
+        self._clock = mavutil.mavlink.MAVLink(None)
+        self._clock.robust_parsing = True
+        self.first_s: float | None = None
+        self.now_s = 0.0
+        self.passed = {"up": 0, "down": 0}  # up: to the companion; down: to the autopilot
+        self.dropped = {"up": 0, "down": 0}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._pump, daemon=True)
         self._thread.start()
+
+    def _room(self, way: str) -> int:
+        """The bytes the UART can still take this way, on the SITL's clock."""
+        if self.first_s is None:
+            return self.UART_BUFFER_BYTES
+        carried = self.bytes_per_s * (self.now_s - self.first_s)
+        return int(carried + self.UART_BUFFER_BYTES) - self.passed[way]
+
+    def _through(self, way: str, data: bytes) -> bytes:
+        room = max(0, self._room(way))
+        self.passed[way] += min(room, len(data))
+        self.dropped[way] += max(0, len(data) - room)
+        return data[:room]
 
     def _pump(self) -> None:
         while not self._stop.is_set():
             ready, _, _ = select.select([self._pty, self._tcp], [], [], 0.1)
             if self._pty in ready:
-                self._tcp.sendall(os.read(self._pty, 4096))
+                self._tcp.sendall(self._through("down", os.read(self._pty, 4096)))
             if self._tcp in ready:
                 data = self._tcp.recv(4096)
                 if not data:
                     return
-                os.write(self._pty, data)
+                for msg in self._clock.parse_buffer(data) or []:
+                    boot_ms = getattr(msg, "time_boot_ms", None)
+                    if boot_ms is not None:
+                        self.now_s = max(self.now_s, boot_ms / 1000.0)
+                        self.first_s = self.now_s if self.first_s is None else self.first_s
+                os.write(self._pty, self._through("up", data))
+
+    def rate_bytes_per_s(self, way: str) -> float:
+        return self.passed[way] / max(self.now_s - (self.first_s or 0.0), 1e-9)
 
     def close(self) -> None:
         self._stop.set()
@@ -303,16 +336,19 @@ class SerialBridge:
 @pytest.mark.parametrize("baud", [57600, 921600])
 def test_the_master_flies_its_drone_over_a_serial_port(stack, baud: int) -> None:
     """The master companion on a flight controller's UART (``--autopilot DEVICE,BAUD``), as on
-    a Raspberry Pi: the SITL's drone 1 behind a pseudo-terminal; the mission takes off,
-    delivers and lands."""
+    a Raspberry Pi: the SITL's drone 1 behind a pseudo-terminal held to the baud rate; the
+    mission takes off, delivers and lands, and what it asked for fits the UART: nothing is
+    dropped either way."""
     workdir, key, sim, relay = stack
-    bridge = SerialBridge(int(PORTS.autopilot(0).rsplit(":", 1)[1]))
+    bridge = SerialBridge(int(PORTS.autopilot(0).rsplit(":", 1)[1]), baud)
     try:
         master = master_fly(workdir, key, "--autopilot", f"{bridge.device},{baud}")
         assert master.wait(180) == 0, master.text
         assert "goal reached" in master.text and "both landed and disarmed" in master.text
     finally:
         bridge.close()
+    assert bridge.dropped == {"up": 0, "down": 0}, (bridge.dropped, bridge.passed)
+    assert bridge.rate_bytes_per_s("up") <= baud / 10.0
     sim.stop()
     best = truth.closest_carried_m(truth.rows(workdir / "truth.csv"), GOAL)
     assert best < GOAL_RADIUS_M + truth.ESTIMATE_ERROR_M, f"the object came within {best:.2f} m"

@@ -192,6 +192,27 @@ def test_jitter_delays_frames_but_keeps_their_order(ends_factory) -> None:
     assert 10.0 < ends.channel.stats.as_dict()["mean_delay_ms"]["down"] < 190.0
 
 
+def test_a_sik_radio_loses_a_burst_beyond_its_buffer_and_paces_the_rest(ends_factory) -> None:
+    """With --baud 57600: 40 frames of 200 bytes sent down at one instant of the drones'
+    clock: what fits the radio's buffer (SIK_BUFFER_BYTES) goes, in order, each once the
+    clock has moved on by its time on the UART and the air; the rest is lost and counted."""
+    ends = ends_factory(Faults(baud=57600))
+    ends.slave.sendto(_telemetry(5_000), ends.channel.slave_side.getsockname())
+    _until(lambda: ends.channel.sim_time_s == 5.0, "read the clock at 5 s")
+    sent = [i.to_bytes(2, "big") * 100 for i in range(40)]
+    for f in sent:
+        ends.master.send(f)
+    fit = SIK_BUFFER_BYTES // 200
+    stats = ends.channel.stats
+    _until(lambda: stats.over_bandwidth["down"] == len(sent) - fit, "lost the overflow")
+    frames, got = _arrived(ends.slave, fit)
+    end_ms = _clock_until(ends, 5_000, got)
+    assert frames == sent[:fit]
+    # 10 frames of 200 bytes: 0.35 s through a 57600-baud UART, the last one's air after it.
+    assert end_ms >= 5_000 + 1000 * fit * 200 * 10 / 57600
+    assert stats.as_dict()["p99_through_ms"]["down"] > 300.0
+
+
 def _offer(sik: SikLink, rates: dict[str, float], size: int, seconds: float) -> dict:
     """Frames of ``size`` bytes offered each way at ``rates`` (frames/s of simulated time)
     for ``seconds``: per way, those through and the bytes a second that got through."""

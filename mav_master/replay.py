@@ -23,11 +23,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.plot import Track, plot_tracks
 from mav_common.errors import UserError
+from mav_common.firmware import RENAMED_IN_4_7
+from mav_common.gcs_failsafe import gcs_failsafe_params
 from mav_common.geo import GeoOrigin
 from mav_common.protocol import AUTOPILOT_COMPID, GPS_FIX_3D, home_of
 from mav_master.actions import Action, PeriodGrid
 from mav_master.config import MasterConfig
-from mav_master.estimator import FAST_STREAMS, DroneEstimator, PairObservation, PaperState
+from mav_master.estimator import DroneEstimator, PairObservation, PaperState
 from mav_master.mission_record import read_record
 from mav_master.policies import Policy, Situation
 from mav_master.tlog_reader import read_tlog
@@ -192,26 +194,28 @@ def replay(
 
 def _estimators_start(messages: list[tuple[float, mavlink.MAVLink_message]]) -> int:
     """Where the estimators start. A master's logs (it sent setpoints): where its own did,
-    once every drone had accepted its fast streams (Mission.prepare); otherwise their
-    histories differ, and a decision near a tie goes the other way. Other logs, or a
-    master's without those acknowledgements: from the start."""
+    once its own autopilot had confirmed its GCS failsafe (Mission.prepare starts them right
+    after, every stream asked for having come); otherwise their histories differ, and a
+    decision near a tie goes the other way. Other logs, or a master's without those
+    confirmations: from the start."""
     if not any(
         m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and m.get_srcComponent() != AUTOPILOT_COMPID
         for _, m in messages
     ):
         return 0
-    acks = [
-        (i, m.get_srcSystem())
-        for i, (_, m) in enumerate(messages)
-        if m.get_type() == "COMMAND_ACK"
-        and m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
-        and m.result == mavlink.MAV_RESULT_ACCEPTED
-    ]
-    count = dict.fromkeys((sysid for _, sysid in acks), 0)
-    for i, sysid in acks:
-        count[sysid] += 1
-        if min(count.values()) >= len(FAST_STREAMS):
-            return i + 1
+    # Each parameter the master sets, under its name of any release (4.7's, or the older).
+    wanted = set(gcs_failsafe_params(0, 0.0))
+    old_names = {RENAMED_IN_4_7.get(name, name): name for name in wanted}
+    confirmed: dict[int, set[str]] = {}
+    for i, (_, m) in enumerate(messages):
+        if m.get_type() != "PARAM_VALUE" or m.get_srcComponent() != AUTOPILOT_COMPID:
+            continue
+        name = old_names.get(m.param_id, m.param_id)
+        seen = confirmed.setdefault(m.get_srcSystem(), set())
+        if name in wanted:
+            seen.add(name)
+            if seen == wanted:
+                return i + 1
     return 0
 
 

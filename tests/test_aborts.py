@@ -59,15 +59,21 @@ def _truth_once_both_disarmed(workdir: Path, sim: Child) -> list[dict[str, str]]
     return came_down_together(workdir / "truth.csv")
 
 
-def test_an_arm_refused_by_one_drone_lands_both_before_anything_lifts(stack) -> None:
-    """Drone 2 refuses to arm (its battery below BATT_ARM_VOLT): the refusal stands, drone 1
-    (armed) is landed at once, and the object never leaves the ground."""
+def test_a_drone_that_would_not_arm_keeps_both_on_the_ground(stack) -> None:
+    """Drone 2's pre-arm checks fail (its battery below BATT_ARM_VOLT): the master waits for
+    its readiness to arm until mission.arm_ready_timeout_s, saying its PreArm text, then
+    gives up naming it; neither drone is ever armed."""
     workdir, key, sim = stack
     _set_param(2, "BATT_ARM_VOLT", 50.0)
     master = master_fly(workdir, key, "--goal", GOAL)
-    _aborted(master, "MAV_CMD_COMPONENT_ARM_DISARM refused (drone 2: MAV_RESULT_FAILED)")
-    rows = _truth_once_both_disarmed(workdir, sim)
-    assert max(-float(r["v1_d_m"]) for r in rows) < 0.5  # drone 1 never took off
+    assert master.wait(240) == 3, master.text
+    assert "drone 2: PreArm: Battery 1 below minimum arming voltage" in master.text
+    assert "abort: not ready to arm after 90 s (sim)" in master.text, master.text
+    assert 'drone 2 said "PreArm: Battery 1 below minimum arming voltage' in master.text
+    assert "abort: before the take-off; both stay on the ground" in master.text
+    assert sim.stop() == 0
+    log = rows(workdir / "truth.csv")
+    assert {r["v1_armed"] for r in log} == {"0"} and {r["v2_armed"] for r in log} == {"0"}
 
 
 def test_a_take_off_refused_by_drone_1_brings_the_climbing_drone_2_back_down(stack) -> None:
@@ -76,7 +82,9 @@ def test_a_take_off_refused_by_drone_1_brings_the_climbing_drone_2_back_down(sta
     workdir, key, sim = stack
     _set_param(1, "DISARM_DELAY", 0.01)
     master = master_fly(workdir, key, "--goal", GOAL)
-    _aborted(master, "MAV_CMD_NAV_TAKEOFF refused (drone 1: MAV_RESULT_FAILED)")
+    _aborted(
+        master, 'MAV_CMD_NAV_TAKEOFF refused (drone 1: MAV_RESULT_FAILED "Takeoff needs the'
+    )
     rows = _truth_once_both_disarmed(workdir, sim)
     assert max(-float(r["v2_d_m"]) for r in rows) > 0.2  # drone 2 had begun to climb
 
@@ -87,7 +95,7 @@ def test_a_mode_refused_at_the_take_off_lands_both_on_the_ground(stack) -> None:
     workdir, key, sim = stack
     _set_param(2, "FLTMODE_GCSBLOCK", 16)
     master = master_fly(workdir, key, "--goal", GOAL)
-    _aborted(master, "MAV_CMD_DO_SET_MODE refused (drone 2: MAV_RESULT_FAILED)")
+    _aborted(master, 'MAV_CMD_DO_SET_MODE refused (drone 2: MAV_RESULT_FAILED "Mode change')
     rows = _truth_once_both_disarmed(workdir, sim)
     assert max(-float(r["v2_d_m"]) for r in rows) < 0.5
 

@@ -45,6 +45,9 @@ def test_a_non_finite_state_stops_the_sitl_in_a_sentence_with_its_logs_whole(tmp
     )
     relay = slave(tmp_path, make_key(tmp_path))  # vehicle 2's companion
     gcs = mavutil.mavlink_connection(PORTS.autopilot(0))  # and a client on vehicle 1
+    gcs.mav.command_long_send(  # asking for a timestamped stream, which its tlog then holds
+        1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 30, 1e5, 0, 0, 0, 0, 0
+    )
     try:
         out, err = sim.communicate(timeout=READY_S + 60)
     finally:

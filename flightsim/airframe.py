@@ -268,6 +268,12 @@ class Airframe:
         for motor, multiplier in enumerate(multipliers, start=1):
             self.fdm[f"sim/motor-{motor}-mul"] = multiplier
 
+    def drive_motors(self, outputs: tuple[float, ...]) -> None:
+        """Each ESC's command from an autopilot outside (0..1, motor 1 first, ArduCopter's
+        quad-X order), beside this one's own (then disarmed: 0)."""
+        for motor, output in enumerate(outputs, start=1):
+            self.fdm[f"ap/ext-motor-{motor}"] = output
+
     def air_velocity_ned_mps(self) -> tuple[float, float, float]:
         """The air's velocity where the drone is, steady wind and turbulence together."""
         return self._wn() * FT_M, self._we() * FT_M, self._wd() * FT_M

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from flightsim import kernel, pattern, scenarios
+from flightsim.ardupilot_json import JSON_PORT, JsonPhysics
 from flightsim.contacts import Event
 from flightsim.copter_params import DEFAULT_PARM, load_parm
 from flightsim.link import tcp_port, udp_port
@@ -99,6 +100,14 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="hold simulated time at 0 until every vehicle has a TCP client, as ArduPilot SITL "
         "waits on SERIAL0 (at most 10 min)",
+    )
+    sitl.add_argument(
+        "--physics",
+        choices=("flightsim", "ardupilot-json"),
+        default="flightsim",
+        help="flightsim: each vehicle behind flightsim's own autopilot (default); "
+        "ardupilot-json: the world as the physics of real ArduCopter SITLs, one per vehicle "
+        "(arducopter --model JSON:127.0.0.1 -I N, on UDP 9002+10N), in lockstep",
     )
     sitl.add_argument(
         "--firmware",
@@ -218,6 +227,8 @@ def _sitl(args: argparse.Namespace) -> int:
         heading_deg=heading,
         truth_log=args.truth_log,
     )
+    if args.physics == "ardupilot-json":
+        return _json_physics(args, world, heading)
     sim = Sitl(
         world,
         args.speedup,
@@ -252,6 +263,40 @@ def _sitl(args: argparse.Namespace) -> int:
         sim.close()
     for line in sim.summary():
         print(line)
+    print(f"flightsim sitl: stopped at t = {world.time_s:.1f} s (sim), logs flushed", flush=True)
+    return 0
+
+
+def _json_physics(args: argparse.Namespace, world: World, heading_deg: float | None) -> int:
+    """The world as ArduCopter SITLs' physics until Ctrl-C or SIGTERM; the truth log flushed."""
+    try:
+        bridge = JsonPhysics(world, args.instance, say=lambda line: print(line, flush=True))
+    except BaseException:
+        world.close()
+        raise
+    stop = lambda *_: bridge.stop()  # noqa: E731
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    heading = world.config.formation.start_heading_deg if heading_deg is None else heading_deg
+    try:
+        for i, v in enumerate(world.vehicles):
+            o = v.origin
+            print(
+                f"vehicle {i + 1}: arducopter --model JSON:127.0.0.1 -I {args.instance + i} "
+                f"--home {o.lat_deg:.7f},{o.lon_deg:.7f},{o.alt_m:.2f},{heading:g} "
+                f"(UDP {JSON_PORT + 10 * (args.instance + i)})",
+                flush=True,
+            )
+        print(_world_line(world.config), flush=True)
+        print("running in lockstep with the firmware; Ctrl-C stops", flush=True)
+        bridge.run()
+    except BrokenStateError as exc:
+        raise BrokenStateError(f"{exc}; stopped, the truth log flushed") from None
+    finally:
+        bridge.close()
+        world.close()
+    dropped = ", ".join(f"{k}: {n}" for k, n in bridge.dropped.items()) or "none"
+    print(f"flightsim sitl: {bridge.frames} frames; dropped: {dropped}", flush=True)
     print(f"flightsim sitl: stopped at t = {world.time_s:.1f} s (sim), logs flushed", flush=True)
     return 0
 

@@ -82,9 +82,7 @@ def test_a_take_off_refused_by_drone_1_brings_the_climbing_drone_2_back_down(sta
     workdir, key, sim = stack
     _set_param(1, "DISARM_DELAY", 0.01)
     master = master_fly(workdir, key, "--goal", GOAL)
-    _aborted(
-        master, 'MAV_CMD_NAV_TAKEOFF refused (drone 1: MAV_RESULT_FAILED "Takeoff needs the'
-    )
+    _aborted(master, 'MAV_CMD_NAV_TAKEOFF refused (drone 1: MAV_RESULT_FAILED "Takeoff needs the')
     rows = _truth_once_both_disarmed(workdir, sim)
     assert max(-float(r["v2_d_m"]) for r in rows) > 0.2  # drone 2 had begun to climb
 

@@ -8,7 +8,10 @@
   F450's own FlightControl.xml. Motor N's output, ap/motor-N-out (0..1, what
   SERVO_OUTPUT_RAW reports), scaled by sim/motor-N-mul (SIM_ENGINE_FAIL and
   SIM_ENGINE_MUL, flightsim/sim_params.py), is its ESC's command; N in ArduCopter's
-  quad-X order: 1 front right, 2 aft left, 3 front left, 4 aft right.
+  quad-X order: 1 front right, 2 aft left, 3 front left, 4 aft right. An autopilot
+  outside (a real ArduCopter over ArduPilot's JSON physics interface,
+  flightsim/ardupilot_json.py) drives the ESCs by ap/ext-motor-N (0..1) instead, with
+  this one disarmed: its outputs are then 0.
 -->
 <system name="ardu-rate-mixer">
   <property value="0">ap/armed</property>
@@ -30,6 +33,10 @@
   <property value="1">sim/motor-2-mul</property>
   <property value="1">sim/motor-3-mul</property>
   <property value="1">sim/motor-4-mul</property>
+  <property value="0">ap/ext-motor-1</property>
+  <property value="0">ap/ext-motor-2</property>
+  <property value="0">ap/ext-motor-3</property>
+  <property value="0">ap/ext-motor-4</property>
 
   <channel name="rate-loop">
     <summer name="ap/roll-rate-error-rps">
@@ -143,25 +150,37 @@
     </fcs_function>
     <fcs_function name="fcs/cmdEscFR_nd">
       <function><product>
-        <property>ap/motor-1-out</property>
+        <sum>
+          <property>ap/motor-1-out</property>
+          <property>ap/ext-motor-1</property>
+        </sum>
         <property>sim/motor-1-mul</property>
       </product></function>
     </fcs_function>
     <fcs_function name="fcs/cmdEscAL_nd">
       <function><product>
-        <property>ap/motor-2-out</property>
+        <sum>
+          <property>ap/motor-2-out</property>
+          <property>ap/ext-motor-2</property>
+        </sum>
         <property>sim/motor-2-mul</property>
       </product></function>
     </fcs_function>
     <fcs_function name="fcs/cmdEscFL_nd">
       <function><product>
-        <property>ap/motor-3-out</property>
+        <sum>
+          <property>ap/motor-3-out</property>
+          <property>ap/ext-motor-3</property>
+        </sum>
         <property>sim/motor-3-mul</property>
       </product></function>
     </fcs_function>
     <fcs_function name="fcs/cmdEscAR_nd">
       <function><product>
-        <property>ap/motor-4-out</property>
+        <sum>
+          <property>ap/motor-4-out</property>
+          <property>ap/ext-motor-4</property>
+        </sum>
         <property>sim/motor-4-mul</property>
       </product></function>
     </fcs_function>

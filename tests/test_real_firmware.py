@@ -23,7 +23,7 @@ from pymavlink import mavutil
 
 from mav_common.config import PARAMS_DIR
 from mav_common.radio import open_link
-from mav_master.stack.session import Child
+from mav_master.stack.session import FIRMWARE_DEFAULTS, Child
 
 ARDUCOPTER = os.environ.get("ARDUCOPTER")
 pytestmark = pytest.mark.skipif(
@@ -35,8 +35,8 @@ ML = mavutil.mavlink
 SPEEDUP = 4
 HOME = (-35.363261, 149.165230, 584.0)
 DLON_PER_M = 1.0 / (111_320.0 * math.cos(math.radians(HOME[0])))
-# The airframe these instances fly: ArduPilot's own quad model, calibrated.
-DEFAULTS = PARAMS_DIR / "arducopter-sitl.parm"
+# ArduPilot's own quad model, its sensors calibrated, the airframe a quad X.
+DEFAULTS = ",".join(str(PARAMS_DIR / name) for name in FIRMWARE_DEFAULTS)
 WALL_BACKSTOP_S = 900.0  # a hung firmware, not a slow one: every wait below is on its clock
 
 
@@ -54,7 +54,7 @@ class Firmware:
         lon = HOME[1] + (2 * sysid - 3) * DLON_PER_M
         self.proc = subprocess.Popen(
             [ARDUCOPTER, "--model", "quad", "--speedup", str(SPEEDUP), "-I",
-             str(_instance(sysid)), "--sysid", str(sysid), "--defaults", str(DEFAULTS),
+             str(_instance(sysid)), "--sysid", str(sysid), "--defaults", DEFAULTS,
              "--home", f"{HOME[0]},{lon},{HOME[2]},0", "--wipe"],
             cwd=self.folder, stdout=open(self.folder / "out.log", "wb"),  # noqa: SIM115
             stderr=subprocess.STDOUT, start_new_session=True,

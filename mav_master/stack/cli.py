@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import time
 from pathlib import Path
@@ -19,6 +20,7 @@ from mav_common.cli import (
     radio_fault_argv,
     wind_ne,
 )
+from mav_common.errors import UserError
 from mav_master.config import MasterConfig
 from mav_master.policies import DEFAULT, load_policy
 from mav_master.stack.session_faults import KINDS as SESSION_FAULTS
@@ -53,6 +55,17 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "(a ground station raises BATT_LOW_VOLT, with BATT_FS_LOW_ACT RTL). Repeatable; the "
         "exit code is then 3",
     )
+    ses.add_argument(
+        "--ardupilot",
+        type=Path,
+        nargs="?",
+        const=Path(os.environ.get("ARDUCOPTER", "")),
+        default=None,
+        metavar="PATH",
+        help="fly the real ArduCopter SITL binary at PATH (default: $ARDUCOPTER) on the world, "
+        "one instance per drone over ArduPilot's JSON physics interface, instead of "
+        "flightsim's autopilot",
+    )
     ses.add_argument("--out", type=Path, default=None, help="run folder (default runs/session-*)")
 
     ses.set_defaults(run=_session)
@@ -80,9 +93,21 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     load_policy(args.policy, config.state.frame)
     faults = radio_fault_argv(args, "radio-")
     with_overrides(load_world(), args.wind, args.object_kg)
+    ardupilot = args.ardupilot
+    if ardupilot is not None and not (ardupilot.is_file() and os.access(ardupilot, os.X_OK)):
+        raise UserError(
+            f"--ardupilot: {str(ardupilot) or '$ARDUCOPTER (unset)'} is no executable "
+            "ArduCopter SITL binary (build one from ArduPilot's source: build/sitl/bin/arducopter)"
+        )
+    if ardupilot is not None and args.fault:
+        raise UserError("--fault is flightsim's own autopilot's: not with --ardupilot")
     out = args.out or Path("runs") / time.strftime("session-%Y%m%d-%H%M%S")
     ports = Ports(args.instance)
-    print(f"session in {out}: SITL at {args.speedup:g}x, goal {goal[0]:g} N, {goal[1]:g} E")
+    flown_by = f"ArduCopter {ardupilot}" if ardupilot else "flightsim's autopilot"
+    print(
+        f"session in {out}: SITL at {args.speedup:g}x ({flown_by}), "
+        f"goal {goal[0]:g} N, {goal[1]:g} E"
+    )
     print(
         f"watch live: mavproxy.py --master udpin:0.0.0.0:{ports.gcs_udp(0)} (drone 1), "
         f"{ports.gcs_udp(1)} (drone 2)"
@@ -90,7 +115,7 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     signal.signal(signal.SIGTERM, _interrupt)  # stop the children as on Ctrl-C
     summary = run_session(
         out, args.speedup, goal, args.policy, lambda line: print(line, flush=True), args.wind,
-        faults, ports, args.fault, args.object_kg,
+        faults, ports, args.fault, args.object_kg, ardupilot,
     )  # fmt: skip
     print("summary:")
     for key, value in summary.items():

@@ -25,6 +25,7 @@ from pathlib import Path
 from flightsim.link import tcp_port, udp_port
 from flightsim.plot import plot_tracks, read_truth, truth_tracks
 from mav_common.cli import SITL_FAULT_DEFAULTS, FaultSpec
+from mav_common.config import PARAMS_DIR
 from mav_common.errors import UserError
 from mav_master.stack import session_faults
 
@@ -60,6 +61,29 @@ class Ports:
         return CHANNEL_PORT + 10 * self.instance
 
 
+# What the real firmware flies the world with (params/): a calibrated SITL quad, as the F450.
+FIRMWARE_DEFAULTS = ("arducopter-sitl.parm", "f450-arducopter.parm")
+
+
+def json_homes(banner: str) -> list[str]:
+    """Each vehicle's ``--home`` from ``flightsim sitl --physics ardupilot-json``'s banner."""
+    return [
+        line.split("--home ", 1)[1].split()[0]
+        for line in banner.splitlines()
+        if line.startswith("vehicle ") and "--home " in line
+    ]
+
+
+def firmware_argv(binary: Path, instance: int, sysid: int, home: str, speedup: float) -> list[str]:
+    """One ArduCopter SITL instance on the world's JSON physics, from a wiped EEPROM."""
+    defaults = ",".join(str(PARAMS_DIR / name) for name in FIRMWARE_DEFAULTS)
+    return [
+        str(binary.resolve()), "--model", "JSON:127.0.0.1", "-I", str(instance),
+        "--sysid", str(sysid), "--defaults", defaults, "--home", home,
+        "--speedup", f"{speedup:g}", "--wipe",
+    ]  # fmt: skip
+
+
 @dataclass
 class Child:
     """One process of the stack, its output (stdout and stderr together) collected as it comes
@@ -72,12 +96,20 @@ class Child:
 
     @classmethod
     def start(cls, name: str, module: str, args: list[str], log: Path | None = None) -> Child:
-        proc = subprocess.Popen(
-            [sys.executable, "-u", "-m", module, *args],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
+        """The Python module ``module`` of this interpreter, with ``args``."""
+        return cls.run(name, [sys.executable, "-u", "-m", module, *args], log)
+
+    @classmethod
+    def run(
+        cls, name: str, argv: list[str], log: Path | None = None, cwd: Path | None = None
+    ) -> Child:
+        """Any program, ``argv``, in ``cwd``."""
+        try:
+            proc = subprocess.Popen(
+                argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd
+            )
+        except OSError as exc:
+            raise UserError(f"cannot start {name} ({argv[0]}): {exc.strerror}") from None
         child = cls(name, proc, [], queue.Queue())
 
         def pump() -> None:
@@ -155,16 +187,20 @@ def run_session(
     ports: Ports = Ports(),
     faults: list[FaultSpec] | None = None,
     object_kg: float | None = None,
+    ardupilot: Path | None = None,
 ) -> dict[str, object]:
     """Fly the three processes (and, with ``radio_faults``, ``flightsim radio``'s arguments,
     the faulty radio channel between the companions) into ``out_dir``, on ``ports``, making
-    ``faults`` (the SITL's, or the session's own: session_faults.py) on the way."""
+    ``faults`` (the SITL's, or the session's own: session_faults.py) on the way. With
+    ``ardupilot``, an ArduCopter SITL binary, each drone is that firmware (its own folder in
+    ``out_dir``) flying the world over ArduPilot's JSON physics interface."""
     out_dir.mkdir(parents=True, exist_ok=True)
     key = out_dir / "radio.key"
     _write_key(key)
     tlogs = out_dir / "tlogs"
     goal_arg = ",".join(f"{g:g}" for g in goal)
     children: list[Child] = []
+    firmware: list[Child] = []  # with ``ardupilot``: each drone's ArduCopter
     outcome = "interrupted"
     sitl_faults, own_faults = session_faults.split(faults or [], set(SITL_FAULT_DEFAULTS))
     plan = FaultPlan(own_faults, ports) if faults else None
@@ -177,14 +213,24 @@ def run_session(
                 child.wait_for(ready, 60.0)
             return child
 
-        sitl_args = ["sitl", "--speedup", f"{speedup:g}", "--tlog", str(tlogs)]
-        sitl_args += ["--truth-log", str(out_dir / "truth.csv")]
-        sitl_args += ["--instance", str(ports.instance), "--wait", *sitl_faults]
+        sitl_args = ["sitl", "--truth-log", str(out_dir / "truth.csv")]
+        sitl_args += ["--instance", str(ports.instance), *sitl_faults]
         if wind_ne_mps is not None:
             sitl_args += ["--wind", ",".join(f"{w:g}" for w in wind_ne_mps)]
         if object_kg is not None:
             sitl_args += ["--object-kg", f"{object_kg:g}"]
-        sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running at")
+        if ardupilot is None:
+            sitl_args += ["--speedup", f"{speedup:g}", "--tlog", str(tlogs), "--wait"]
+            sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running at")
+        else:
+            sitl_args += ["--physics", "ardupilot-json"]
+            sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running in")
+            for i, home in enumerate(json_homes(sitl.text)):
+                folder = out_dir / f"arducopter{i + 1}"
+                folder.mkdir(exist_ok=True)
+                argv = firmware_argv(ardupilot, ports.instance + i, i + 1, home, speedup)
+                firmware.append(Child.run(f"arducopter {i + 1}", argv, folder / "out.log", folder))
+                children.append(firmware[-1])
         slave_args = ["--key-file", str(key), "--tlog", str(tlogs)]
         slave_args += ["--stats", str(out_dir / "slave.json")]
         slave_args += [
@@ -209,7 +255,7 @@ def run_session(
         master = launch("mav-master fly", "mav_master.cli", master_args, "master.log", None)
         if plan is not None:
             plan.children = {"master-dies": master, "slave-dies": slave}
-        outcome = _follow(master, [sitl, slave], report, plan)
+        outcome = _follow(master, [sitl, slave, *firmware], report, plan)
     except KeyboardInterrupt:
         report("interrupted: stopping every process")
     finally:

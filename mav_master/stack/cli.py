@@ -99,8 +99,6 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
             f"--ardupilot: {str(ardupilot) or '$ARDUCOPTER (unset)'} is no executable "
             "ArduCopter SITL binary (build one from ArduPilot's source: build/sitl/bin/arducopter)"
         )
-    if ardupilot is not None and args.fault:
-        raise UserError("--fault is flightsim's own autopilot's: not with --ardupilot")
     out = args.out or Path("runs") / time.strftime("session-%Y%m%d-%H%M%S")
     ports = Ports(args.instance)
     flown_by = f"ArduCopter {ardupilot}" if ardupilot else "flightsim's autopilot"

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from flightsim.link import tcp_port, udp_port
 from flightsim.plot import plot_tracks, read_truth, truth_tracks
+from flightsim.sim_params import fault_settings
 from mav_common.cli import SITL_FAULT_DEFAULTS, FaultSpec
 from mav_common.config import PARAMS_DIR
 from mav_common.errors import UserError
@@ -74,14 +75,22 @@ def json_homes(banner: str) -> list[str]:
     ]
 
 
-def firmware_argv(binary: Path, instance: int, sysid: int, home: str, speedup: float) -> list[str]:
-    """One ArduCopter SITL instance on the world's JSON physics, from a wiped EEPROM."""
+def firmware_argv(binary: Path, ports: Ports, index: int, home: str, speedup: float) -> list[str]:
+    """Drone ``index``'s (from 0) ArduCopter SITL on the world's JSON physics, from a wiped
+    EEPROM: SERIAL0 its companion's port, SERIAL1 to the session's UDP port as flightsim's
+    telemetry goes, SERIAL2 (TCP 5763 + 10 N) for a ground station."""
     defaults = ",".join(str(PARAMS_DIR / name) for name in FIRMWARE_DEFAULTS)
     return [
-        str(binary.resolve()), "--model", "JSON:127.0.0.1", "-I", str(instance),
-        "--sysid", str(sysid), "--defaults", defaults, "--home", home,
+        str(binary.resolve()), "--model", "JSON:127.0.0.1", "-I", str(ports.instance + index),
+        "--sysid", str(index + 1), "--defaults", defaults, "--home", home,
         "--speedup", f"{speedup:g}", "--wipe",
+        "--serial1", f"udpclient:127.0.0.1:{ports.gcs_udp(index)}",
     ]  # fmt: skip
+
+
+def firmware_gcs_url(ports: Ports, index: int) -> str:
+    """Drone ``index``'s ArduCopter SITL's SERIAL2, where a ground station connects."""
+    return f"tcp:127.0.0.1:{5763 + 10 * (ports.instance + index)}"
 
 
 @dataclass
@@ -202,8 +211,11 @@ def run_session(
     children: list[Child] = []
     firmware: list[Child] = []  # with ``ardupilot``: each drone's ArduCopter
     outcome = "interrupted"
-    sitl_faults, own_faults = session_faults.split(faults or [], set(SITL_FAULT_DEFAULTS))
-    plan = FaultPlan(own_faults, ports) if faults else None
+    if ardupilot is None:
+        sitl_faults, own_faults = session_faults.split(faults or [], set(SITL_FAULT_DEFAULTS))
+    else:  # the firmware makes them, by its SIM_ parameters, set by the session
+        sitl_faults, own_faults = [], list(faults or [])
+    plan = FaultPlan(own_faults, ports, ardupilot is not None) if faults else None
     try:
 
         def launch(name: str, module: str, args: list[str], log: str, ready: str | None) -> Child:
@@ -228,7 +240,7 @@ def run_session(
             for i, home in enumerate(json_homes(sitl.text)):
                 folder = out_dir / f"arducopter{i + 1}"
                 folder.mkdir(exist_ok=True)
-                argv = firmware_argv(ardupilot, ports.instance + i, i + 1, home, speedup)
+                argv = firmware_argv(ardupilot, ports, i, home, speedup)
                 firmware.append(Child.run(f"arducopter {i + 1}", argv, folder / "out.log", folder))
                 children.append(firmware[-1])
         slave_args = ["--key-file", str(key), "--tlog", str(tlogs)]
@@ -279,15 +291,19 @@ class FaultPlan:
 
     faults: list[FaultSpec]
     ports: Ports
+    firmware: bool = False  # the drones are real ArduCopter SITLs (session --ardupilot)
     children: dict[str, Child] = field(default_factory=dict)
     made: list[str] = field(default_factory=list)
     killed: set[str] = field(default_factory=set)
 
     def __post_init__(self) -> None:
         self.faults = sorted(self.faults, key=lambda f: f.at_s)
-        self.clock = session_faults.Clock(
-            [self.ports.gcs_udp(i) for i in range(2)], [self.ports.autopilot(i) for i in range(2)]
-        )
+        # flightsim's world waits for a client that keeps pace; the firmware keeps its own.
+        paced = [] if self.firmware else [self.ports.autopilot(i) for i in range(2)]
+        self.clock = session_faults.Clock([self.ports.gcs_udp(i) for i in range(2)], paced)
+
+    def _gcs_url(self, index: int) -> str:
+        return firmware_gcs_url(self.ports, index) if self.firmware else self.ports.autopilot(index)
 
     def step(self, report: Callable[[str], None]) -> None:
         """Make the faults that are due. The world waits for the session while one is still
@@ -303,8 +319,12 @@ class FaultPlan:
                 child.proc.kill()
                 self.killed.add(child.name)
                 what = f"{child.name} killed"
+            elif fault.kind in SITL_FAULT_DEFAULTS:  # on the firmware: its SIM_ parameters
+                settings = fault_settings(fault.kind, fault.value)
+                url = self._gcs_url(fault.drone - 1)
+                what = session_faults.set_params(url, fault.drone, settings, clock)
             else:
-                url = self.ports.autopilot(fault.drone - 1)
+                url = self._gcs_url(fault.drone - 1)
                 what = session_faults.ground_station(url, fault.drone, fault.kind, clock)
             line = f"t = {at_s:.1f} s: {fault.kind} on drone {fault.drone} ({what})"
             self.made.append(line)

@@ -8,7 +8,9 @@ simulated time read from the SITL's UDP telemetry, as a ground station hears it:
   BATT_LOW_TIMER.
 
 A ground station's command is sent over its own TCP connection to the drone's SITL port, again
-until the drone shows it done, within GCS_TIMEOUT_S of simulated time.
+until the drone shows it done, within GCS_TIMEOUT_S of simulated time. On the real firmware
+(session --ardupilot) the SITL's own faults are made by a ground station too: the same SIM_
+parameters (flightsim's are ArduPilot's), set on the firmware.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from mav_common.cli import FaultSpec
 from mav_common.errors import UserError
 from mav_common.gcs_failsafe import ParamSetter
 from mav_common.protocol import AUTOPILOT_COMPID, Mode, read_in_turn, set_mode, timesync_answer
+from mav_common.requests import AutopilotRequests
 
 KINDS = ("master-dies", "slave-dies", "gcs-rtl", "low-battery")
 GCS_SYSID = 255  # a ground station's, as MAVProxy's and Mission Planner's
@@ -31,6 +34,7 @@ GCS_TIMEOUT_S = 10.0  # simulated seconds a ground station's command gets to tak
 RESEND_S = 1.0
 CLOCK_STALL_S = 30.0  # wall seconds without the drones' clock moving: the SITL has gone
 LOW_BATTERY_V = 13.0  # BATT_LOW_VOLT raised to this: above a full 3S pack's 12.6 V
+CLOCK_INTERVAL_S = 0.2  # SYSTEM_TIME asked of each drone on the session's own link
 
 
 @dataclass
@@ -50,6 +54,11 @@ class Clock:
         self._links = [
             mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=GCS_SYSID)
             for port in self.ports
+        ]
+        # A clock asked of each drone on its link (ArduCopter streams nothing unasked).
+        self._asks = [
+            AutopilotRequests(sysid, {mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: CLOCK_INTERVAL_S})
+            for sysid in range(1, len(self.ports) + 1)
         ]
         self._pacing: list[mavutil.mavfile] = []
 
@@ -74,6 +83,9 @@ class Clock:
             answer = timesync_answer(msg) if index >= len(self._links) else None
             if answer is not None:
                 links[index].mav.send(answer)
+            if index < len(self._links):
+                for ask in self._asks[index].on_message(msg):
+                    links[index].mav.send(ask)
             boot_ms = getattr(msg, "time_boot_ms", None)
             if boot_ms is not None:
                 self.time_s = max(self.time_s, boot_ms / 1000.0)
@@ -89,24 +101,32 @@ class Clock:
 
 def ground_station(url: str, sysid: int, kind: str, clock: Clock) -> str:
     """A ground station on ``url`` does ``kind`` to drone ``sysid``; what it did."""
-    gcs = mavutil.mavlink_connection(url, source_system=GCS_SYSID, autoreconnect=False)
-    try:
-        if kind == "gcs-rtl":
+    if kind == "gcs-rtl":
+        gcs = mavutil.mavlink_connection(url, source_system=GCS_SYSID, autoreconnect=False)
+        try:
             _until(gcs, clock, lambda: [set_mode(sysid, Mode.RTL)], _mode_is(sysid, Mode.RTL))
-            return "a ground station set RTL"
-        setter = ParamSetter(
-            sysid, AUTOPILOT_COMPID, {"BATT_FS_LOW_ACT": 2.0, "BATT_LOW_VOLT": LOW_BATTERY_V}
-        )
+        finally:
+            gcs.close()
+        return "a ground station set RTL"
+    set_params(url, sysid, {"BATT_FS_LOW_ACT": 2.0, "BATT_LOW_VOLT": LOW_BATTERY_V}, clock)
+    return f"a ground station set BATT_FS_LOW_ACT 2 (RTL) and BATT_LOW_VOLT {LOW_BATTERY_V:g} V"
 
-        def confirmed(msg: mavlink.MAVLink_message) -> bool:
-            if msg.get_type() == "PARAM_VALUE":
-                setter.heard(msg, msg.get_srcSystem())
-            return setter.done
 
+def set_params(url: str, sysid: int, params: dict[str, float], clock: Clock) -> str:
+    """A ground station on ``url`` sets ``params`` on drone ``sysid``, read back; what it set."""
+    gcs = mavutil.mavlink_connection(url, source_system=GCS_SYSID, autoreconnect=False)
+    setter = ParamSetter(sysid, AUTOPILOT_COMPID, params)
+
+    def confirmed(msg: mavlink.MAVLink_message) -> bool:
+        if msg.get_type() == "PARAM_VALUE":
+            setter.heard(msg, msg.get_srcSystem())
+        return setter.done
+
+    try:
         _until(gcs, clock, lambda: setter.due(clock.time_s), confirmed)
-        return f"a ground station set BATT_FS_LOW_ACT 2 (RTL) and BATT_LOW_VOLT {LOW_BATTERY_V:g} V"
     finally:
         gcs.close()
+    return "a ground station set " + ", ".join(f"{k} {v:g}" for k, v in params.items())
 
 
 def _mode_is(sysid: int, mode: Mode) -> Callable[[mavlink.MAVLink_message], bool]:

@@ -99,6 +99,8 @@ def _cases() -> list[tuple[str, Callable[[list[str]], int], list[str]]]:
         ("session: NaN speed-up", m, ["session", "--speedup", "nan"]),
         ("session: goal out of reach", m, ["session", "--goal", "1e9,0"]),
         ("session: garbage policy", m, ["session", "--policy", "{d}/garbage"]),
+        ("session: no firmware binary", m, ["session", "--ardupilot", "{d}/missing"]),
+        ("session: firmware not a program", m, ["session", "--ardupilot", "{d}/garbage"]),
         ("compare: no seeds", m, ["compare", "--seeds", "0"]),
         ("compare: missing config", m, ["compare", "--config", "{d}/missing.toml"]),
         ("replay: missing log", m, ["replay", "{d}/missing.tlog", "--out", "{d}/r"]),

@@ -10,6 +10,7 @@ SERIAL0, on the instance's own clock.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -23,6 +24,7 @@ from pymavlink import mavutil
 
 from mav_common.config import PARAMS_DIR
 from mav_common.radio import open_link
+from mav_master.cli import main as master_main
 from mav_master.stack.session import FIRMWARE_DEFAULTS, Child
 
 ARDUCOPTER = os.environ.get("ARDUCOPTER")
@@ -179,3 +181,18 @@ def test_the_master_killed_in_flight_brings_both_down_on_the_real_firmware(tmp_p
         _watch(pair, lambda: _both_down(pair), "both disarmed after the master died", 60.0)
     finally:
         slave.stop()
+
+
+@pytest.mark.slow(minutes=3)
+def test_the_real_firmware_carries_the_object_in_flightsims_world(tmp_path) -> None:
+    """``session --ardupilot``: both drones ArduCopter itself, on flightsim's world over the
+    JSON physics interface, the object on its tethers: delivered, and set down (the truth
+    log)."""
+    out = tmp_path / "run"
+    code = master_main(
+        ["session", "--ardupilot", ARDUCOPTER, "--instance", str(10 + INSTANCE), "--goal",
+         "15,5", "--speedup", str(SPEEDUP), "--out", str(out)]
+    )  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 0 and summary["outcome"] == "delivered", summary
+    assert summary["object_state"] == "set down" and summary["success"]

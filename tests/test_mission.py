@@ -271,8 +271,8 @@ class SerialBridge:
     """A pseudo-terminal whose far end is a SITL's TCP port: to the companion it is a flight
     controller's serial port, opened with pymavlink's ``DEVICE,BAUD``. A pseudo-terminal
     ignores the baud rate, so the bridge holds each direction to it, as a UART would, on the
-    SITL's clock (the time_boot_ms of what it sends): bytes beyond ``baud`` / 10 a second of
-    it, and a UART_BUFFER_BYTES buffer, are dropped and counted."""
+    SITL's clock (what it sends says it): bytes beyond ``baud`` / 10 a second of it, and a
+    UART_BUFFER_BYTES buffer, are dropped and counted."""
 
     UART_BUFFER_BYTES = 1024
 
@@ -288,22 +288,24 @@ class SerialBridge:
         self.now_s = 0.0
         self.passed = {"up": 0, "down": 0}  # up: to the companion; down: to the autopilot
         self.dropped = {"up": 0, "down": 0}
+        self._room = dict.fromkeys(self.passed, float(self.UART_BUFFER_BYTES))
+        self._last_s = dict.fromkeys(self.passed, 0.0)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._pump, daemon=True)
         self._thread.start()
 
-    def _room(self, way: str) -> int:
-        """The bytes the UART can still take this way, on the SITL's clock."""
-        if self.first_s is None:
-            return self.UART_BUFFER_BYTES
-        carried = self.bytes_per_s * (self.now_s - self.first_s)
-        return int(carried + self.UART_BUFFER_BYTES) - self.passed[way]
-
     def _through(self, way: str, data: bytes) -> bytes:
-        room = max(0, self._room(way))
-        self.passed[way] += min(room, len(data))
-        self.dropped[way] += max(0, len(data) - room)
-        return data[:room]
+        """What of ``data`` the UART carries: its capacity since the last chunk, at baud / 10
+        a second of the SITL's clock, held at most UART_BUFFER_BYTES ahead (what it could
+        not carry while idle is not owed later)."""
+        elapsed_s = self.now_s - self._last_s[way]
+        self._last_s[way] = self.now_s
+        room = min(self.UART_BUFFER_BYTES, self._room[way] + self.bytes_per_s * elapsed_s)
+        carried = min(int(room), len(data))
+        self._room[way] = room - carried
+        self.passed[way] += carried
+        self.dropped[way] += len(data) - carried
+        return data[:carried]
 
     def _pump(self) -> None:
         while not self._stop.is_set():
@@ -315,11 +317,22 @@ class SerialBridge:
                 if not data:
                     return
                 for msg in self._clock.parse_buffer(data) or []:
-                    boot_ms = getattr(msg, "time_boot_ms", None)
-                    if boot_ms is not None:
-                        self.now_s = max(self.now_s, boot_ms / 1000.0)
-                        self.first_s = self.now_s if self.first_s is None else self.first_s
+                    self._read_clock(msg)
                 os.write(self._pty, self._through("up", data))
+
+    def _read_clock(self, msg: mavutil.mavlink.MAVLink_message) -> None:
+        """The SITL's time: a stream's time_boot_ms, or its TIMESYNC request's ts1 (ns), which
+        comes before any stream is asked for."""
+        if msg.get_type() == "TIMESYNC" and msg.tc1 == 0:
+            t_s = msg.ts1 / 1e9
+        elif hasattr(msg, "time_boot_ms"):
+            t_s = msg.time_boot_ms / 1000.0
+        else:
+            return
+        if self.first_s is None:
+            self.first_s = t_s
+            self._last_s = dict.fromkeys(self._last_s, t_s)
+        self.now_s = max(self.now_s, t_s)
 
     def rate_bytes_per_s(self, way: str) -> float:
         return self.passed[way] / max(self.now_s - (self.first_s or 0.0), 1e-9)

@@ -5,6 +5,7 @@ from libc cimport math
 
 cdef class Airframe:
     cdef public object fdm
+    cdef public bint driven
     cdef double _lat0_rad, _lon0_rad, _east_m_per_rad, _alt0_m, _attach_z_m
     # JSBSim's bound property accessors
     cdef object _lat, _lon, _alt, _vn, _ve, _vd, _phi, _theta, _psi, _p, _q, _r

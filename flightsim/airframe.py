@@ -81,6 +81,9 @@ class ModelError(UserError):
     """The JSBSim model could not be found or loaded."""
 
 
+EXTERNAL_ARMED_OUTPUT = 0.05  # an outside autopilot's motor output this high: it is armed
+
+
 class AirframeState(NamedTuple):
     """Truth of one airframe, local NED from the world origin."""
 
@@ -192,6 +195,7 @@ class Airframe:
             detail = " ".join("".join(output).split())[:400]
             raise ModelError(f"JSBSim could not load model {model!r}: {detail or 'no detail'}")
         self.fdm = fdm
+        self.driven = False  # an autopilot outside spins its motors (drive_motors)
         fdm.set_dt(dt_s)
         fdm["ic/lat-geod-deg"] = origin.lat_deg
         fdm["ic/long-gc-deg"] = origin.lon_deg
@@ -273,6 +277,8 @@ class Airframe:
         quad-X order), beside this one's own (then disarmed: 0)."""
         for motor, output in enumerate(outputs, start=1):
             self.fdm[f"ap/ext-motor-{motor}"] = output
+        # Armed, its motors at MOT_SPIN_ARM (0.1) at least; disarmed, at MOT_PWM_MIN (0).
+        self.driven = any(output >= EXTERNAL_ARMED_OUTPUT for output in outputs)
 
     def air_velocity_ned_mps(self) -> tuple[float, float, float]:
         """The air's velocity where the drone is, steady wind and turbulence together."""

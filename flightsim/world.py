@@ -331,7 +331,7 @@ class World:
         for v in self.vehicles:
             s = v.airframe.state()
             row += [*v.to_world(s.pos_ned_m), *s.vel_ned_mps]
-            row += [s.roll_rad, s.pitch_rad, s.yaw_rad, int(v.autopilot.armed)]
+            row += [s.roll_rad, s.pitch_rad, s.yaw_rad, int(v.autopilot.armed or v.airframe.driven)]
         p = self.payload
         if p is not None:
             row += [*p.pos_ned_m, *p.vel_ned_mps, *p.tension_n]

@@ -10,6 +10,7 @@ import struct
 import threading
 
 import pytest
+from processes import INSTANCE
 
 from flightsim.ardupilot_json import (
     JSON_PORT,
@@ -21,7 +22,7 @@ from flightsim.ardupilot_json import (
 )
 from flightsim.world import World
 
-INSTANCE = 40  # clear of every SITL the suite runs
+BRIDGE_INSTANCE = 40 + INSTANCE  # this worker's own, clear of every SITL the suite runs
 WALL_S = 10.0  # a bridge that stopped answering, not a slow one
 
 
@@ -38,7 +39,7 @@ class FakeFirmware:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(WALL_S)
-        self.to = ("127.0.0.1", JSON_PORT + 10 * (INSTANCE + index))
+        self.to = ("127.0.0.1", JSON_PORT + 10 * (BRIDGE_INSTANCE + index))
 
     def send(self, packet: bytes) -> None:
         self.sock.sendto(packet, self.to)
@@ -62,7 +63,7 @@ class FakeFirmware:
 @pytest.fixture
 def bridge(world_config, copter_params):
     world = World(world_config, copter_params)
-    physics = JsonPhysics(world, INSTANCE)
+    physics = JsonPhysics(world, BRIDGE_INSTANCE)
     thread = threading.Thread(target=physics.run, daemon=True)
     thread.start()
     fakes = [FakeFirmware(0), FakeFirmware(1)]

@@ -118,6 +118,8 @@ class FlightLog:
                 str(s): max((lag for _, sysid, lag in link.lags_s if sysid == s), default=None)
                 for s in (link.master_sysid, link.slave_sysid)
             },
+            # The own autopilot's release, as its AUTOPILOT_VERSION says.
+            "firmware": str(link.requests[link.master_sysid].firmware or "unknown"),
             "goal_s": self.goal_s,
             "flight_time_s": (
                 None

@@ -459,6 +459,7 @@ def _summary(
     summary["resends"] = master.get("resends") if master else None
     # A drone the master saw leave its control (mav_master/pair_failsafe.py): which, what, when.
     summary["pair_fault"] = master.get("fault") if master else None
+    summary["firmware"] = master.get("firmware") if master else None  # ArduCopter's release
     return summary
 
 

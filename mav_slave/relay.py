@@ -27,7 +27,6 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.cpu import CpuAccount
-from mav_common.firmware import Firmware
 from mav_common.gcs_failsafe import (
     HEARTBEAT_S,
     ParamSetter,
@@ -178,13 +177,6 @@ class Relay:
             self._gcs_said = True
             self.say(describe(self.config.link.sysid, self.gcs_params, firmware))
 
-    @property
-    def firmware(self) -> Firmware | None:
-        return self.requests.firmware
-
-    @property
-    def gcs_failsafe_set(self) -> bool:
-        return self._gcs_setter is not None and self._gcs_setter.done
 
     def _to_autopilot(self, msg: mavlink.MAVLink_message) -> None:
         self.autopilot.mav.send(msg)

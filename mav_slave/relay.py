@@ -177,7 +177,6 @@ class Relay:
             self._gcs_said = True
             self.say(describe(self.config.link.sysid, self.gcs_params, firmware))
 
-
     def _to_autopilot(self, msg: mavlink.MAVLink_message) -> None:
         self.autopilot.mav.send(msg)
         self._log("autopilot", bytes(msg.get_msgbuf()))

@@ -225,14 +225,17 @@ def run_session(
                 child.wait_for(ready, 60.0)
             return child
 
-        sitl_args = ["sitl", "--truth-log", str(out_dir / "truth.csv")]
+        sitl_args = ["sitl"]
+        if ardupilot is None:  # the firmware keeps its own pace, and its own tlogs
+            sitl_args += ["--speedup", f"{speedup:g}", "--tlog", str(tlogs)]
+        sitl_args += ["--truth-log", str(out_dir / "truth.csv")]
         sitl_args += ["--instance", str(ports.instance), *sitl_faults]
         if wind_ne_mps is not None:
             sitl_args += ["--wind", ",".join(f"{w:g}" for w in wind_ne_mps)]
         if object_kg is not None:
             sitl_args += ["--object-kg", f"{object_kg:g}"]
         if ardupilot is None:
-            sitl_args += ["--speedup", f"{speedup:g}", "--tlog", str(tlogs), "--wait"]
+            sitl_args += ["--wait"]
             sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running at")
         else:
             sitl_args += ["--physics", "ardupilot-json"]

@@ -270,9 +270,10 @@ def test_a_master_without_torch_flies_the_shipped_policy_and_delivers(
 class SerialBridge:
     """A pseudo-terminal whose far end is a SITL's TCP port: to the companion it is a flight
     controller's serial port, opened with pymavlink's ``DEVICE,BAUD``. A pseudo-terminal
-    ignores the baud rate, so the bridge holds each direction to it, as a UART would, on the
-    SITL's clock (what it sends says it): bytes beyond ``baud`` / 10 a second of it, and a
-    UART_BUFFER_BYTES buffer, are dropped and counted."""
+    ignores the baud rate, so the bridge measures each direction against it, frame by frame,
+    on the SITL's clock (what it sends says it): a frame beyond ``baud`` / 10 bytes a second
+    of it, and a UART_BUFFER_BYTES buffer, is one a UART would overrun, and is counted in
+    ``dropped``. Every byte is passed on, so that the count is the test's to judge."""
 
     UART_BUFFER_BYTES = 1024
 
@@ -282,8 +283,10 @@ class SerialBridge:
         self._far = far  # held open, so the line stays up between the companion's opens
         self._tcp = socket.create_connection(("127.0.0.1", tcp_port))
         self.bytes_per_s = baud / 10.0  # 8N1
-        self._clock = mavutil.mavlink.MAVLink(None)
+        self._clock = mavutil.mavlink.MAVLink(None)  # the SITL's frames, read for their time
         self._clock.robust_parsing = True
+        self._down = mavutil.mavlink.MAVLink(None)  # the companion's frames, to count them
+        self._down.robust_parsing = True
         self.first_s: float | None = None
         self.now_s = 0.0
         self.passed = {"up": 0, "down": 0}  # up: to the companion; down: to the autopilot
@@ -294,31 +297,38 @@ class SerialBridge:
         self._thread = threading.Thread(target=self._pump, daemon=True)
         self._thread.start()
 
-    def _through(self, way: str, data: bytes) -> bytes:
-        """What of ``data`` the UART carries: its capacity since the last chunk, at baud / 10
-        a second of the SITL's clock, held at most UART_BUFFER_BYTES ahead (what it could
-        not carry while idle is not owed later)."""
+    def _carry(self, way: str, size: int) -> None:
+        """One frame of ``size`` bytes through the UART at the SITL's present: its capacity
+        since the last frame, at baud / 10 a second of the SITL's clock, held at most
+        UART_BUFFER_BYTES ahead (what it could not carry while idle is not owed later); a
+        frame beyond it is counted as dropped, as a UART overrun would lose it."""
         elapsed_s = self.now_s - self._last_s[way]
         self._last_s[way] = self.now_s
         room = min(self.UART_BUFFER_BYTES, self._room[way] + self.bytes_per_s * elapsed_s)
-        carried = min(int(room), len(data))
-        self._room[way] = room - carried
-        self.passed[way] += carried
-        self.dropped[way] += len(data) - carried
-        return data[:carried]
+        if size > room:
+            self.dropped[way] += size
+            self._room[way] = room
+            return
+        self._room[way] = room - size
+        self.passed[way] += size
 
     def _pump(self) -> None:
         while not self._stop.is_set():
             ready, _, _ = select.select([self._pty, self._tcp], [], [], 0.1)
             if self._pty in ready:
-                self._tcp.sendall(self._through("down", os.read(self._pty, 4096)))
+                data = os.read(self._pty, 4096)
+                for msg in self._down.parse_buffer(data) or []:
+                    self._carry("down", len(msg.get_msgbuf()))
+                self._tcp.sendall(data)
             if self._tcp in ready:
                 data = self._tcp.recv(4096)
                 if not data:
                     return
+                # Frame by frame at each one's own time: a chunk read late spans its frames'.
                 for msg in self._clock.parse_buffer(data) or []:
                     self._read_clock(msg)
-                os.write(self._pty, self._through("up", data))
+                    self._carry("up", len(msg.get_msgbuf()))
+                os.write(self._pty, data)
 
     def _read_clock(self, msg: mavutil.mavlink.MAVLink_message) -> None:
         """The SITL's time: a stream's time_boot_ms, or its TIMESYNC request's ts1 (ns), which

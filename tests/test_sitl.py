@@ -24,6 +24,7 @@ from pymavlink import mavutil
 from flightsim.copter_params import load_parm
 from flightsim.link import UDP_DATAGRAM_BYTES, tcp_port
 from flightsim.sim_params import SimParams
+from flightsim.telemetry import DEFAULT_INTERVALS_S
 from flightsim.world_config import DEFAULT_WORLD
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
 from mav_master.stack.session import Child
@@ -399,8 +400,12 @@ def test_a_ground_station_on_udp_gets_whole_frames_and_every_stream(sitl) -> Non
     and the streams a client asked for all arrive, each in order of its sender's sequence
     numbers."""
     asking = SimLink(2, pace=False)  # over TCP: the UDP side only listens
-    # The answers to its asking (on TCP alone) are sent before the streams come.
-    asking.wait_message("GLOBAL_POSITION_INT", 5.0, fresh=False)
+    # Every answer to its asking (sent on TCP alone, each taking a sequence number) has come
+    # before the UDP stream is read.
+    for _ in DEFAULT_INTERVALS_S:
+        asking.wait_message(
+            "COMMAND_ACK", 5.0, lambda m: m.command == ML.MAV_CMD_SET_MESSAGE_INTERVAL, False
+        )
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", PORTS.gcs_udp(1)))
     sock.settimeout(5.0)

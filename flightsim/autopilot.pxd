@@ -23,7 +23,7 @@ cdef class Autopilot:
     cdef public object nav, speed_xy_mps, rtl, mission, battery, battery_low
     cdef public object _battery_low_since_s
     cdef public list messages
-    cdef public object failsafes, land_pause_until_s
+    cdef public object failsafes, land_pause_until_s, ekf_gps
 
     @cython.locals(
         pn=double, pe=double, pd=double, vn=double, ve=double, vd=double, roll=double,

@@ -10,7 +10,9 @@ or returns as BATT_FS_LOW_ACT says; the GCS and EKF failsafes are failsafes.py's
 LAND holds its height for FAILSAFE_LAND_PAUSE_S first.
 
 Navigation uses the vehicle's own local NED frame, whose origin is where it started on the
-ground (ArduPilot's EKF origin), and the airframe's truth as its position estimate.
+ground (ArduPilot's EKF origin). Its position estimate is the airframe's truth, moved by the
+GPS fixes EKF3's rules fuse (ekf3_gps.py): a glitch is rejected until the retry time, then
+reset to.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from flightsim.airframe import AirframeState
 from flightsim.battery import Battery
 from flightsim.control import G_MPS2, AttitudeController, Gains, PositionController, lean_angles
 from flightsim.copter_params import CopterParams
+from flightsim.ekf3_gps import GpsFusion
 from flightsim.failsafes import POSITION_MODES, Failsafes
 from flightsim.navigation import AutoMission, NavItem, Rtl
 from flightsim.sensors import AttitudeSample
@@ -108,6 +111,7 @@ class Autopilot:
         self._battery_low_since_s: float | None = None
         self.landing = False  # descending to land (LAND, or the last leg of RTL or AUTO)
         self.messages: list[tuple[int, str]] = []  # (MAV_SEVERITY, text) for STATUSTEXT
+        self.ekf_gps = GpsFusion(params.EK3_POS_I_GATE, params.EK3_POSNE_M_NSE, self.messages)
         self.failsafes = Failsafes()
         self.land_pause_until_s: float | None = None  # a failsafe's LAND descends from then
 
@@ -116,6 +120,8 @@ class Autopilot:
         self.gains = Gains.from_params(self.params)
         self.pos_ctrl.gains = self.gains
         self.att_ctrl.gains = self.gains
+        self.ekf_gps.gate_hundredths = self.params.EK3_POS_I_GATE
+        self.ekf_gps.noise_m = self.params.EK3_POSNE_M_NSE
 
     # --- commands: each returns None when accepted, else the reason it was refused ----------
 
@@ -324,6 +330,14 @@ class Autopilot:
         self.yaw_target_rad = None
         self.yaw_rate_target_rps = 0.0
 
+    def fuse_gps(self, time_s: float, fix_error_ne_m: tuple[float, float]) -> None:
+        """A 3D fix ``fix_error_ne_m`` (north, east) off the truth, tested and fused as EKF3
+        does (ekf3_gps.py); a reset to it moves the position targets by the same step."""
+        step = self.ekf_gps.fuse(time_s, fix_error_ne_m)
+        if step is not None:
+            pn, pe, pd = self.pos_target_ned_m
+            self.pos_target_ned_m = (pn + step[0], pe + step[1], pd)
+
     # --- the loop -----------------------------------------------------------------------------
 
     def update(
@@ -336,6 +350,10 @@ class Autopilot:
         battery: Battery | None = None,
     ) -> Output:
         self.time_s = time_s
+        on, oe = self.ekf_gps.offset_ne_m
+        if on or oe:  # the estimate: the truth, off by what the fused fixes left in it
+            p = nav.pos_ned_m
+            nav = nav._replace(pos_ned_m=(p[0] + on, p[1] + oe, p[2]))
         self.nav = nav
         self.gps_fix_type = fix_type
         self._settle_ekf(time_s, fix_type)

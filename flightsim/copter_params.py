@@ -83,6 +83,8 @@ class CopterParams:
     MAV_GCS_SYSID: float
     FS_EKF_ACTION: float
     FS_EKF_THRESH: float
+    EK3_POS_I_GATE: float
+    EK3_POSNE_M_NSE: float
 
     def names(self) -> list[str]:
         """Parameter names in declaration order (the PARAM protocol's index order)."""

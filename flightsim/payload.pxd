@@ -8,7 +8,7 @@ from libc cimport math
 cdef class Payload:
     cdef public object config
     cdef public list pos_ned_m, vel_ned_mps
-    cdef public bint attached, lifted, set_down
+    cdef public bint attached, lifted, set_down, cut1, cut2
     cdef public tuple tension_n, force_on_drone_ned_n
 
     @cython.locals(
@@ -19,6 +19,8 @@ cdef class Payload:
         ve=double, vd=double, p=list, v=list,
     )
     cpdef step(self, double dt_s, tuple ends, tuple air_ned_mps)
+
+    cpdef object cut(self, int tether)
 
     @cython.locals(speed=double, slow=double, p=list, v=list)
     cdef void _ground_contact(self, double h)

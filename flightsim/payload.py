@@ -7,7 +7,8 @@ tethers lift it. Its state is one of three words:
 - *set down*: back on the ground after a lift, slower than ``set_down_speed_mps``, still on
   its tethers (a landing, or a delivery at the goal); lifting it again makes it attached;
 - *dropped*: the tethers released, by a tension over the limit or by an impact with the
-  ground faster than ``set_down_speed_mps``.
+  ground faster than ``set_down_speed_mps``; or one tether cut (``cut``), the object then
+  swinging from the other.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ class Payload:
         self.attached = True
         self.lifted = False  # off the ground since its last lift-off
         self.set_down = False
+        self.cut1 = self.cut2 = False  # each tether cut: it pulls no more
         self.tension_n = (0.0, 0.0)
         self.force_on_drone_ned_n: tuple[Vec3, Vec3] = NO_PULL
 
@@ -44,7 +46,7 @@ class Payload:
     @property
     def state(self) -> str:
         """ "attached", "set down" or "dropped" (see the module's docstring)."""
-        if not self.attached:
+        if not self.attached or self.cut1 or self.cut2:
             return "dropped"
         return "set down" if self.set_down else "attached"
 
@@ -76,6 +78,10 @@ class Payload:
             if self.attached and ends is not None:
                 t1, un1, ue1, ud1 = _tether(p, v, ends[0], length_m, stiffness, damping)
                 t2, un2, ue2, ud2 = _tether(p, v, ends[1], length_m, stiffness, damping)
+                if self.cut1:
+                    t1 = 0.0
+                if self.cut2:
+                    t2 = 0.0
                 if t1 > limit_n or t2 > limit_n:
                     self.attached = False
                     event = "dropped: tension"
@@ -117,6 +123,16 @@ class Payload:
         )
         self.tension_n = (sum_t1 / substeps, sum_t2 / substeps)
         return event
+
+    def cut(self, tether: int) -> str | None:
+        """Cut tether ``tether`` (0: drone 1's); returns the event, None if it was cut."""
+        if (self.cut1, self.cut2)[tether]:
+            return None
+        if tether == 0:
+            self.cut1 = True
+        else:
+            self.cut2 = True
+        return f"dropped: tether {tether + 1} cut"
 
     def _ground_contact(self, h: float) -> None:
         p, v = self.pos_ned_m, self.vel_ned_mps

@@ -13,6 +13,8 @@ pack's modelled capacity (world.toml) rather than 0 for "unlimited":
   quad-X numbering) have their command scaled by the multiplier;
 - SIM_BATT_VOLTAGE: the pack's resting voltage; setting it sets the pack's charge to match;
 - SIM_BATT_CAP_AH: the pack's capacity;
+- SIM_TETHER_CUT: 1 cuts this vehicle's tether to the object (flightsim's own: ArduPilot's
+  SITL carries no object between two vehicles);
 - SIM_WIND_SPD, SIM_WIND_DIR, SIM_WIND_TURB: a steady wind from a true bearing, on top of
   world.toml's ``[wind]``, and a turbulence intensity (MIL-F-8785C's wind speed at 20 ft, as
   ``[wind]``'s ``turbulence_w20_mps``).
@@ -43,6 +45,7 @@ class SimParams:
     SIM_ENGINE_MUL: float = 0.0  # their command's multiplier, 0..1
     SIM_BATT_VOLTAGE: float = 12.6  # V
     SIM_BATT_CAP_AH: float = 3.3  # Ah
+    SIM_TETHER_CUT: float = 0.0  # 1: cut
     SIM_WIND_SPD: float = 0.0  # m/s
     SIM_WIND_DIR: float = 180.0  # deg true, where it blows from
     SIM_WIND_TURB: float = 0.0  # m/s
@@ -79,11 +82,12 @@ _RANGES = {
     "SIM_ENGINE_MUL": (0.0, 1.0),
     "SIM_BATT_VOLTAGE": (0.0, 100.0),
     "SIM_BATT_CAP_AH": (0.001, 1000.0),
+    "SIM_TETHER_CUT": (0.0, 1.0),
     "SIM_WIND_SPD": (0.0, 20.0),
     "SIM_WIND_DIR": (-360.0, 360.0),
     "SIM_WIND_TURB": (0.0, 30.0),
 }
-_WHOLE = frozenset({"SIM_GPS1_ENABLE", "SIM_ENGINE_FAIL"})
+_WHOLE = frozenset({"SIM_GPS1_ENABLE", "SIM_ENGINE_FAIL", "SIM_TETHER_CUT"})
 
 
 def value_refusal(name: str, value: float) -> str | None:
@@ -109,6 +113,8 @@ def fault_settings(kind: str, value: float | None) -> dict[str, float]:
         return {"SIM_GPS1_GLTCH_X": level / M_PER_DEG_LAT}
     if kind == "motor":
         return {"SIM_ENGINE_FAIL": 1.0, "SIM_ENGINE_MUL": level}
+    if kind == "tether-cut":
+        return {"SIM_TETHER_CUT": 1.0}
     return {"SIM_BATT_VOLTAGE": level}
 
 
@@ -131,5 +137,6 @@ def add_sitl_faults(parser: argparse._ActionsContainer) -> None:
         metavar="T:KIND[=VALUE]:DRONE",
         help="make a fault at T s (simulated) on drone 1 or 2, by its SIM_ parameters: "
         "gps-off; gps-glitch[=M] (M m north, 10); motor[=MUL] (motor 1's command times MUL, "
-        "0.6); battery[=V] (the pack's resting voltage, 10 V). Repeatable",
+        "0.6); battery[=V] (the pack's resting voltage, 10 V); tether-cut (the drone's "
+        "tether to the object). Repeatable",
     )

@@ -8,7 +8,7 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.airframe import G_MPS2
+from flightsim.airframe import G_MPS2, AirframeState
 from flightsim.autopilot import Guided
 from flightsim.message_spec import Spec, fitted, message_of
 from flightsim.mission_protocol import MissionProtocol
@@ -266,12 +266,18 @@ class Telemetry:
 
     def ekf_status_report(self) -> tuple:
         """The flags, and the variance ratios: the velocity's and horizontal position's are
-        the EKF failsafe's (failsafes.py), which grow without a fix. Until EKF3 has set its
+        the EKF failsafe's (failsafes.py), which grow without a fix; the position's is also
+        EKF3's test of the last fix (ekf3_gps.py), over 1 while it rejects a glitch, with
+        EKF_GPS_GLITCHING set. Until EKF3 has set its
         origin (autopilot.py, EKF_SETTLE_S), the flags are those without a fix."""
-        fix = self.vehicle.gps_sample.fix_type >= GPS_FIX_3D
-        fix = fix and self.vehicle.autopilot.position_ok
-        grown = max(self.vehicle.autopilot.failsafes.ekf_variance, 0.02)
-        return (EKF_GOOD if fix else EKF_NO_GPS, grown, grown, 0.02, 0.02, 0.0, 0.0)
+        ap = self.vehicle.autopilot
+        fix = self.vehicle.gps_sample.fix_type >= GPS_FIX_3D and ap.position_ok
+        flags = EKF_GOOD if fix else EKF_NO_GPS
+        if ap.ekf_gps.glitching:
+            flags |= mavlink.EKF_GPS_GLITCHING
+        grown = max(ap.failsafes.ekf_variance, 0.02)
+        position = max(grown, math.sqrt(ap.ekf_gps.test_ratio))
+        return (flags, grown, position, 0.02, 0.02, 0.0, 0.0)
 
     def servo_output_raw(self) -> tuple:
         """The four motors' outputs as ArduCopter's PWM (1000 stopped, 2000 full), motor 1
@@ -347,8 +353,12 @@ class Telemetry:
             g.satellites,
         )
 
+    def _estimate(self) -> AirframeState:
+        """The autopilot's estimate (the truth until it first runs)."""
+        return self.vehicle.autopilot.nav or self.world.states[self.vehicle.index]
+
     def global_position_int(self) -> tuple:
-        s = self.world.states[self.vehicle.index]
+        s = self._estimate()
         lat, lon, alt = self.vehicle.origin.to_geodetic(*s.pos_ned_m)
         vn, ve, vd = s.vel_ned_mps
         return (
@@ -364,7 +374,7 @@ class Telemetry:
         )
 
     def local_position_ned(self) -> tuple:
-        s = self.world.states[self.vehicle.index]
+        s = self._estimate()
         return (self._time_boot_ms(), *s.pos_ned_m, *s.vel_ned_mps)
 
     def attitude(self) -> tuple:

@@ -24,7 +24,7 @@ from flightsim.truth_log import TruthLog
 from flightsim.world_config import WorldConfig, check_divides
 from mav_common.errors import UserError
 from mav_common.geo import GeoOrigin
-from mav_common.protocol import GPS_FIX_NONE
+from mav_common.protocol import GPS_FIX_3D, GPS_FIX_NONE
 
 Vec3 = tuple[float, float, float]
 STILL_AIR: Vec3 = (0.0, 0.0, 0.0)
@@ -110,6 +110,8 @@ class Vehicle:
             self.gps.glitch = sim.gps_glitch
         elif name.startswith("SIM_ENGINE_"):
             self.airframe.set_motor_multipliers(sim.motor_multipliers())
+        elif name == "SIM_TETHER_CUT":
+            return  # the world's object (World.set_param)
         elif name == "SIM_BATT_VOLTAGE":
             self.battery.set_resting_voltage(value)
         elif name == "SIM_BATT_CAP_AH":
@@ -245,8 +247,13 @@ class World:
         return self._states
 
     def set_param(self, index: int, name: str, value: float) -> None:
-        """Set vehicle ``index``'s parameter ``name`` (autopilot or SIM_) while running."""
+        """Set vehicle ``index``'s parameter ``name`` (autopilot or SIM_) while running;
+        SIM_TETHER_CUT cuts that vehicle's tether to the object."""
         self.vehicles[index].set_param(name, value)
+        if name == "SIM_TETHER_CUT" and value and self.payload is not None:
+            event = self.payload.cut(index)
+            if event:
+                self._payload_event(event)
         self._calm = all(v.calm for v in self.vehicles)
 
     def world_position_ned_m(self, index: int) -> Vec3:
@@ -305,7 +312,10 @@ class World:
                 if imu:
                     v.imu_sample = v.imu.sample(t, state)
                 if gps:
-                    v.gps_sample = v.gps.sample(t, state)
+                    v.gps_sample = fix = v.gps.sample(t, state)
+                    if fix.fix_type >= GPS_FIX_3D:
+                        n, e, _ = v.origin.to_ned(fix.lat_deg, fix.lon_deg, fix.alt_m)
+                        v.autopilot.fuse_gps(t, (n - state.pos_ned_m[0], e - state.pos_ned_m[1]))
                 if ap:
                     v.attitude = attitude = v.ahrs.sample(t, state)
                     armed, throttle, rates, reset = v.autopilot.update(

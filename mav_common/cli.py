@@ -109,7 +109,13 @@ RADIO_FAULTS = ("loss", "latency_ms", "jitter_ms", "outage", "baud", "air_kbps",
 
 # The ``--fault`` kinds the SITL makes by its SIM_ parameters (flightsim/sim_params.py), and
 # the value each takes when none is given.
-SITL_FAULT_DEFAULTS = {"gps-off": None, "gps-glitch": 10.0, "motor": 0.6, "battery": 10.0}
+SITL_FAULT_DEFAULTS = {
+    "gps-off": None,
+    "gps-glitch": 10.0,
+    "motor": 0.6,
+    "battery": 10.0,
+    "tether-cut": None,
+}
 
 
 @dataclass(frozen=True)

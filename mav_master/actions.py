@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -53,20 +54,29 @@ def wheel_speeds(action: Action, config: ActionConfig) -> WheelSpeeds:
 HOLD = WheelSpeeds(0.0, 0.0, 0.0)  # both drones hold where they are
 
 
+NO_CORRECTION = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
 def setpoints(
     speeds: WheelSpeeds,
     heading_rad: float,
     left_sysid: int,
     right_sysid: int,
     time_boot_ms: int = 0,
+    corrections_ned_mps: tuple[Sequence[float], Sequence[float]] = NO_CORRECTION,
 ) -> list[mavlink.MAVLink_set_position_target_local_ned_message]:
-    """One SET_POSITION_TARGET_LOCAL_NED per drone, left (the master's) first."""
+    """One SET_POSITION_TARGET_LOCAL_NED per drone, left (the master's) first, each velocity
+    with its drone's correction added (formation.py)."""
     cos_h, sin_h = math.cos(heading_rad), math.sin(heading_rad)
+    wheels = ((left_sysid, speeds.left_mps), (right_sysid, speeds.right_mps))
     return [
         velocity_setpoint(
-            sysid, (speed * cos_h, speed * sin_h, 0.0), speeds.yaw_rate_rps, time_boot_ms
+            sysid,
+            (speed * cos_h + dn, speed * sin_h + de, dd),
+            speeds.yaw_rate_rps,
+            time_boot_ms,
         )
-        for sysid, speed in ((left_sysid, speeds.left_mps), (right_sysid, speeds.right_mps))
+        for (sysid, speed), (dn, de, dd) in zip(wheels, corrections_ned_mps, strict=True)
     ]
 
 

@@ -22,6 +22,8 @@ from mav_master.actions import Action
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
 from mav_master.policies import DEFAULT, load_policy
 
+EXIT_DROPPED = 4  # ``fly``'s exit code when the object dropped (3: any other abort)
+
 
 def _parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(
@@ -39,7 +41,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     mapping.add_argument("--json", action="store_true", help="print one JSON object")
 
-    fly = sub.add_parser("fly", help="fly the mission: take off, carry the object, land")
+    fly = sub.add_parser(
+        "fly",
+        help="fly the mission: take off, carry the object, land",
+        description="Fly the mission: take off, carry the object, land. Exit code 0: "
+        f"delivered; {EXIT_DROPPED}: the object dropped (both landed); 3: aborted otherwise.",
+    )
     fly.add_argument(
         "--policy",
         default=DEFAULT,
@@ -160,7 +167,9 @@ def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
         print(json.dumps({"summary": brief}), flush=True)
     else:
         print(f"mav-master: {json.dumps(brief)}", flush=True)
-    return 0 if log.delivered else 3
+    if log.delivered:
+        return 0
+    return EXIT_DROPPED if link.object.state == "dropped" else 3
 
 
 def _replay(args: argparse.Namespace, config: MasterConfig) -> int:

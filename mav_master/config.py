@@ -42,6 +42,9 @@ class MissionConfig:
     takeoff_alt_m: float
     takeoff_tolerance_m: float
     takeoff_climb_mps: float
+    takeoff_slack_alt_m: float
+    takeoff_height_gap_m: float
+    takeoff_share_gap_n: float
     goal_radius_m: float
     settle_s: float
     stale_s: float
@@ -64,6 +67,12 @@ class MissionConfig:
         )
         require(self.takeoff_tolerance_m > 0.0, "mission.takeoff_tolerance_m must be positive")
         require(0.0 < self.takeoff_climb_mps <= 2.5, "mission.takeoff_climb_mps lies within 0..2.5")
+        require(
+            0.5 <= self.takeoff_slack_alt_m < self.takeoff_alt_m,
+            "mission.takeoff_slack_alt_m lies between 0.5 m and takeoff_alt_m",
+        )
+        require(self.takeoff_height_gap_m > 0.0, "mission.takeoff_height_gap_m must be positive")
+        require(self.takeoff_share_gap_n > 0.0, "mission.takeoff_share_gap_n must be positive")
         require(
             self.lost_pos_sigma_m > self.ready_pos_sigma_m,
             "mission.lost_pos_sigma_m must be above ready_pos_sigma_m",
@@ -139,6 +148,59 @@ class PairFailsafeConfig:
 
 
 @dataclass(frozen=True)
+class FormationConfig:
+    """How the pair keeps its shape (mav_master/formation.py)."""
+
+    deadband_m: float
+    gain_per_s: float
+    max_mps: float
+
+    def __post_init__(self) -> None:
+        require(self.deadband_m >= 0.0, "formation.deadband_m must not be negative")
+        require(self.gain_per_s >= 0.0, "formation.gain_per_s must not be negative")
+        require(self.max_mps >= 0.0, "formation.max_mps must not be negative")
+
+
+@dataclass(frozen=True)
+class GeometryConfig:
+    """The pair as one body (mav_master/pair_geometry.py)."""
+
+    max_separation_m: float
+    glitch_fixes: int
+
+    def __post_init__(self) -> None:
+        require(self.max_separation_m > 0.0, "pair_geometry.max_separation_m must be > 0")
+        require(self.glitch_fixes >= 1, "pair_geometry.glitch_fixes must be at least 1")
+
+
+@dataclass(frozen=True)
+class LoadConfig:
+    """Each drone's share of the object, and what it tells (mav_master/load_estimator.py)."""
+
+    drone_mass_kg: float
+    thrust_lin_n: float
+    thrust_quad_n: float
+    pwm_min: float
+    pwm_max: float
+    measurement_noise_n: float
+    process_noise_n2ps: float
+    lifted_n: float
+    dropped_fraction: float
+    confirm_s: float
+    report_hz: float
+
+    def __post_init__(self) -> None:
+        require(self.drone_mass_kg > 0.0, "load.drone_mass_kg must be > 0")
+        require(self.pwm_max > self.pwm_min, "load.pwm_max must be above load.pwm_min")
+        require(self.measurement_noise_n > 0.0, "load.measurement_noise_n must be > 0")
+        require(self.process_noise_n2ps > 0.0, "load.process_noise_n2ps must be > 0")
+        require(self.lifted_n > 0.0, "load.lifted_n must be > 0")
+        require(0.0 < self.dropped_fraction < 1.0, "load.dropped_fraction is between 0 and 1")
+        require(self.confirm_s > 0.0, "load.confirm_s must be positive")
+        require(self.report_hz > 0.0, "load.report_hz must be positive")
+
+
+@dataclass(frozen=True)
 class MasterConfig:
     link: LinkConfig
     actions: ActionConfig
@@ -146,6 +208,9 @@ class MasterConfig:
     estimator: EstimatorConfig
     state: StateConfig
     pair_failsafe: PairFailsafeConfig
+    pair_geometry: GeometryConfig
+    formation: FormationConfig
+    load: LoadConfig
 
 
 def load_master(path: Path = DEFAULT_MASTER) -> MasterConfig:

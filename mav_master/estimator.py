@@ -31,11 +31,14 @@ MAX_IMU_GAP_S = 0.5  # a longer gap between IMU samples: the estimate is lost, r
 # IMU-predicted motion resets the clock.
 RESTART_AFTER_S = 2.0
 REJECTIONS_BEFORE_RESET = 5
+GLITCH_MEASURED_S = 5.0  # a GPS glitch found, it is measured against the IMU this long
+GLITCH_AXIS_SIGMA = 3.0
 IMU_TYPES = ("SCALED_IMU", "RAW_IMU", "SCALED_IMU2")
 # What a master asks each autopilot to send at ``imu_rate_hz`` (SET_MESSAGE_INTERVAL).
 FAST_STREAMS = (mavlink.MAVLINK_MSG_ID_SCALED_IMU, mavlink.MAVLINK_MSG_ID_ATTITUDE)
 # GPS_RAW_INT measures position and horizontal velocity (it carries no vertical speed).
 _H = np.hstack([np.eye(5), np.zeros((5, 1))])
+_H_VEL = _H[3:]  # its horizontal velocity alone
 
 
 def _h_jacobian(x: np.ndarray) -> np.ndarray:
@@ -73,7 +76,15 @@ class DroneEstimator:
         self.gps_accepted = 0
         self.gps_rejected = 0
         self.resets = 0
-        self._rejected_since_accepted = 0
+        self.rejections_in_row = 0  # fixes the gate has rejected since it last accepted one
+        self.fix_off_m = 0.0  # the last fix's horizontal distance from the estimate
+        # A glitch of the GPS held (NED, m; pair_geometry.py), or None.
+        self.glitch_ned_m: np.ndarray | None = None
+        # Each fix's position less the estimate's: those rejected since the last that fitted,
+        # and those that measured the held glitch.
+        self._rejected_offs: list[np.ndarray] = []
+        self._glitch_offs: list[np.ndarray] = []
+        self._glitch_since_s = 0.0
         self._accepted_s = 0.0  # IMU time of the last accepted fix (or of the start)
 
     # --- inputs -----------------------------------------------------------------------------
@@ -135,12 +146,26 @@ class DroneEstimator:
         if not self.initialised:
             self._start_from(z)
             return
-        s = _H @ self.ekf.P @ _H.T + self.ekf.R
-        if mahalanobis(z, _hx(self.ekf.x), s) > self.config.gate_sigma:
+        self.fix_off_m = math.hypot(z[0] - self.ekf.x[0], z[1] - self.ekf.x[1])
+        if self.glitch_ned_m is not None:
+            if self._passes(z, _H, self.ekf.R):
+                self.glitch_ned_m = None  # the fix as it comes fits again: the glitch is over
+            elif self.time_s - self._glitch_since_s < GLITCH_MEASURED_S:
+                self._glitch_offs.append(z[:3] - self.ekf.x[:3])
+                self.glitch_ned_m = self._measured_glitch()
+                self._fuse_velocity(z[3:])
+                return
+            else:
+                z = np.concatenate([z[:3] - self.glitch_ned_m, z[3:]])
+        if not self._passes(z, _H, self.ekf.R):
             self.gps_rejected += 1
-            self._rejected_since_accepted += 1
-            if (
-                self._rejected_since_accepted >= REJECTIONS_BEFORE_RESET
+            self.rejections_in_row += 1
+            earlier = self._rejected_offs if self.rejections_in_row > 1 else []
+            self._rejected_offs = [*earlier, z[:3] - self.ekf.x[:3]]
+            if self.glitch_ned_m is not None:
+                self._fuse_velocity(z[3:])
+            elif (
+                self.rejections_in_row >= REJECTIONS_BEFORE_RESET
                 and self.time_s - self._accepted_s >= RESTART_AFTER_S
             ):
                 self.resets += 1
@@ -148,14 +173,45 @@ class DroneEstimator:
             return
         self.ekf.update(z, _h_jacobian, _hx)
         self.gps_accepted += 1
-        self._rejected_since_accepted = 0
+        self.rejections_in_row = 0
         self._accepted_s = self.time_s
+
+    def hold_glitch(self) -> None:
+        """Take the fixes rejected since one last fitted as a glitch of the GPS, held from now
+        on until a fix fits as it comes, and none resetting the estimate (the IMU and the
+        other drone's fixes say the estimate is right). For GLITCH_MEASURED_S the estimate
+        coasts on the IMU and the fixes' velocity, and the glitch is their mean distance from
+        it; then each fix less the glitch is fused."""
+        held = np.zeros(3) if self.glitch_ned_m is None else self.glitch_ned_m  # grown: anew
+        self._glitch_offs = [off + held for off in self._rejected_offs]
+        self.glitch_ned_m = self._measured_glitch()
+        self._glitch_since_s = self.time_s
+        self.rejections_in_row = 0
+
+    def _measured_glitch(self) -> np.ndarray:
+        """The fixes' mean distance from the estimate, on each axis where it is beyond
+        GLITCH_AXIS_SIGMA of the fixes' noise (elsewhere 0: the estimate's own drift, on the
+        IMU, would pass for a glitch)."""
+        mean = np.mean(self._glitch_offs, axis=0)
+        noise = np.sqrt(np.diag(self.ekf.R)[:3])
+        return np.where(np.abs(mean) > GLITCH_AXIS_SIGMA * noise, mean, 0.0)
+
+    def _passes(self, z: np.ndarray, h: np.ndarray, r: np.ndarray) -> bool:
+        """The Mahalanobis gate: ``z``, measured by ``h`` with noise ``r``, fits the estimate."""
+        s = h @ self.ekf.P @ h.T + r
+        return mahalanobis(z, h @ self.ekf.x, s) <= self.config.gate_sigma
+
+    def _fuse_velocity(self, vel_ne_mps: np.ndarray) -> None:
+        """A rejected fix's horizontal velocity, where it fits on its own."""
+        r = self.ekf.R[3:, 3:]
+        if self._passes(vel_ne_mps, _H_VEL, r):
+            self.ekf.update(vel_ne_mps, lambda x: _H_VEL, lambda x: _H_VEL @ x, R=r)
 
     def _start_from(self, z: np.ndarray) -> None:
         self.ekf.x = np.append(z, 0.0)
         self.ekf.P = np.diag([*np.diag(self.ekf.R), 1.0])
         self.initialised = True
-        self._rejected_since_accepted = 0
+        self.rejections_in_row = 0
         self._accepted_s = self.time_s
 
     # --- outputs ----------------------------------------------------------------------------

@@ -40,7 +40,8 @@ from mav_master.estimator import (
     PairObservation,
     formation_heading,
 )
-from mav_master.mission_record import record
+from mav_master.formation import corrections
+from mav_master.mission_record import LOAD_NAMES, named_value, record
 from mav_master.pair_failsafe import FaultWatch, Follower, PairFaultError
 from mav_master.pair_link import MissionError, PairLink
 from mav_master.policies import Policy, Situation
@@ -89,6 +90,8 @@ class FlightLog:
     fault: dict[str, object] | None = None
     takeoff_s: float | None = None
     goal_s: float | None = None
+    # Each GPS glitch the pair's geometry found, and each fix that fitted again.
+    gps_events: list[dict[str, object]] = field(default_factory=list)
 
     def as_dict(self, link: PairLink) -> dict[str, object]:
         decisions = len(self.actions)
@@ -99,6 +102,9 @@ class FlightLog:
             "delivered": self.delivered,
             "aborted": self.aborted,
             "fault": self.fault,
+            # attached, lifted, dropped or set down: as the drones' shares of it tell.
+            "object": link.object.state,
+            "gps_events": self.gps_events,
             "decisions": decisions,
             "cpu_per_decision_us": (
                 1e6 * cpu.seconds["decision"] / decisions if decisions else None
@@ -130,6 +136,10 @@ class FlightLog:
         }
 
 
+class DropError(MissionError):
+    """The object no longer hangs between the two drones."""
+
+
 class Mission:
     def __init__(
         self,
@@ -149,6 +159,8 @@ class Mission:
         self._next_land_s = 0.0  # when an abort tells an unheard drone 2 to land again
         self._periods = PeriodGrid(config.actions.period_s)
         self._watch = FaultWatch(link, config.pair_failsafe)
+        self._gps_events_seen = 0
+        self._next_load_report_s = 0.0
 
     def fly(self, policy: Policy) -> FlightLog:
         """The whole mission; a MissionError on the way aborts it to a hold and a landing."""
@@ -281,43 +293,75 @@ class Mission:
                 )
 
     def take_off(self) -> None:
-        """GUIDED, arm and take off both together; wait until both are up."""
+        """GUIDED, arm and take off both to ``takeoff_slack_alt_m``, where the tethers are
+        still slack; then climb together (``_climb_together``) to ``takeoff_alt_m``."""
         link, mission = self.link, self.config.mission
         alt = mission.takeoff_alt_m
         self._say("take-off", f"GUIDED, arm and take off both to {alt:g} m")
         self.phase = "take-off"
         link.command(self.both, mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED))
-        # A slow climb: the tethers take the object up without snatching it off.
         link.command(self.both, mavlink.MAV_CMD_DO_CHANGE_SPEED, 2, mission.takeoff_climb_mps)
         link.command(self.both, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-        # Drone 2 first, over the radio link, and the own drone over its wire once drone 2
-        # has done it or once the command has had time to reach it (half drone 2's quickest
-        # recent round trip): so the two climbs start together, whether drone 2's answer
-        # comes back late (a flood up the link) or its command is lost and sent again. A
-        # drone climbing alone would snatch the object off by its tether.
-        link.command(
-            (link.slave_sysid, link.master_sysid),
-            mavlink.MAV_CMD_NAV_TAKEOFF,
-            *(0, 0, 0, 0, 0, 0, alt),
-            stagger_s=link.least_round_trip_s(link.slave_sysid) / 2.0,
-        )
+        slack_m = mission.takeoff_slack_alt_m
+        link.command(self.both, mavlink.MAV_CMD_NAV_TAKEOFF, *(0, 0, 0, 0, 0, 0, slack_m))
         self.log.takeoff_s = link.time_s
-
-        def up() -> bool:
-            # Climbing on alone would stretch the tethers as drone 2's relay holds it: stop.
-            since_s = link.last_seen_s.get(link.slave_sysid, link.time_s)
-            if link.time_s - since_s > mission.takeoff_radio_lost_s:
-                raise MissionError(
-                    f"radio link to drone {link.slave_sysid} lost during the take-off "
-                    f"(unheard since t = {since_s:.1f} s)"
-                )
-            return all(
-                -link.estimators[s].pos_ned_m[2] > alt - mission.takeoff_tolerance_m
-                for s in self.both
-            )
-
-        link.wait_until(up, TAKEOFF_TIMEOUT_S, f"both at {alt:g} m")
+        link.wait_until(
+            lambda: self._takeoff_heard() and all(h > slack_m - 0.2 for h in self._heights()),
+            TAKEOFF_TIMEOUT_S,
+            f"both at {slack_m:g} m",
+        )
+        self._climb_together(alt)
         self.phase = "flight"
+
+    def _climb_together(self, alt_m: float) -> None:
+        """Both up to ``alt_m`` by velocity setpoints, each by its own height and share of the
+        object: the one ahead, by ``takeoff_height_gap_m`` or by ``takeoff_share_gap_n`` more
+        of the object at a height no lower, holds until the other has caught up. A drone
+        climbing alone would snatch the object off by its tether."""
+        link, mission = self.link, self.config.mission
+        self._say("take-off", f"both at {mission.takeoff_slack_alt_m:g} m: climbing together")
+        top_m = alt_m - mission.takeoff_tolerance_m
+        resend_s = 1.0 / self.config.actions.resend_hz
+        give_up_s = link.time_s + TAKEOFF_TIMEOUT_S
+        while True:
+            heights = dict(zip(self.both, self._heights(), strict=True))
+            if all(h > top_m for h in heights.values()):
+                return
+            if link.time_s > give_up_s:
+                raise MissionError(f"not both at {alt_m:g} m within {TAKEOFF_TIMEOUT_S:g} s")
+            loads = {s: link.loads[s].load_n for s in self.both}
+            ms = round(link.time_s * 1000)
+            shape = self._shape(formation_heading(self._estimators()))
+            for (sysid, other), (dn, de, _) in zip(
+                (self.both, self.both[::-1]), shape, strict=True
+            ):
+                ahead = heights[sysid] - heights[other] > mission.takeoff_height_gap_m or (
+                    loads[sysid] - loads[other] > mission.takeoff_share_gap_n
+                    and heights[sysid] >= heights[other]
+                )
+                up = 0.0 if ahead or heights[sysid] > top_m else mission.takeoff_climb_mps
+                link.send(sysid, velocity_setpoint(sysid, (dn, de, -up), 0.0, ms))
+            until_s = link.time_s + resend_s
+            while link.time_s < until_s:
+                link.poll()
+                self._takeoff_heard()
+                self._watch_object(landing=False)
+
+    def _takeoff_heard(self) -> bool:
+        """Drone 2 unheard for ``takeoff_radio_lost_s`` in the take-off: its relay holds it,
+        and the own drone climbing on alone would stretch the tethers: MissionError."""
+        link = self.link
+        since_s = link.last_seen_s.get(link.slave_sysid, link.time_s)
+        if link.time_s - since_s > self.config.mission.takeoff_radio_lost_s:
+            raise MissionError(
+                f"radio link to drone {link.slave_sysid} lost during the take-off "
+                f"(unheard since t = {since_s:.1f} s)"
+            )
+        return True
+
+    def _heights(self) -> list[float]:
+        """Each drone's height above home, as its autopilot measures it."""
+        return [self.link.heights_m.get(s, 0.0) for s in self.both]
 
     def observation(self) -> np.ndarray:
         """The paper's 14-D input for the next decision."""
@@ -380,14 +424,22 @@ class Mission:
             self._check_links()
 
     def _land(self) -> None:
+        """Both land; a delivery only once the shares have told the object set down."""
+        link = self.link
         self._say("landing", "landing both")
-        self.link.command(self.both, mavlink.MAV_CMD_NAV_LAND)
-        self.link.wait_until(
-            lambda: not any(self.link.armed.get(s, True) for s in self.both),
-            LAND_TIMEOUT_S,
-            "both disarmed",
-        )
+        link.command(self.both, mavlink.MAV_CMD_NAV_LAND)
+
+        def down() -> bool:
+            self._watch_object(landing=True)
+            return not any(link.armed.get(s, True) for s in self.both)
+
+        link.wait_until(down, LAND_TIMEOUT_S, "both disarmed")
         self._say("landed", "both landed and disarmed")
+        if link.object.state != "set down":
+            raise MissionError(
+                f"the object was not seen set down (it is {link.object.state}: "
+                f"{link.object.why or 'no share measured'})"
+            )
 
     def _abort(self) -> None:
         """Bring the pair down together, and wait until both are heard disarmed; best effort.
@@ -498,8 +550,19 @@ class Mission:
     def _send(self, speeds: WheelSpeeds) -> None:
         heading = formation_heading(self._estimators())
         ms = round(self.link.time_s * 1000)  # the autopilot's own millisecond, exactly
-        for sysid, msg in zip(self.both, setpoints(speeds, heading, *self.both, ms), strict=True):
+        shape = self._shape(heading)
+        msgs = setpoints(speeds, heading, *self.both, ms, shape)
+        for sysid, msg in zip(self.both, msgs, strict=True):
             self.link.send(sysid, msg)
+
+    def _shape(self, heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
+        """Each drone's correction toward the pair's shape (formation.py)."""
+        return corrections(
+            *self._estimators(),
+            heading_rad,
+            self.config.actions.separation_m,
+            self.config.formation,
+        )
 
     def _estimators(self) -> list[DroneEstimator]:
         return [self.link.estimators[s] for s in self.both]
@@ -519,9 +582,60 @@ class Mission:
             )
             link.modes.pop(link.slave_sysid)  # until its next heartbeat says
         self._require_estimates()
+        self._watch_geometry()
+        self._watch_object(landing=False)
         fault = self._watch.check()
         if fault is not None:
             raise fault
+
+    def _watch_geometry(self) -> None:
+        """Each GPS glitch the pair's geometry finds, and each fix that fits again, said; the
+        estimates further apart than the tethers let the drones be: MissionError."""
+        geometry, cfg = self.link.geometry, self.config.pair_geometry
+        for event in geometry.events[self._gps_events_seen :]:
+            other = next(s for s in self.both if s != event.sysid)
+            if event.glitch:
+                text = (
+                    f"drone {event.sysid}'s GPS glitch at t = {event.t_s:.1f} s: its fix is "
+                    f"{event.off_m:.1f} m from where its IMU puts it ({cfg.glitch_fixes} fixes "
+                    f"rejected, drone {other}'s fitting): flying on, its fixes less the glitch"
+                )
+            else:
+                text = f"drone {event.sysid}'s GPS fits again at t = {event.t_s:.1f} s"
+            self._say("gps glitch" if event.glitch else "gps back", text)
+            self.log.gps_events.append(
+                {
+                    "drone": event.sysid,
+                    "glitch": event.glitch,
+                    "t_s": event.t_s,
+                    "off_m": event.off_m,
+                }
+            )
+        self._gps_events_seen = len(geometry.events)
+        apart_m = geometry.separation_m()
+        if apart_m > cfg.max_separation_m:
+            raise MissionError(
+                f"the drones' estimates are {apart_m:.1f} m apart, beyond the "
+                f"{cfg.max_separation_m:g} m the tethers allow (pair_geometry.max_separation_m): "
+                "a position fault on a drone the geometry cannot name"
+            )
+
+    def _watch_object(self, landing: bool) -> None:
+        """The object as the drones' shares tell it, said as it changes, each share into the
+        own tlog at ``load.report_hz``; a drop in flight: DropError."""
+        link = self.link
+        if link.time_s >= self._next_load_report_s:
+            self._next_load_report_s = link.time_s + 1.0 / self.config.load.report_hz
+            ms = round(link.time_s * 1000)
+            for sysid, name in zip(self.both, LOAD_NAMES, strict=True):
+                value = link.loads[sysid].load_n
+                link.send(link.master_sysid, named_value(ms, name, value))
+        changed = link.object.update(link.time_s, landing)
+        if changed is None:
+            return
+        self._say("object", f"the object {changed} at t = {link.time_s:.1f} s ({link.object.why})")
+        if changed == "dropped":
+            raise DropError(f"the object dropped at t = {link.time_s:.1f} s ({link.object.why})")
 
     def _require_estimates(self) -> None:
         """Each drone's estimate must be fed by its IMU (none for MAX_IMU_GAP_S of the drone's

@@ -1,6 +1,7 @@
 """What the master says of its mission into its own autopilot link, so that its tlog carries
-it: the goal (three NAMED_VALUE_FLOATs, as ground stations plot them) and the policy and state
-frame it flies (a STATUSTEXT). ``mav-master replay`` reads them back from the log.
+it: the goal (three NAMED_VALUE_FLOATs, as ground stations plot them), the policy and state
+frame it flies (a STATUSTEXT), and each drone's share of the object as it goes (two more).
+``mav-master replay`` reads them back from the log.
 """
 
 from __future__ import annotations
@@ -11,8 +12,13 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 GOAL_NAMES = ("goal_n_m", "goal_e_m", "goal_up_m")  # NAMED_VALUE_FLOAT's name: 10 characters
+LOAD_NAMES = ("load1_n", "load2_n")  # each drone's share of the object (load_estimator.py)
 _TEXT = re.compile(r"^frame (\S+) policy (.*)$")
 TEXT_CHARS = 50  # STATUSTEXT's text field
+
+
+def named_value(time_boot_ms: int, name: str, value: float) -> mavlink.MAVLink_message:
+    return mavlink.MAVLink_named_value_float_message(time_boot_ms, name.encode(), value)
 
 
 def record(
@@ -20,7 +26,7 @@ def record(
 ) -> list[mavlink.MAVLink_message]:
     north, east, down = goal_ned_m
     values = [
-        mavlink.MAVLink_named_value_float_message(time_boot_ms, name.encode(), value)
+        named_value(time_boot_ms, name, value)
         for name, value in zip(GOAL_NAMES, (north, east, -down), strict=True)
     ]
     text = f"frame {frame} policy {policy}"[:TEXT_CHARS]

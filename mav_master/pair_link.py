@@ -24,6 +24,8 @@ from mav_common.protocol import AUTOPILOT_COMPID, command_long, home_of
 from mav_common.requests import AutopilotRequests
 from mav_master.config import MasterConfig
 from mav_master.estimator import FAST_STREAMS, DroneEstimator
+from mav_master.load_estimator import LoadEstimator, ObjectWatch
+from mav_master.pair_geometry import PairGeometry
 from mav_master.streams import master_streams
 
 POLL_S = 0.02  # the longest wait for input: wall time live, simulated time in-process
@@ -89,6 +91,7 @@ class PairLink:
         self.armed: dict[int, bool] = {}
         self.modes: dict[int, int] = {}  # each drone's Copter mode, from its heartbeat
         self.landed_states: dict[int, int] = {}  # MAV_LANDED_STATE, from EXTENDED_SYS_STATE
+        self.heights_m: dict[int, float] = {}  # above home, GLOBAL_POSITION_INT's relative_alt
         # SYS_STATUS's pre-arm check (enabled and healthy, or not enabled), and EKF_STATUS_REPORT's
         # flags: each autopilot's own readiness to arm.
         self.prearm_ok: dict[int, bool] = {}
@@ -99,6 +102,11 @@ class PairLink:
             for sysid, intervals in master_streams(config).items()
         }
         self.estimators: dict[int, DroneEstimator] = {}
+        self.geometry: PairGeometry | None = None  # with the estimators
+        # Each drone's share of the object, and what the shares tell of it.
+        both = (self.master_sysid, self.slave_sysid)
+        self.loads = {sysid: LoadEstimator(config.load) for sysid in both}
+        self.object = ObjectWatch(config.load, self.loads)
         self.origin: GeoOrigin | None = None
         # Per (sysid, command): the results of its acknowledgements since it was last sent
         # afresh, each with the serial number of the message that carried it.
@@ -182,6 +190,8 @@ class PairLink:
             self.homes[sysid] = home_of(msg)
         elif kind == "GPS_RAW_INT":
             self.gps_fix[sysid] = msg.fix_type
+        elif kind == "GLOBAL_POSITION_INT":
+            self.heights_m[sysid] = msg.relative_alt / 1000.0
         elif kind == "SYS_STATUS":
             prearm = mavlink.MAV_SYS_STATUS_PREARM_CHECK
             checked = msg.onboard_control_sensors_enabled & prearm
@@ -196,10 +206,14 @@ class PairLink:
             kept.append((self.time_s, outputs))
         elif kind == "PARAM_VALUE" and self._param_setter is not None:
             self._param_setter.heard(msg, sysid)
+        if sysid in self.loads:
+            self.loads[sysid].feed(msg)
         estimator = self.estimators.get(sysid)
         if estimator is not None:
             with self.cpu.part(f"ekf drone {sysid}"):
                 estimator.feed(msg)
+                if kind == "GPS_RAW_INT":
+                    self.geometry.after_fix(sysid, self.time_s)
 
     def ready_to_arm(self, sysid: int) -> bool:
         """Drone ``sysid``'s autopilot says it would arm: its pre-arm checks pass, and its
@@ -221,11 +235,6 @@ class PairLink:
         any)."""
         return max(self._recent_lags_s(sysid), default=0.0)
 
-    def least_round_trip_s(self, sysid: int) -> float:
-        """Drone ``sysid``'s quickest round trip of its latest TIMESYNC answers (0 before any):
-        the link's own latency, with the least queueing on the way."""
-        return min(self._recent_lags_s(sysid), default=0.0)
-
     def _recent_lags_s(self, sysid: int) -> list[float]:
         """Drone ``sysid``'s latest ROUND_TRIPS_KEPT TIMESYNC round trips."""
         lags = [lag for _, s, lag in self.lags_s[-2 * ROUND_TRIPS_KEPT :] if s == sysid]
@@ -246,6 +255,7 @@ class PairLink:
         imu = mavlink.mavlink_map[FAST_STREAMS[0]].msgname
         for sysid in (self.master_sysid, self.slave_sysid):
             self.estimators[sysid] = DroneEstimator(self.config.estimator, self.origin, imu)
+        self.geometry = PairGeometry(self.config.pair_geometry, self.estimators)
 
     # --- waiting ----------------------------------------------------------------------------
 
@@ -307,13 +317,8 @@ class PairLink:
         sysids: tuple[int, ...],
         command: int,
         *params: float,
-        stagger_s: float | None = None,
     ) -> None:
         """COMMAND_LONG to each drone at once; return once each has done it.
-
-        With ``stagger_s``, in turn instead: each drone after the one before it has done it,
-        or ``stagger_s`` (simulated) after the one before was first sent, whichever comes
-        first; once one refuses, the drones after it are not sent it at all.
 
         Safe to repeat: a drone that has not answered is sent the command again after twice
         its round trip (at least ACK_RETRY_S), then after twice as long each time up to
@@ -335,18 +340,8 @@ class PairLink:
         first_serial = self._serial  # reports after it were sent after the command
         sent = dict.fromkeys(sysids, 0)
         next_send_s = dict.fromkeys(sysids, -math.inf)
-        first_sent_s: dict[int, float] = {}
         done: set[int] = set()
         refused: dict[int, int] = {}
-
-        def its_turn(index: int) -> bool:
-            if stagger_s is None or index == 0:
-                return True
-            before = sysids[index - 1]
-            started_s = first_sent_s.get(before)
-            return before in done or (
-                started_s is not None and self.time_s >= started_s + stagger_s
-            )
 
         def settle(sysid: int) -> None:
             results = self._acks.get((sysid, command), [])
@@ -365,16 +360,13 @@ class PairLink:
                 refused[sysid] = results[0][0]
 
         def answered() -> bool:
-            for index, sysid in enumerate(sysids):
-                if stagger_s is not None and refused:
-                    return True
+            for sysid in sysids:
                 if sysid not in done and sysid not in refused:
                     settle(sysid)
                 due = sysid not in done and not self._acks.get((sysid, command))
-                if due and self.time_s >= next_send_s[sysid] and its_turn(index):
+                if due and self.time_s >= next_send_s[sysid]:
                     n = sent[sysid]
                     self.send(sysid, command_long(sysid, command, *params, confirmation=n))
-                    first_sent_s.setdefault(sysid, self.time_s)
                     retry_s = max(ACK_RETRY_S, 2.0 * self.round_trip_s(sysid))
                     next_send_s[sysid] = self.time_s + min(retry_s * 2**n, ACK_RETRY_MAX_S)
                     sent[sysid] = n + 1

@@ -21,7 +21,12 @@ HOME_INTERVAL_S = 1.0  # HOME_POSITION: the estimator's origin, once the autopil
 # EXTENDED_SYS_STATE: its landed state tells a refused repeat of a take-off or a landing from
 # a refusal (pair_link.py), and shows a drone climbing before its ACK is back.
 LANDED_STATE_INTERVAL_S = {"wire": 0.1, "radio": 0.25}
-MOTOR_INTERVAL_S = 0.25  # SERVO_OUTPUT_RAW: the pair failsafe finds a weak motor by it
+# SERVO_OUTPUT_RAW: each drone's share of the object is estimated at each (load_estimator.py),
+# and the pair failsafe finds a weak motor by it.
+MOTOR_INTERVAL_S = 0.1
+# GLOBAL_POSITION_INT: the autopilot's own height above home (its EKF's, barometer and all),
+# which the take-off climbs by (fly.py): the estimator's from GPS altitude is a metre noisy.
+HEIGHT_INTERVAL_S = 0.2
 
 
 def stream_intervals_s(imu_rate_hz: float, link: str) -> dict[int, float]:
@@ -36,6 +41,7 @@ def stream_intervals_s(imu_rate_hz: float, link: str) -> dict[int, float]:
             mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT: STATUS_INTERVAL_S,
             mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: LANDED_STATE_INTERVAL_S[link],
             mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: MOTOR_INTERVAL_S,
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: HEIGHT_INTERVAL_S,
         }
     )
     return intervals

@@ -36,7 +36,6 @@ ENV_ID = "MasterSlaveCarry-v0"
 # Streams neither the estimator nor the episode reads: switched off, for speed.
 UNREAD_STREAMS = (
     mavlink.MAVLINK_MSG_ID_SYS_STATUS,
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
     mavlink.MAVLINK_MSG_ID_RAW_IMU,
     mavlink.MAVLINK_MSG_ID_VFR_HUD,

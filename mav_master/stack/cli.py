@@ -21,6 +21,7 @@ from mav_common.cli import (
     wind_ne,
 )
 from mav_common.errors import UserError
+from mav_master.cli import EXIT_DROPPED
 from mav_master.config import MasterConfig
 from mav_master.policies import DEFAULT, load_policy
 from mav_master.stack.session_faults import KINDS as SESSION_FAULTS
@@ -50,10 +51,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="T:KIND[=VALUE]:DRONE",
         help="make a fault at T s (simulated) on drone 1 or 2: the SITL's (gps-off, "
-        "gps-glitch[=M], motor[=MUL], battery[=V]: flightsim sitl --help), or master-dies, "
-        "slave-dies (the companion killed), gcs-rtl (a ground station sets RTL), low-battery "
-        "(a ground station raises BATT_LOW_VOLT, with BATT_FS_LOW_ACT RTL). Repeatable; the "
-        "exit code is then 3",
+        "gps-glitch[=M], motor[=MUL], battery[=V], tether-cut: flightsim sitl --help), or "
+        "master-dies, slave-dies (the companion killed), gcs-rtl (a ground station sets RTL), "
+        "low-battery (a ground station raises BATT_LOW_VOLT, with BATT_FS_LOW_ACT RTL). "
+        "Repeatable; the "
+        f"exit code is then 3, or {EXIT_DROPPED} if the object dropped",
     )
     ses.add_argument(
         "--ardupilot",
@@ -121,6 +123,8 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
             value = _cpu_line(value)
         print(f"  {key:28s} {value:.3f}" if isinstance(value, float) else f"  {key:28s} {value}")
     print(f"run folder: {out} (summary.json, tracks.png, truth.csv, tlogs/)")
+    if summary["outcome"] == "dropped":
+        return EXIT_DROPPED
     if args.fault:
         return 3
     return 0 if summary["success"] else 1

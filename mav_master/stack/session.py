@@ -28,6 +28,7 @@ from flightsim.sim_params import fault_settings
 from mav_common.cli import SITL_FAULT_DEFAULTS, FaultSpec
 from mav_common.config import PARAMS_DIR
 from mav_common.errors import UserError
+from mav_master.cli import EXIT_DROPPED
 from mav_master.stack import session_faults
 
 STOP_WAIT_S = 20.0  # wall seconds a child gets to stop after SIGINT before it is killed
@@ -214,6 +215,11 @@ def run_session(
     if ardupilot is None:
         sitl_faults, own_faults = session_faults.split(faults or [], set(SITL_FAULT_DEFAULTS))
     else:  # the firmware makes them, by its SIM_ parameters, set by the session
+        if any(f.kind == "tether-cut" for f in faults or []):
+            raise UserError(
+                "--fault tether-cut cuts flightsim's own object, which ArduCopter's SIM_ "
+                "parameters cannot: fly it without --ardupilot"
+            )
         sitl_faults, own_faults = [], list(faults or [])
     plan = FaultPlan(own_faults, ports, ardupilot is not None) if faults else None
     try:
@@ -380,7 +386,8 @@ def _follow(
             if master.finished:
                 if plan is not None:
                     plan.settle(report, others[0])
-                return "delivered" if master.proc.returncode == 0 else "aborted"
+                codes = {0: "delivered", EXIT_DROPPED: "dropped"}
+                return codes.get(master.proc.returncode, "aborted")
             continue
         try:
             progress = json.loads(line)

@@ -1,0 +1,69 @@
+"""The autopilot's position estimate against its GPS, as ArduPilot's EKF3 fuses it.
+
+Each 3D fix is tested against the estimate (NavEKF3's position innovation test): the squared
+horizontal innovation over the gate, EK3_POS_I_GATE standard deviations (hundredths), of its
+variance, R from EK3_POSNE_M_NSE, plus the estimate's own. A fix that passes is fused, with the
+steady gain of a 5 Hz GPS. One that fails is rejected, and EKF3's ``gps_glitching`` flag is
+set: ArduCopter says "GPS Glitch or Compass error", and "Glitch cleared" once a fix passes
+again. Rejected for GPS_RETRY_TIME_S, the estimate is reset to the GPS, as EKF3 does when
+it has no airspeed sensor; the position targets move with it (ArduCopter's EKF reset
+handling), so the vehicle does not lurch.
+
+The estimate is the airframe's truth plus ``offset_ne_m``: the error the fused fixes have
+left in it.
+"""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+GPS_RETRY_TIME_S = 7.0  # NavEKF3's gpsRetryTimeNoTAS_ms
+GAIN = 0.15  # the Kalman gain of a 5 Hz fix in steady flight (the estimate's variance over R + it)
+GLITCH_TEXT = "GPS Glitch or Compass error"  # ArduCopter's gpsglitch_check()
+CLEARED_TEXT = "Glitch cleared"
+
+
+class GpsFusion:
+    """One autopilot's horizontal position estimate against its GPS (see the module)."""
+
+    def __init__(
+        self, gate_hundredths: float, noise_m: float, messages: list[tuple[int, str]]
+    ) -> None:
+        self.gate_hundredths = gate_hundredths  # EK3_POS_I_GATE
+        self.noise_m = noise_m  # EK3_POSNE_M_NSE
+        self.messages = messages  # the autopilot's (MAV_SEVERITY, text), for STATUSTEXT
+        self.offset_ne_m = (0.0, 0.0)
+        self.glitching = False
+        self.test_ratio = 0.0  # the last fix's: over 1 fails
+        self.last_pass_s: float | None = None
+
+    def fuse(
+        self, time_s: float, fix_error_ne_m: tuple[float, float]
+    ) -> tuple[float, float] | None:
+        """Test and fuse a fix ``fix_error_ne_m`` from the truth; returns the step (north,
+        east) of a reset to the GPS, None otherwise."""
+        on, oe = self.offset_ne_m
+        yn, ye = fix_error_ne_m[0] - on, fix_error_ne_m[1] - oe
+        r = self.noise_m**2
+        variance = r + GAIN * r  # each axis: R, and the estimate's own in steady fusion
+        gate = max(self.gate_hundredths / 100.0, 1.0)
+        self.test_ratio = (yn * yn + ye * ye) / (gate * gate * 2.0 * variance)
+        if self.last_pass_s is None or self.test_ratio <= 1.0:
+            self.last_pass_s = time_s
+            self._glitch(False)
+            self.offset_ne_m = (on + GAIN * yn, oe + GAIN * ye)
+            return None
+        if time_s - self.last_pass_s >= GPS_RETRY_TIME_S:
+            self.last_pass_s = time_s
+            self.test_ratio = 0.0
+            self.offset_ne_m = fix_error_ne_m
+            self._glitch(False)
+            return yn, ye
+        self._glitch(True)
+        return None
+
+    def _glitch(self, glitching: bool) -> None:
+        if glitching != self.glitching:
+            self.glitching = glitching
+            text = GLITCH_TEXT if glitching else CLEARED_TEXT
+            self.messages.append((mavlink.MAV_SEVERITY_CRITICAL, text))

@@ -40,7 +40,7 @@ from mav_master.estimator import (
     PairObservation,
     formation_heading,
 )
-from mav_master.formation import corrections
+from mav_master.formation import corrections, height_correction_mps
 from mav_master.mission_record import LOAD_NAMES, named_value, record
 from mav_master.pair_failsafe import FaultWatch, Follower, PairFaultError
 from mav_master.pair_link import MissionError, PairLink
@@ -49,6 +49,7 @@ from mav_master.policies import Policy, Situation
 ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort in flight
 LAND_TIMEOUT_S = 120.0
 TAKEOFF_TIMEOUT_S = 60.0
+CLIMB_GAIN_PER_S = 1.0  # the take-off's climb slows to this times the height to go
 # TIMESYNC answers from each drone, with every stream on, that the master judges its lag by
 # before the take-off (they come every 0.5 s, while the estimate converges).
 PACE_ANSWERS = 3
@@ -331,15 +332,17 @@ class Mission:
                 raise MissionError(f"not both at {alt_m:g} m within {TAKEOFF_TIMEOUT_S:g} s")
             loads = {s: link.loads[s].load_n for s in self.both}
             ms = round(link.time_s * 1000)
-            shape = self._shape(formation_heading(self._estimators()))
+            across = self._across(formation_heading(self._estimators()))
             for (sysid, other), (dn, de, _) in zip(
-                (self.both, self.both[::-1]), shape, strict=True
+                (self.both, self.both[::-1]), across, strict=True
             ):
                 ahead = heights[sysid] - heights[other] > mission.takeoff_height_gap_m or (
                     loads[sysid] - loads[other] > mission.takeoff_share_gap_n
                     and heights[sysid] >= heights[other]
                 )
-                up = 0.0 if ahead or heights[sysid] > top_m else mission.takeoff_climb_mps
+                # Slowing over the last metre, so as to stop together at the top.
+                to_go_m = max(alt_m - heights[sysid], 0.0)
+                up = 0.0 if ahead else min(mission.takeoff_climb_mps, to_go_m * CLIMB_GAIN_PER_S)
                 link.send(sysid, velocity_setpoint(sysid, (dn, de, -up), 0.0, ms))
             until_s = link.time_s + resend_s
             while link.time_s < until_s:
@@ -555,14 +558,22 @@ class Mission:
         for sysid, msg in zip(self.both, msgs, strict=True):
             self.link.send(sysid, msg)
 
-    def _shape(self, heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    def _across(self, heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
         """Each drone's correction toward the pair's shape (formation.py)."""
+        cfg = self.config
         return corrections(
-            *self._estimators(),
-            heading_rad,
-            self.config.actions.separation_m,
-            self.config.formation,
+            *self._estimators(), heading_rad, cfg.actions.separation_m, cfg.formation
         )
+
+    def _shape(self, heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
+        """The pair's shape, and each drone at the carrying height by its own autopilot's."""
+        shape = self._across(heading_rad)
+        for sysid, correction in zip(self.both, shape, strict=True):
+            height_m = self.link.heights_m.get(sysid)
+            if height_m is not None:
+                alt_m = self.config.mission.takeoff_alt_m
+                correction[2] = height_correction_mps(height_m, alt_m, self.config.formation)
+        return shape
 
     def _estimators(self) -> list[DroneEstimator]:
         return [self.link.estimators[s] for s in self.both]

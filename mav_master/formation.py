@@ -1,4 +1,5 @@
-"""The pair's shape, kept: side by side, ``separation_m`` apart across the heading.
+"""The pair's shape, kept: side by side, ``separation_m`` apart across the heading, each at
+the carrying height.
 
 The actions' setpoints (actions.py) move the two drones open loop; each drone's velocity
 tracking errs a little, and the tethers pull them together, so that over a flight the pair
@@ -6,8 +7,9 @@ would close up until one tether goes slack and the other carries the whole objec
 setpoint is given a horizontal correction toward the shape, from both estimates, once the
 error is beyond ``deadband_m`` (the estimates' noise, and what the policy learned to fly
 with): half of the error beyond it each, times ``gain_per_s``, no faster than ``max_mps``.
-Heights are left to the autopilots: the estimates' come from GPS altitude, a metre noisy,
-and would part them.
+Heights come from each autopilot's own (GLOBAL_POSITION_INT, its barometer and all): the
+estimates' come from GPS altitude, a metre noisy, and would part them. A drone riding higher
+than the other carries more of the object, and at close quarters all of it.
 """
 
 from __future__ import annotations
@@ -38,3 +40,9 @@ def corrections(
     speed = min(config.gain_per_s * (size - config.deadband_m) / 2.0, config.max_mps)
     half = error * speed / size
     return -half, half
+
+
+def height_correction_mps(height_m: float, alt_m: float, config: FormationConfig) -> float:
+    """The down velocity (m/s) that brings a drone at ``height_m`` back to ``alt_m``."""
+    down = config.gain_per_s * (height_m - alt_m)
+    return max(-config.max_mps, min(config.max_mps, down))

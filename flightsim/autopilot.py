@@ -11,8 +11,8 @@ LAND holds its height for FAILSAFE_LAND_PAUSE_S first.
 
 Navigation uses the vehicle's own local NED frame, whose origin is where it started on the
 ground (ArduPilot's EKF origin). Its position estimate is the airframe's truth, moved by the
-GPS fixes EKF3's rules fuse (ekf3_gps.py): a glitch is rejected until the retry time, then
-reset to.
+GPS glitch that EKF3's rules reset it to (ekf3_gps.py): a glitch is rejected until the retry
+time, then reset to.
 """
 
 from __future__ import annotations
@@ -351,7 +351,7 @@ class Autopilot:
     ) -> Output:
         self.time_s = time_s
         on, oe = self.ekf_gps.offset_ne_m
-        if on or oe:  # the estimate: the truth, off by what the fused fixes left in it
+        if on or oe:  # the estimate: the truth, off by a reset to a glitched GPS
             p = nav.pos_ned_m
             nav = nav._replace(pos_ned_m=(p[0] + on, p[1] + oe, p[2]))
         self.nav = nav

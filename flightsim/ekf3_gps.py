@@ -1,16 +1,16 @@
-"""The autopilot's position estimate against its GPS, as ArduPilot's EKF3 fuses it.
+"""The autopilot's position estimate against its GPS, as ArduPilot's EKF3 tests each fix.
 
 Each 3D fix is tested against the estimate (NavEKF3's position innovation test): the squared
 horizontal innovation over the gate, EK3_POS_I_GATE standard deviations (hundredths), of its
-variance, R from EK3_POSNE_M_NSE, plus the estimate's own. A fix that passes is fused, with the
-steady gain of a 5 Hz GPS. One that fails is rejected, and EKF3's ``gps_glitching`` flag is
-set: ArduCopter says "GPS Glitch or Compass error", and "Glitch cleared" once a fix passes
-again. Rejected for GPS_RETRY_TIME_S, the estimate is reset to the GPS, as EKF3 does when
-it has no airspeed sensor; the position targets move with it (ArduCopter's EKF reset
-handling), so the vehicle does not lurch.
+variance, R from EK3_POSNE_M_NSE for each axis. A fix that passes agrees with the estimate.
+One that fails is rejected, and EKF3's ``gps_glitching`` flag is set: ArduCopter says "GPS
+Glitch or Compass error", and "Glitch cleared" once a fix passes again. Rejected for
+GPS_RETRY_TIME_S, the estimate is reset to the GPS, as EKF3 does when it has no airspeed
+sensor; the autopilot moves its position targets with it (ArduCopter's EKF reset handling),
+so that the vehicle does not lurch.
 
-The estimate is the airframe's truth plus ``offset_ne_m``: the error the fused fixes have
-left in it.
+The estimate is the airframe's truth plus ``offset_ne_m``, which only a reset changes: what
+EKF3 makes of the fixes that pass, its blend of their noise with the IMU, is not modelled.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 GPS_RETRY_TIME_S = 7.0  # NavEKF3's gpsRetryTimeNoTAS_ms
-GAIN = 0.15  # the Kalman gain of a 5 Hz fix in steady flight (the estimate's variance over R + it)
 GLITCH_TEXT = "GPS Glitch or Compass error"  # ArduCopter's gpsglitch_check()
 CLEARED_TEXT = "Glitch cleared"
 
@@ -40,18 +39,15 @@ class GpsFusion:
     def fuse(
         self, time_s: float, fix_error_ne_m: tuple[float, float]
     ) -> tuple[float, float] | None:
-        """Test and fuse a fix ``fix_error_ne_m`` from the truth; returns the step (north,
-        east) of a reset to the GPS, None otherwise."""
+        """Test a fix ``fix_error_ne_m`` from the truth; returns the step (north, east) of a
+        reset to the GPS, None otherwise."""
         on, oe = self.offset_ne_m
         yn, ye = fix_error_ne_m[0] - on, fix_error_ne_m[1] - oe
-        r = self.noise_m**2
-        variance = r + GAIN * r  # each axis: R, and the estimate's own in steady fusion
         gate = max(self.gate_hundredths / 100.0, 1.0)
-        self.test_ratio = (yn * yn + ye * ye) / (gate * gate * 2.0 * variance)
+        self.test_ratio = (yn * yn + ye * ye) / (gate * gate * 2.0 * self.noise_m**2)
         if self.last_pass_s is None or self.test_ratio <= 1.0:
             self.last_pass_s = time_s
             self._glitch(False)
-            self.offset_ne_m = (on + GAIN * yn, oe + GAIN * ye)
             return None
         if time_s - self.last_pass_s >= GPS_RETRY_TIME_S:
             self.last_pass_s = time_s

@@ -353,20 +353,22 @@ class Telemetry:
             g.satellites,
         )
 
-    def _estimate(self) -> AirframeState:
-        """The autopilot's estimate (the truth until it first runs)."""
-        return self.vehicle.autopilot.nav or self.world.states[self.vehicle.index]
+    def _estimated_pos_ned_m(self, s: AirframeState) -> tuple[float, float, float]:
+        """The autopilot's estimate of where ``s`` is: off by a reset to a glitched GPS."""
+        on, oe = self.vehicle.autopilot.ekf_gps.offset_ne_m
+        return s.pos_ned_m[0] + on, s.pos_ned_m[1] + oe, s.pos_ned_m[2]
 
     def global_position_int(self) -> tuple:
-        s = self._estimate()
-        lat, lon, alt = self.vehicle.origin.to_geodetic(*s.pos_ned_m)
+        s = self.world.states[self.vehicle.index]
+        pos = self._estimated_pos_ned_m(s)
+        lat, lon, alt = self.vehicle.origin.to_geodetic(*pos)
         vn, ve, vd = s.vel_ned_mps
         return (
             self._time_boot_ms(),
             int(round(lat * 1e7)),
             int(round(lon * 1e7)),
             int(round(alt * 1000)),
-            int(round(-s.pos_ned_m[2] * 1000)),
+            int(round(-pos[2] * 1000)),
             int(vn * 100),
             int(ve * 100),
             int(vd * 100),
@@ -374,8 +376,8 @@ class Telemetry:
         )
 
     def local_position_ned(self) -> tuple:
-        s = self._estimate()
-        return (self._time_boot_ms(), *s.pos_ned_m, *s.vel_ned_mps)
+        s = self.world.states[self.vehicle.index]
+        return (self._time_boot_ms(), *self._estimated_pos_ned_m(s), *s.vel_ned_mps)
 
     def attitude(self) -> tuple:
         a = self.vehicle.attitude

@@ -167,8 +167,8 @@ class Mission:
         """The whole mission; a MissionError on the way aborts it to a hold and a landing."""
         try:
             self.prepare()
-            self._record(policy)
             self.take_off()
+            self._record(policy)
             self._to_goal(policy)
             self._settle()
             self._land()
@@ -190,7 +190,8 @@ class Mission:
     # --- phases -----------------------------------------------------------------------------
 
     def _record(self, policy: Policy) -> None:
-        """The goal, the policy and the state frame, said into the own autopilot's link."""
+        """The goal, the policy and the state frame, said into the own autopilot's link as the
+        pair sets off toward the goal: replay takes the setpoints after it as decisions."""
         link = self.link
         name = Path(policy.name).name
         goal = tuple(float(v) for v in self.goal_ned_m)
@@ -315,10 +316,10 @@ class Mission:
         self.phase = "flight"
 
     def _climb_together(self, alt_m: float) -> None:
-        """Both up to ``alt_m`` by velocity setpoints, each by its own height and share of the
-        object: the one ahead, by ``takeoff_height_gap_m`` or by ``takeoff_share_gap_n`` more
-        of the object at a height no lower, holds until the other has caught up. A drone
-        climbing alone would snatch the object off by its tether."""
+        """Both up to ``alt_m`` by velocity setpoints, each by its own height (its autopilot's)
+        and share of the object: the one ahead, by ``takeoff_height_gap_m`` or by
+        ``takeoff_share_gap_n`` more of the object at a height no lower, holds until the other
+        has caught up. A drone climbing alone would snatch the object off by its tether."""
         link, mission = self.link, self.config.mission
         self._say("take-off", f"both at {mission.takeoff_slack_alt_m:g} m: climbing together")
         top_m = alt_m - mission.takeoff_tolerance_m

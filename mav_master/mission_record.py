@@ -1,7 +1,7 @@
 """What the master says of its mission into its own autopilot link, so that its tlog carries
 it: the goal (three NAMED_VALUE_FLOATs, as ground stations plot them), the policy and state
-frame it flies (a STATUSTEXT), and each drone's share of the object as it goes (two more).
-``mav-master replay`` reads them back from the log.
+frame it flies (a STATUSTEXT, said as the pair sets off), and each drone's share of the
+object as it goes (two more). ``mav-master replay`` reads them back from the log.
 """
 
 from __future__ import annotations
@@ -38,6 +38,11 @@ class MissionRecord:
     goal_ned_m: tuple[float, float, float] | None
     frame: str | None
     policy: str | None
+
+
+def is_record_text(msg: mavlink.MAVLink_message) -> bool:
+    """``msg`` is the STATUSTEXT a master says as the pair sets off toward the goal."""
+    return msg.get_type() == "STATUSTEXT" and _TEXT.match(msg.text) is not None
 
 
 def read_record(messages: list[mavlink.MAVLink_message]) -> MissionRecord:

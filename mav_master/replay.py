@@ -5,10 +5,11 @@ paper's 7-D state is sampled once per action period of the vehicle's own clock i
 ``states.csv``, with x, y, z in master.toml's state frame (home is the midpoint of the
 vehicles' homes; ``goal-heading`` turns each row to that vehicle's own heading, the pair's
 observation to the pair's), and the estimated tracks are drawn into ``trajectory.png``.
-With a policy and two vehicles, each recorded decision of the first vehicle is compared with
-the action the policy picks from the same estimate. A master's own logs are estimated from
-where its estimators started, once its streams were acknowledged, so that the estimate is
-the one it decided on.
+With a policy and two vehicles, each recorded decision of the first vehicle (its setpoints
+after the master's mission record, said as the pair sets off: those before are the
+take-off's) is compared with the action the policy picks from the same estimate. A master's
+own logs are estimated from where its estimators started, once its streams were
+acknowledged, so that the estimate is the one it decided on.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from mav_common.protocol import AUTOPILOT_COMPID, GPS_FIX_3D, home_of
 from mav_master.actions import Action, PeriodGrid
 from mav_master.config import MasterConfig
 from mav_master.estimator import DroneEstimator, PairObservation, PaperState
-from mav_master.mission_record import read_record
+from mav_master.mission_record import is_record_text, read_record
 from mav_master.policies import Policy, Situation
 from mav_master.tlog_reader import read_tlog
 
@@ -134,15 +135,18 @@ def replay(
     period = config.actions.period_s
     pair = vehicles[:2] if policy is not None and len(vehicles) >= 2 else None
     periods = PeriodGrid(period)  # the mission's own grid of decisions
+    set_off = False  # the master has said its mission record: its setpoints are decisions
     for _, msg in messages[_estimators_start(messages) :]:
         sysid = msg.get_srcSystem()
+        if (sysid, msg.get_srcComponent()) == master and is_record_text(msg):
+            set_off = True
         if pair and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
             # Decisions come once a period, on the mission's grid; the setpoints between them
             # are re-sends, each sent before the period ends (however late a loaded master
             # sends it), and the next decision at its end or after, both stamped with the
             # autopilot's exact ms.
             decided_s = msg.time_boot_ms / 1000.0
-            if msg.target_system != pair[0] or decided_s < periods.end_s - 0.0005:
+            if not set_off or msg.target_system != pair[0] or decided_s < periods.end_s - 0.0005:
                 continue
             if all(estimators[s].initialised for s in pair):
                 periods.begin(decided_s)

@@ -81,8 +81,9 @@ def test_the_mirrored_flight_sees_the_mirrored_state() -> None:
 def test_the_episode_takes_off_from_the_ground_and_info_carries_the_truth() -> None:
     env = MasterSlaveCarryEnv()  # the default start: the ground, as in the paper
     obs, info = env.reset(seed=3)
-    # z (up, from the goal at carrying height) of both drones: the take-off reached it
-    assert abs(obs[3]) < 0.6 and abs(obs[10]) < 0.6
+    # Both drones at the carrying height, as their autopilots measure it: the take-off is done.
+    alt_m = env.master.mission.takeoff_alt_m
+    assert all(abs(h - alt_m) < 0.6 for h in env.link.heights_m.values())
     assert env.situation().distance_m > 4.0  # the goal is 5-35 m away
     assert info["payload_attached"] and -info["payload_ned_m"][2] > 1.0
     _, reward, terminated, truncated, info = env.step(0)

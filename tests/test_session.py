@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 from processes import INSTANCE
-from truth import came_down_together, lift_off_s, rows
+from truth import came_down_together, rows
 
 from flightsim.link import tcp_port
 from mav_master.config import load_master
@@ -23,6 +23,7 @@ from mav_master.policies import SHIPPED_POLICY, load_policy
 from mav_master.replay import replay
 from mav_master.stack.session import Child
 
+LIFTED_M = 0.1  # the object this far off the ground: lifted
 BEHIND = (-26.0, -15.0)  # 30 m from home, 150 deg left of the start heading
 
 
@@ -148,15 +149,16 @@ def test_a_lossy_slow_radio_link_with_an_outage_still_delivers(tmp_path) -> None
 
 @pytest.mark.slow
 def test_a_slow_radio_link_takes_both_drones_off_together(tmp_path) -> None:
-    """800 ms each way on the radio link: drone 1 is told to take off as drone 2's command
-    reaches drone 2 (half its round trip after it), not once drone 2's answer is back, so
-    both leave the ground together, within what the SITL's pacing lets a busy machine's
-    master fall behind (drone 2 led by 0.8 s when drone 1 waited for the answer)."""
+    """800 ms each way on the radio link: drone 2 hears every command 0.8 s late, so its
+    first climb, to the slack tethers' height, starts late; the climb together then holds
+    whichever is ahead, and the object lifts off with the two near one height: within the
+    hold's gap, and what a climb of 0.75 m/s covers while drone 2's height comes 0.8 s late."""
     out = tmp_path / "run"
     done = _session(out, "--radio-latency-ms", "800", "--goal", "10,0")
     assert done.returncode == 0, done.stdout + done.stderr
     log = rows(out / "truth.csv")
-    assert abs(lift_off_s(log, 1) - lift_off_s(log, 2)) < 0.5
+    lift = next(r for r in log if -float(r["payload_d_m"]) > LIFTED_M)
+    assert abs(float(lift["v1_d_m"]) - float(lift["v2_d_m"])) < 0.9
     assert "dropped" not in {r["payload_state"] for r in log}
 
 

@@ -27,12 +27,6 @@ def closest_carried_m(log: list[dict[str, str]], goal_ne_m: tuple[float, float])
     )
 
 
-def lift_off_s(log: list[dict[str, str]], vehicle: int, above_m: float = 0.3) -> float:
-    """When drone ``vehicle`` (1 or 2) first rose ``above_m`` over where it started."""
-    start_d_m = float(log[0][f"v{vehicle}_d_m"])
-    return next(float(r["t_s"]) for r in log if start_d_m - float(r[f"v{vehicle}_d_m"]) > above_m)
-
-
 def came_down_together(path: Path) -> list[dict[str, str]]:
     """The truth log's rows, once it shows the pair down together: both drones disarmed near
     each other, and the object never dropped: set down if it was ever lifted clear, else set

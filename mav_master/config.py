@@ -167,10 +167,12 @@ class GeometryConfig:
 
     max_separation_m: float
     glitch_fixes: int
+    glitch_min_m: float
 
     def __post_init__(self) -> None:
         require(self.max_separation_m > 0.0, "pair_geometry.max_separation_m must be > 0")
         require(self.glitch_fixes >= 1, "pair_geometry.glitch_fixes must be at least 1")
+        require(self.glitch_min_m >= 0.0, "pair_geometry.glitch_min_m must not be negative")
 
 
 @dataclass(frozen=True)

@@ -176,6 +176,15 @@ class DroneEstimator:
         self.rejections_in_row = 0
         self._accepted_s = self.time_s
 
+    @property
+    def rejected_off_m(self) -> float:
+        """How far, horizontally, the fixes rejected since one last fitted lie from the
+        estimate, on average."""
+        if not self.rejections_in_row or not self._rejected_offs:
+            return 0.0
+        mean = np.mean(self._rejected_offs, axis=0)
+        return math.hypot(mean[0], mean[1])
+
     def hold_glitch(self) -> None:
         """Take the fixes rejected since one last fitted as a glitch of the GPS, held from now
         on until a fix fits as it comes, and none resetting the estimate (the IMU and the

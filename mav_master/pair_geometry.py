@@ -2,12 +2,12 @@
 them, nor jump while their IMUs say they did not.
 
 Each drone's estimator gates its own GPS fixes (the Mahalanobis test of estimator.py). A run
-of ``glitch_fixes`` rejected fixes on one drone, while the other's fixes fit, is that drone's
-GPS glitch: the healthy drone vouches for the master's clock, attitude and its own fixes,
-and the faulty drone's IMU says it did not move as its GPS says. The master flies on: the
-glitch, the rejected fixes' mean distance from the IMU's prediction, is held, and each fix
-less it is fused (``DroneEstimator.hold_glitch``). Once a fix fits as it comes, the glitch is
-over.
+of ``glitch_fixes`` rejected fixes on one drone, ``glitch_min_m`` or more from its estimate on
+average, while the other's fixes fit, is that drone's GPS glitch: the healthy drone vouches
+for the master's clock, attitude and its own fixes, and the faulty drone's IMU says it did
+not move as its GPS says. The master flies on: the glitch, the rejected fixes' mean distance
+from the IMU's prediction, is held, and each fix less it is fused
+(``DroneEstimator.hold_glitch``). Once a fix fits as it comes, the glitch is over.
 
 Estimates further apart than ``max_separation_m`` (the tethers' reach, and the estimates'
 error) are a position fault that names no drone (a drift no single fix betrays, or both GPS
@@ -50,6 +50,7 @@ class PairGeometry:
             self.events.append(GpsEvent(sysid, False, t_s, estimator.fix_off_m))
         elif (
             estimator.rejections_in_row >= self.config.glitch_fixes
+            and estimator.rejected_off_m >= self.config.glitch_min_m
             and other.rejections_in_row == 0
             and other.glitch_ned_m is None
             and other.initialised

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import statistics
 import sys
 from pathlib import Path
@@ -56,6 +57,10 @@ def true_shares(truth: dict[str, list]) -> dict[int, list[float]]:
     return shares
 
 
+def _text(path: Path) -> str:
+    return path.read_text() if path.exists() else ""
+
+
 def compare(run: Path, min_height_m: float) -> dict[str, object]:
     truth = read_truth(run / "truth.csv")
     t = truth["t_s"]
@@ -66,7 +71,8 @@ def compare(run: Path, min_height_m: float) -> dict[str, object]:
         if truth["payload_state"][k] == "attached" and -truth["payload_d_m"][k] > 0.05
     ]
     lift_s = t[lifted[0]] if lifted else math.inf
-    result: dict[str, object] = {"run": str(run)}
+    said = re.search(r"world: object ([0-9.]+ kg)", _text(run / "sitl.log"))
+    result: dict[str, object] = {"run": str(run), "object": said.group(1) if said else "?"}
     est = estimates(run)
     for i in (1, 2):
         errors, truths = [], []
@@ -105,7 +111,7 @@ def plot(results: list[dict[str, object]], out: Path) -> None:
             ax.plot(*zip(*est[i], strict=True), color=colour, lw=1.6, label=f"drone {i} estimate")
         ax.set_ylim(-1.0, max(max(shares[1]), max(shares[2]), 1.0) * 1.3)
         ax.set_ylabel("share, N")
-        ax.set_title(Path(r["run"]).name, fontsize=9)
+        ax.set_title(f"{Path(r['run']).name}: {r['object']}", fontsize=9)
     axes[-1, 0].set_xlabel("t, s (simulated)")
     axes[0, 0].legend(fontsize=7, ncol=4, loc="upper right")
     fig.tight_layout()

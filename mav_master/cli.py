@@ -190,6 +190,9 @@ def _replay(args: argparse.Namespace, config: MasterConfig) -> int:
     print(f"goal {north:g} N, {east:g} E ({where})")
     print(f"wrote {result.rows} states to {args.out / 'states.csv'}")
     print(f"and the tracks to {args.out / 'trajectory.png'}")
+    if result.shares:
+        print(f"and the master's {result.shares} estimates of each drone's share of the object")
+        print(f"  (NAMED_VALUE_FLOAT load1_n, load2_n) to {args.out / 'loads.csv'}")
     if policy is not None:
         if result.agreement is None:
             print("no recorded setpoints of a pair to compare the policy with")

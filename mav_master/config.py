@@ -214,6 +214,12 @@ class MasterConfig:
     formation: FormationConfig
     load: LoadConfig
 
+    def __post_init__(self) -> None:
+        require(
+            self.formation.max_mps < self.actions.forward_speed_mps / 2.0,
+            "formation.max_mps must be under half actions.forward_speed_mps",
+        )
+
 
 def load_master(path: Path = DEFAULT_MASTER) -> MasterConfig:
     return load_toml(MasterConfig, Path(path))

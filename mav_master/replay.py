@@ -4,7 +4,8 @@ Every vehicle in the logs (any sysid whose autopilot sends GPS_RAW_INT) gets its
 paper's 7-D state is sampled once per action period of the vehicle's own clock into
 ``states.csv``, with x, y, z in master.toml's state frame (home is the midpoint of the
 vehicles' homes; ``goal-heading`` turns each row to that vehicle's own heading, the pair's
-observation to the pair's), and the estimated tracks are drawn into ``trajectory.png``.
+observation to the pair's), and the estimated tracks are drawn into ``trajectory.png``; the
+master's estimates of each drone's share of the object go into ``loads.csv``.
 With a policy and two vehicles, each recorded decision of the first vehicle (its setpoints
 after the master's mission record, said as the pair sets off: those before are the
 take-off's) is compared with the action the policy picks from the same estimate. A master's
@@ -31,11 +32,12 @@ from mav_common.protocol import AUTOPILOT_COMPID, GPS_FIX_3D, home_of
 from mav_master.actions import Action, PeriodGrid
 from mav_master.config import MasterConfig
 from mav_master.estimator import DroneEstimator, PairObservation, PaperState
-from mav_master.mission_record import is_record_text, read_record
+from mav_master.mission_record import LOAD_NAMES, is_record_text, read_record
 from mav_master.policies import Policy, Situation
 from mav_master.tlog_reader import read_tlog
 
 STATE_COLUMNS = ["t_s", "sysid", "d_m", "x_m", "y_m", "z_m", "droll_rad", "dpitch_rad", "dyaw_rad"]
+LOAD_COLUMNS = ["t_s", "drone", "share_n"]  # the master's load1_n and load2_n, as it said them
 WANTED = (
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
     mavlink.MAVLINK_MSG_ID_ATTITUDE,
@@ -68,18 +70,22 @@ class ReplayResult:
     goal_ne_m: tuple[float, float] = (0.0, 0.0)
     goal_recorded: bool = False  # read from the master's own record in the logs
     decisions: list[np.ndarray] = field(default_factory=list)  # each compared one's 14-D input
+    shares: int = 0  # the master's estimates of the drones' shares of the object, in loads.csv
 
     def plot(self, out_png: Path) -> None:
         plot_tracks(self.tracks, out_png, self.goal_ne_m)
 
 
-def recorded_action(msg: mavlink.MAVLink_message, heading_rad: float) -> Action | None:
+def recorded_action(
+    msg: mavlink.MAVLink_message, heading_rad: float, forward_mps: float
+) -> Action | None:
     """The action a recorded setpoint of the left (master's) drone stands for; None if it
-    holds still."""
+    holds (its velocity then only the pair's shape's correction, under half ``forward_mps``:
+    formation.py)."""
     if abs(msg.yaw_rate) > 1e-3:
         return Action.RIGHT if msg.yaw_rate > 0 else Action.LEFT
     along = msg.vx * math.cos(heading_rad) + msg.vy * math.sin(heading_rad)
-    return Action.FORWARD if along > 1e-3 else None
+    return Action.FORWARD if along > forward_mps / 2.0 else None
 
 
 def replay(
@@ -136,10 +142,15 @@ def replay(
     pair = vehicles[:2] if policy is not None and len(vehicles) >= 2 else None
     periods = PeriodGrid(period)  # the mission's own grid of decisions
     set_off = False  # the master has said its mission record: its setpoints are decisions
+    shares: list[list[float]] = []  # the master's estimates of each drone's share of the object
     for _, msg in messages[_estimators_start(messages) :]:
         sysid = msg.get_srcSystem()
-        if (sysid, msg.get_srcComponent()) == master and is_record_text(msg):
-            set_off = True
+        if (sysid, msg.get_srcComponent()) == master:
+            set_off = set_off or is_record_text(msg)
+            if msg.get_type() == "NAMED_VALUE_FLOAT" and msg.name in LOAD_NAMES:
+                shares.append(
+                    [msg.time_boot_ms / 1000.0, LOAD_NAMES.index(msg.name) + 1, msg.value]
+                )
         if pair and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
             # Decisions come once a period, on the mission's grid; the setpoints between them
             # are re-sends, each sent before the period ends (however late a loaded master
@@ -151,7 +162,8 @@ def replay(
             if all(estimators[s].initialised for s in pair):
                 periods.begin(decided_s)
                 situation = Situation.of([estimators[s] for s in pair], goal, config)
-                recorded = recorded_action(msg, situation.heading_rad)
+                forward_mps = config.actions.forward_speed_mps
+                recorded = recorded_action(msg, situation.heading_rad, forward_mps)
                 obs = observation.sample([estimators[s] for s in pair], goal)  # every decision
                 if recorded is not None:
                     chosen = policy.act(obs, situation)
@@ -179,7 +191,9 @@ def replay(
             next_sample[sysid] = t + period
             state = states[sysid].sample(est, goal, est.attitude_rad[2])
             rows.append([round(t, 3), sysid, *[float(v) for v in state]])
-    _write_states(out_dir, rows)
+    _write_csv(out_dir / "states.csv", STATE_COLUMNS, rows)
+    if shares:
+        _write_csv(out_dir / "loads.csv", LOAD_COLUMNS, shares)
     return ReplayResult(
         frames,
         bad,
@@ -193,6 +207,7 @@ def replay(
         (float(goal[0]), float(goal[1])),
         goal_recorded,
         decisions,
+        len(shares),
     )
 
 
@@ -252,12 +267,12 @@ def _origin(
     return GeoOrigin.midpoint([homes.get(s, first_fix[s]) for s in vehicles]), vehicles
 
 
-def _write_states(out_dir: Path, rows: list[list[float]]) -> None:
+def _write_csv(path: Path, columns: list[str], rows: list[list[float]]) -> None:
     try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        with open(out_dir / "states.csv", "w", newline="") as fh:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "w", newline="") as fh:
             writer = csv.writer(fh)
-            writer.writerow(STATE_COLUMNS)
+            writer.writerow(columns)
             writer.writerows(rows)
     except OSError as exc:
-        raise UserError(f"cannot write into {out_dir}: {exc.strerror}") from None
+        raise UserError(f"cannot write into {path.parent}: {exc.strerror}") from None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import signal
@@ -77,6 +78,11 @@ def test_the_main_job_delivers_and_leaves_a_complete_run_folder(
     logs = [out / "tlogs" / f"master-{link}.tlog" for link in ("autopilot", "radio")]
     result = replay(logs, config, tmp_path / "replay", None, policy)
     assert result.goal_recorded and result.compared >= 10 and result.agreement == 1.0, result
+    # ... and shows the master's estimate of each drone's share of the object, as it said it.
+    with open(tmp_path / "replay" / "loads.csv", newline="") as fh:
+        shares = list(csv.DictReader(fh))
+    assert result.shares == len(shares) and {r["drone"] for r in shares} == {"1", "2"}
+    assert max(float(r["share_n"]) for r in shares) > 1.0  # the object, carried
     north, east, _ = config.mission.goal_ned_m(goal)
     assert result.goal_ne_m == pytest.approx((north, east))
     # The numpy policy that flew and the torch network it was exported from, on each decision.

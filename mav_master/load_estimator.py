@@ -105,7 +105,6 @@ class ObjectWatch:
         self.config = config
         self.estimators = estimators
         self.state = "attached"
-        self.since_s: float | None = None  # when the state last changed
         self.carried_n: dict[int, float] = {}  # each share's reference, once lifted
         self._crossing_since_s: float | None = None  # the shares crossing toward a change
         self._updated_s: dict[int, float] = {}
@@ -119,30 +118,30 @@ class ObjectWatch:
         cfg = self.config
         loads = {s: e.load_n for s, e in self.estimators.items()}
         if self.state == "attached" or (self.state == "set down" and not landing):
-            if not all(load > cfg.lifted_n for load in loads.values()):
-                self._crossing_since_s = None
-                return None
-            if self._crossing_since_s is None:
-                self._crossing_since_s = t_s
-            if t_s - self._crossing_since_s < cfg.confirm_s:
+            if not self._held(t_s, all(load > cfg.lifted_n for load in loads.values())):
                 return None
             self.carried_n = dict(loads)
             self._updated_s = {s: e.time_s for s, e in self.estimators.items()}
-            return self._change(t_s, "lifted", loads)
+            return self._change("lifted", loads)
         if self.state != "lifted":
             return None
         low = [s for s, load in loads.items() if load < cfg.dropped_fraction * self.carried_n[s]]
         if not low:
-            self._crossing_since_s = None
             self._follow(loads)
+        if not self._held(t_s, bool(low)):
             return None
+        if landing:
+            return self._change("set down", loads) if len(low) == len(loads) else None
+        return self._change("dropped", loads)
+
+    def _held(self, t_s: float, crossing: bool) -> bool:
+        """The shares have been ``crossing`` toward a change for ``confirm_s``."""
+        if not crossing:
+            self._crossing_since_s = None
+            return False
         if self._crossing_since_s is None:
             self._crossing_since_s = t_s
-        if t_s - self._crossing_since_s < cfg.confirm_s:
-            return None
-        if landing and len(low) == len(loads):
-            return self._change(t_s, "set down", loads)
-        return None if landing else self._change(t_s, "dropped", loads)
+        return t_s - self._crossing_since_s >= self.config.confirm_s
 
     def _follow(self, loads: dict[int, float]) -> None:
         """Each lifted share's reference follows it, over CARRIED_TAU_S of its drone's clock."""
@@ -153,12 +152,11 @@ class ObjectWatch:
                 self.carried_n[sysid] += a * (loads[sysid] - self.carried_n[sysid])
                 self._updated_s[sysid] = estimator.time_s
 
-    def _change(self, t_s: float, state: str, loads: dict[int, float]) -> str:
-        self.state, self.since_s, self._crossing_since_s = state, t_s, None
-        shares = ", ".join(
+    def _change(self, state: str, loads: dict[int, float]) -> str:
+        self.state, self._crossing_since_s = state, None
+        self.why = ", ".join(
             f"drone {s} {load:.1f} N"
             + (f" of {self.carried_n[s]:.1f} N" if state != "lifted" else "")
             for s, load in loads.items()
         )
-        self.why = shares
         return state

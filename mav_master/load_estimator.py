@@ -14,8 +14,8 @@ Kalman filter smooths it, one random-walk state per drone, at each SERVO_OUTPUT_
 
 ``ObjectWatch`` reads both shares: *attached* on the ground, *lifted* once both carry more
 than ``lifted_n``, then *dropped* (in flight: either share) or *set down* (landing: both)
-once they stay below ``dropped_fraction`` of what they carried for ``confirm_s``. Set down,
-it stays so for the rest of the landing.
+once they stay below ``dropped_fraction`` of an even share of what the pair carried, for
+``confirm_s``. Set down, it stays so for the rest of the landing.
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ from pymavlink.dialects.v20.ardupilotmega import MAVLink_message
 from mav_master.config import LoadConfig
 
 G_MPS2 = 9.80665
-CARRIED_TAU_S = 5.0  # a lifted share's reference follows it this slowly
+CARRIED_TAU_S = 2.0  # what the pair carries follows the shares' sum this slowly (a lift-off's
+# snatch, in the first second, fades from it)
 
 
 class LoadEstimator:
@@ -105,9 +106,11 @@ class ObjectWatch:
         self.config = config
         self.estimators = estimators
         self.state = "attached"
-        self.carried_n: dict[int, float] = {}  # each share's reference, once lifted
+        # What the pair carries, once lifted, and the time it was last followed: each drone's
+        # share is judged against an even share of it (the pair keeps its shape, formation.py).
+        self.carried_n = 0.0
+        self._carried_at_s = 0.0
         self._crossing_since_s: float | None = None  # the shares crossing toward a change
-        self._updated_s: dict[int, float] = {}
         self.why = ""  # the shares that made the last change
 
     def update(self, t_s: float, landing: bool) -> str | None:
@@ -120,14 +123,14 @@ class ObjectWatch:
         if self.state == "attached" or (self.state == "set down" and not landing):
             if not self._held(t_s, all(load > cfg.lifted_n for load in loads.values())):
                 return None
-            self.carried_n = dict(loads)
-            self._updated_s = {s: e.time_s for s, e in self.estimators.items()}
+            self.carried_n, self._carried_at_s = sum(loads.values()), t_s
             return self._change("lifted", loads)
         if self.state != "lifted":
             return None
-        low = [s for s, load in loads.items() if load < cfg.dropped_fraction * self.carried_n[s]]
+        even_n = self.carried_n / len(loads)
+        low = [s for s, load in loads.items() if load < cfg.dropped_fraction * even_n]
         if not low:
-            self._follow(loads)
+            self._follow(t_s, sum(loads.values()))
         if not self._held(t_s, bool(low)):
             return None
         if landing:
@@ -143,20 +146,17 @@ class ObjectWatch:
             self._crossing_since_s = t_s
         return t_s - self._crossing_since_s >= self.config.confirm_s
 
-    def _follow(self, loads: dict[int, float]) -> None:
-        """Each lifted share's reference follows it, over CARRIED_TAU_S of its drone's clock."""
-        for sysid, estimator in self.estimators.items():
-            dt = estimator.time_s - self._updated_s[sysid]
-            if dt > 0.0:
-                a = min(dt / CARRIED_TAU_S, 1.0)
-                self.carried_n[sysid] += a * (loads[sysid] - self.carried_n[sysid])
-                self._updated_s[sysid] = estimator.time_s
+    def _follow(self, t_s: float, total_n: float) -> None:
+        """What the pair carries follows the shares' sum, over CARRIED_TAU_S."""
+        a = min(max(t_s - self._carried_at_s, 0.0) / CARRIED_TAU_S, 1.0)
+        self.carried_n += a * (total_n - self.carried_n)
+        self._carried_at_s = t_s
 
     def _change(self, state: str, loads: dict[int, float]) -> str:
         self.state, self._crossing_since_s = state, None
         self.why = ", ".join(
             f"drone {s} {load:.1f} N"
-            + (f" of {self.carried_n[s]:.1f} N" if state != "lifted" else "")
+            + (f" of {self.carried_n / len(loads):.1f} N" if state != "lifted" else "")
             for s, load in loads.items()
         )
         return state

@@ -325,6 +325,7 @@ class Mission:
         top_m = alt_m - mission.takeoff_tolerance_m
         resend_s = 1.0 / self.config.actions.resend_hz
         give_up_s = link.time_s + TAKEOFF_TIMEOUT_S
+        up_mps = dict.fromkeys(self.both, 0.0)  # each drone's climb, as last sent
         while True:
             heights = dict(zip(self.both, self._heights(), strict=True))
             if all(h > top_m for h in heights.values()):
@@ -341,9 +342,13 @@ class Mission:
                     loads[sysid] - loads[other] > mission.takeoff_share_gap_n
                     and heights[sysid] >= heights[other]
                 )
-                # Slowing over the last metre, so as to stop together at the top.
-                to_go_m = max(alt_m - heights[sysid], 0.0)
+                # Slowing over the last metre, so as to stop together at the top: from where
+                # the drone will be when this setpoint reaches it, its height having come a
+                # round trip late (drone 2's, over a slow radio, by a second or more).
+                coming_m = heights[sysid] + up_mps[sysid] * link.round_trip_s(sysid)
+                to_go_m = max(alt_m - coming_m, 0.0)
                 up = 0.0 if ahead else min(mission.takeoff_climb_mps, to_go_m * CLIMB_GAIN_PER_S)
+                up_mps[sysid] = up
                 link.send(sysid, velocity_setpoint(sysid, (dn, de, -up), 0.0, ms))
             until_s = link.time_s + resend_s
             while link.time_s < until_s:

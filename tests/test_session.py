@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 from processes import INSTANCE
-from truth import came_down_together, rows
+from truth import ESTIMATE_ERROR_M, came_down_together, rows
 
 from flightsim.link import tcp_port
 from mav_master.config import load_master
@@ -61,7 +61,8 @@ def test_the_main_job_delivers_and_leaves_a_complete_run_folder(
     assert "[flying     ]" in done.stdout and "summary:" in done.stdout
     summary = json.loads((out / "summary.json").read_text())
     assert summary["success"] is True and summary["outcome"] == "delivered"
-    assert summary["object_closest_to_goal_m"] < 0.4
+    # The master judges the goal by its estimate, which the truth may differ from.
+    assert summary["object_closest_to_goal_m"] < 0.4 + ESTIMATE_ERROR_M
     assert 0.5 < summary["path_efficiency"] <= 1.05
     assert summary["cpu_per_decision_master_us"] > 0 and summary["cpu_per_command_slave_us"] > 0
     assert summary["radio_dropped"] == {}

@@ -50,6 +50,7 @@ ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort in flight
 LAND_TIMEOUT_S = 120.0
 TAKEOFF_TIMEOUT_S = 60.0
 CLIMB_GAIN_PER_S = 1.0  # the take-off's climb slows to this times the height to go
+SLACK_REACHED_M = 0.2  # both this close below takeoff_slack_alt_m: the climb together begins
 # TIMESYNC answers from each drone, with every stream on, that the master judges its lag by
 # before the take-off (they come every 0.5 s, while the estimate converges).
 PACE_ANSWERS = 3
@@ -308,7 +309,10 @@ class Mission:
         link.command(self.both, mavlink.MAV_CMD_NAV_TAKEOFF, *(0, 0, 0, 0, 0, 0, slack_m))
         self.log.takeoff_s = link.time_s
         link.wait_until(
-            lambda: self._takeoff_heard() and all(h > slack_m - 0.2 for h in self._heights()),
+            lambda: (
+                self._takeoff_heard()
+                and all(h > slack_m - SLACK_REACHED_M for h in self._heights())
+            ),
             TAKEOFF_TIMEOUT_S,
             f"both at {slack_m:g} m",
         )

@@ -11,8 +11,9 @@ ArduPilot SITL's instances (``-I N``) do.
 The physics process (sitl.py, through link_process.py's ``LinkProcess``) hands over messages
 as specs (message_spec.py), in the order it made them, each with the simulated time it was
 made at and whom it is for: every TCP client and the UDP port (a stream), or one client (a
-reply). The link packs each with its vehicle's sequence number, writes the tlog and sends
-it. What a client sends, it hands back frame by frame, and it says when a client joins or
+reply). As ArduPilot numbers each channel's frames apart, every TCP client and the UDP port
+has its own sequence numbers: the link packs a message once for each channel it goes to,
+writes the tlog (a stream as the UDP port gets it, a reply as its client does) and sends it. What a client sends, it hands back frame by frame, and it says when a client joins or
 goes. The two speak in link_records.py's records over a Unix socket pair.
 
 The link never blocks on the physics process. While idle it looks at the socket pair every
@@ -71,9 +72,15 @@ def udp_port(index: int, instance: int = 0) -> int:
 # --- the link process ---------------------------------------------------------------------
 
 
+def channel_packer(sysid: int) -> mavlink.MAVLink:
+    """One channel's packer: the vehicle's ids, and that channel's own sequence numbers."""
+    return mavlink.MAVLink(None, srcSystem=sysid, srcComponent=AUTOPILOT_COMPID)
+
+
 @dataclass
 class _Client:
     sock: socket.socket
+    packer: mavlink.MAVLink
     parser: mavlink.MAVLink = field(default_factory=lambda: robust_parser())
     outbox: bytearray = field(default_factory=bytearray)  # whole frames not yet sent
 
@@ -86,8 +93,8 @@ def robust_parser() -> mavlink.MAVLink:
 
 
 class Endpoint:
-    """One vehicle's sockets (a TCP server with its clients, and a UDP sender), its sequence
-    numbers and its tlog."""
+    """One vehicle's sockets (a TCP server with its clients, and a UDP sender), each with its
+    own sequence numbers, and its tlog."""
 
     def __init__(
         self,
@@ -98,7 +105,7 @@ class Endpoint:
         on_client: Callable[[str, int, int], None],
     ) -> None:
         self.index = index
-        self.mav = mavlink.MAVLink(None, srcSystem=index + 1, srcComponent=AUTOPILOT_COMPID)
+        self.udp_packer = channel_packer(index + 1)
         self.selector = selector
         self.tlog = tlog
         # ("joined" or "gone", vehicle index, client id) as a client comes and goes
@@ -131,7 +138,7 @@ class Endpoint:
             return
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.clients[client_id] = _Client(sock)
+        self.clients[client_id] = _Client(sock, channel_packer(self.index + 1))
         self.selector.register(sock, selectors.EVENT_READ, (self, client_id))
         self.on_client("joined", self.index, client_id)
 
@@ -153,8 +160,7 @@ class Endpoint:
                 heard.append((bytes(msg.data), msg.reason))
             else:
                 frame = bytes(msg.get_msgbuf())
-                if self.tlog is not None:
-                    self.tlog.write(frame)
+                self._log(frame)
                 heard.append((frame, None))
         return heard
 
@@ -165,22 +171,32 @@ class Endpoint:
         self.on_client("gone", self.index, client_id)
 
     def send(self, msg_id: int, args: tuple, client_id: int) -> None:
-        """Pack one message and queue it for ``client_id``, or as a stream. A client too slow
-        to keep up loses whole frames, never parts of one, so its stream stays in sync."""
-        frame = pack_frame(self.mav, message_of((msg_id, args)))
+        """Pack one message for ``client_id``, or as a stream for every channel, and queue it."""
+        msg = message_of((msg_id, args))
+        if client_id == ALL_CLIENTS:
+            frame = pack_frame(self.udp_packer, msg)
+            self._udp_frames.append(frame)
+            self._log(frame)
+            for client in self.clients.values():
+                self._queue(client, pack_frame(client.packer, msg))
+            return
+        client = self.clients.get(client_id)
+        if client is not None:  # a client gone: its reply with it
+            frame = pack_frame(client.packer, msg)
+            self._log(frame)
+            self._queue(client, frame)
+
+    def _log(self, frame: bytes) -> None:
         if self.tlog is not None:
             self.tlog.write(frame)
-        if client_id == ALL_CLIENTS:
-            clients = list(self.clients.values())
-            self._udp_frames.append(frame)
+
+    def _queue(self, client: _Client, frame: bytes) -> None:
+        """A client too slow to keep up loses whole frames, never parts of one, so its stream
+        stays in sync (and its sequence numbers show the loss)."""
+        if len(client.outbox) + len(frame) > MAX_OUTBOX_BYTES:
+            self.errors["client too slow: frame skipped"] += 1
         else:
-            client = self.clients.get(client_id)
-            clients = [] if client is None else [client]  # a client gone: its reply with it
-        for client in clients:
-            if len(client.outbox) + len(frame) > MAX_OUTBOX_BYTES:
-                self.errors["client too slow: frame skipped"] += 1
-            else:
-                client.outbox += frame
+            client.outbox += frame
 
     def flush(self) -> None:
         """Send what is queued: each client's frames in one call, and the UDP frames in as few

@@ -397,15 +397,10 @@ def test_a_killed_sitl_takes_its_link_process_and_ports_with_it(tmp_path) -> Non
 def test_a_ground_station_on_udp_gets_whole_frames_and_every_stream(sitl) -> None:
     """Vehicle 2's UDP telemetry, read by a raw socket: each datagram holds whole frames (a
     poll's frames share datagrams, as ArduPilot's do), none larger than UDP_DATAGRAM_BYTES,
-    and the streams a client asked for all arrive, each in order of its sender's sequence
-    numbers."""
+    and the streams a client asked for all arrive. The UDP port is a channel of its own, as
+    each of ArduPilot's is: its sequence numbers run on without a gap while a TCP client is
+    answered (each answer numbered on the TCP channel alone)."""
     asking = SimLink(2, pace=False)  # over TCP: the UDP side only listens
-    # Every answer to its asking (sent on TCP alone, each taking a sequence number) has come
-    # before the UDP stream is read.
-    for _ in DEFAULT_INTERVALS_S:
-        asking.wait_message(
-            "COMMAND_ACK", 5.0, lambda m: m.command == ML.MAV_CMD_SET_MESSAGE_INTERVAL, False
-        )
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", PORTS.gcs_udp(1)))
     sock.settimeout(5.0)
@@ -417,6 +412,7 @@ def test_a_ground_station_on_udp_gets_whole_frames_and_every_stream(sitl) -> Non
             assert len(datagram) <= UDP_DATAGRAM_BYTES
             messages = parser.parse_buffer(datagram) or []
             assert parser.buf_len() == 0  # nothing left over: whole frames only
+            asking.conn.mav.param_request_read_send(2, 1, b"SYSID_THISMAV", -1)  # answered on TCP
             frames_per_datagram.append(len(messages))
             for msg in messages:
                 assert msg.get_srcSystem() == 2
@@ -446,7 +442,7 @@ def test_a_sitl_behind_the_wall_clock_still_sends_every_frame_whole_and_in_order
         assert link.command(ML.MAV_CMD_SET_MESSAGE_INTERVAL, ML.MAVLINK_MSG_ID_ATTITUDE, 1e4) == (
             ACCEPTED
         )
-        link.close()  # from here on, only the streams take sequence numbers
+        link.close()
         sock.bind(("127.0.0.1", PORTS.gcs_udp(1)))
         sock.settimeout(5.0)
         parser = ML.MAVLink(None)
@@ -463,9 +459,7 @@ def test_a_sitl_behind_the_wall_clock_still_sends_every_frame_whole_and_in_order
         sock.close()
         proc.stop()
     assert parser.total_receive_errors == 0
-    # The first few may hold the COMMAND_ACK's sequence number (sent to TCP only), when a
-    # busy link process sent them after this test bound its socket.
-    for seqs, stamps in datagrams[10:]:
+    for seqs, stamps in datagrams:
         assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False)), seqs
         assert all(9 <= b - a <= 11 for a, b in zip(stamps, stamps[1:], strict=False)), stamps
     firsts = [stamps[0] for _, stamps in datagrams if stamps]

@@ -13,7 +13,8 @@ as specs (message_spec.py), in the order it made them, each with the simulated t
 made at and whom it is for: every TCP client and the UDP port (a stream), or one client (a
 reply). As ArduPilot numbers each channel's frames apart, every TCP client and the UDP port
 has its own sequence numbers: the link packs a message once for each channel it goes to,
-writes the tlog (a stream as the UDP port gets it, a reply as its client does) and sends it. What a client sends, it hands back frame by frame, and it says when a client joins or
+writes the tlog (a stream as the UDP port gets it, a reply as its client does) and sends
+it. What a client sends, it hands back frame by frame, and it says when a client joins or
 goes. The two speak in link_records.py's records over a Unix socket pair.
 
 The link never blocks on the physics process. While idle it looks at the socket pair every

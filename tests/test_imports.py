@@ -18,6 +18,7 @@ from blocking import blocker
 import mav_master
 
 SIMULATOR_AND_LEARNING = ("jsbsim", "torch", "gymnasium", "matplotlib")
+GUIDED_TLOG = "arducopter-sitl-guided.tlog"  # a real ArduCopter SITL's, in shared/data
 
 
 def _run(code: str, blocked: tuple[str, ...] = ()) -> tuple[int, set[str], str]:
@@ -110,6 +111,39 @@ def test_the_companion_never_imports_the_lab_or_the_stack() -> None:
             m for m in _imports(path) if m.startswith(("mav_master.lab", "mav_master.stack"))
         }
         assert not outside, (path.name, outside)
+
+
+def _companion_modules() -> list[Path]:
+    """What flies on a companion computer: mav_common, mav_slave, and mav_master's own
+    modules (not its lab, nor its stack of simulated processes)."""
+    root = Path(mav_master.__file__).parents[1]
+    return [
+        *(root / "mav_common").glob("*.py"),
+        *(root / "mav_slave").glob("*.py"),
+        *(root / "mav_master").glob("*.py"),
+    ]
+
+
+def test_no_companion_module_imports_the_simulator() -> None:
+    """Not at its top, nor inside a function: replay, the mission, the relay and what they
+    share run where there is no simulator."""
+    modules = _companion_modules()
+    assert {"replay.py", "fly.py", "relay.py", "plot.py"} <= {p.name for p in modules}
+    for path in modules:
+        simulator = {m for m in _imports(path) if m == "flightsim" or m.startswith("flightsim.")}
+        assert not simulator, (str(path), simulator)
+
+
+def test_replay_runs_without_the_simulator(tmp_path) -> None:
+    """``replay`` of a real tlog, with flightsim and jsbsim unimportable, writes its states
+    and its picture."""
+    tlog = Path(__file__).resolve().parents[2] / "shared" / "data" / "tlogs" / GUIDED_TLOG
+    argv = ["replay", str(tlog), "--out", str(tmp_path / "out")]
+    code = f"import mav_master.cli\nrc = mav_master.cli.main({json.dumps(argv)})\n"
+    rc, modules, err = _run(code, blocked=("flightsim", "jsbsim", "torch", "gymnasium"))
+    assert rc == 0, err
+    assert {p.name for p in (tmp_path / "out").iterdir()} >= {"states.csv", "trajectory.png"}
+    assert not modules & {"flightsim", "jsbsim", "torch"}
 
 
 def test_a_lab_command_without_torch_says_which_extra_to_install(tmp_path) -> None:

@@ -24,7 +24,6 @@ from pymavlink import mavutil
 from flightsim.copter_params import load_parm
 from flightsim.link import UDP_DATAGRAM_BYTES, tcp_port
 from flightsim.sim_params import SimParams
-from flightsim.telemetry import DEFAULT_INTERVALS_S
 from flightsim.world_config import DEFAULT_WORLD
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
 from mav_master.stack.session import Child

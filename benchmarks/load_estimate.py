@@ -24,7 +24,8 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from flightsim.plot import plt, read_truth
+from flightsim.plot import read_truth
+from mav_common.plot import pyplot
 from mav_master.mission_record import LOAD_NAMES
 
 ATTACH_BELOW_CG_M = 0.08  # world.toml's airframe.attach_below_cg_m
@@ -103,6 +104,7 @@ def compare(run: Path, min_height_m: float) -> dict[str, object]:
 
 
 def plot(results: list[dict[str, object]], out: Path) -> None:
+    plt = pyplot()
     fig, axes = plt.subplots(len(results), 1, figsize=(9, 2.4 * len(results)), squeeze=False)
     for ax, r in zip(axes[:, 0], results, strict=True):
         t, shares, est = r["_series"]

@@ -335,7 +335,8 @@ def _demo(args: argparse.Namespace) -> int:
         pattern.land(world)
     finally:
         world.close()
-    from flightsim.plot import plot_tracks, truth_tracks  # matplotlib only when it is needed
+    from flightsim.plot import truth_tracks
+    from mav_common.plot import plot_tracks
 
     png = args.out / "track.png"
     plot_tracks(truth_tracks(truth), png)

@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.plot import Track, plot_tracks
 from mav_common.errors import UserError
 from mav_common.firmware import RENAMED_IN_4_7
 from mav_common.gcs_failsafe import gcs_failsafe_params
 from mav_common.geo import GeoOrigin
+from mav_common.plot import Track, plot_tracks
 from mav_common.protocol import AUTOPILOT_COMPID, GPS_FIX_3D, home_of
 from mav_master.actions import Action, PeriodGrid
 from mav_master.config import MasterConfig

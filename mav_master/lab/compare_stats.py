@@ -138,7 +138,9 @@ def contrast_of(
 
 
 def plot_curves(runs: list[dict[str, object]], variants: list[str], out_png: Path) -> None:
-    from flightsim.plot import plt
+    from mav_common.plot import pyplot
+
+    plt = pyplot()
 
     fig, (ax_s, ax_r) = plt.subplots(1, 2, figsize=(14, 5.5))
     for name in variants:

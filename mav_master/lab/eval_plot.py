@@ -16,7 +16,9 @@ ARC_STEPS = 12
 def plot_success_map(report: dict[str, object], band_edges_m: list[float], out_png: Path) -> None:
     """Each cell a Table I band by a 45° sector, coloured by its success rate; each episode a
     dot at its goal (filled: delivered). Ahead of the start heading is up, right is right."""
-    from flightsim.plot import plt
+    from mav_common.plot import pyplot
+
+    plt = pyplot()
 
     episodes = report["episode_results"]
     farthest = max([e["distance_m"] for e in episodes] + [1.0])
@@ -85,7 +87,9 @@ CONDITION_TABLES = {
 def plot_conditions(report: dict[str, object], out_png: Path) -> None:
     """Success by each condition of the drawn worlds (eval's ``by_condition`` tables), the
     policy's bars beside the oracle's on the same seeds, each labelled with its count."""
-    from flightsim.plot import plt
+    from mav_common.plot import pyplot
+
+    plt = pyplot()
 
     tables = [(key, title) for key, title in CONDITION_TABLES.items() if report.get(key)]
     fig, axes = plt.subplots(1, len(tables), figsize=(5 * len(tables), 4), squeeze=False)

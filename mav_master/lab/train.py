@@ -481,7 +481,9 @@ def _progress(enabled: bool, start: int, total: int) -> tqdm:
 
 def plot_returns(history: list[dict[str, object]], out_png: Path, window: int = 20) -> None:
     """Reward per episode with its moving average: the paper's Fig. 4."""
-    from flightsim.plot import plt
+    from mav_common.plot import pyplot
+
+    plt = pyplot()
 
     returns = np.array([float(h["return"]) for h in history])
     fig, ax = plt.subplots(figsize=(9, 4.5))

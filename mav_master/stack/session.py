@@ -23,11 +23,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from flightsim.link import tcp_port, udp_port
-from flightsim.plot import plot_tracks, read_truth, truth_tracks
+from flightsim.plot import read_truth, truth_tracks
 from flightsim.sim_params import fault_settings
 from mav_common.cli import SITL_FAULT_DEFAULTS, FaultSpec
 from mav_common.config import PARAMS_DIR
 from mav_common.errors import UserError
+from mav_common.plot import plot_tracks
 from mav_master.cli import EXIT_DROPPED
 from mav_master.stack import session_faults
 

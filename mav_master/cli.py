@@ -20,7 +20,7 @@ from mav_common.cli import ArgumentParser, goal_ne_alt, number, run_command
 from mav_common.errors import UserError
 from mav_master.actions import Action
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
-from mav_master.policies import DEFAULT, load_policy
+from mav_master.policy_choice import DEFAULT, load_policy
 
 EXIT_DROPPED = 4  # ``fly``'s exit code when the object dropped (3: any other abort)
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
@@ -80,21 +79,3 @@ class ScriptedPolicy:
         if off_course and (miss_m > situation.goal_radius_m / 2.0 or abs(error) > math.pi / 2):
             return Action.RIGHT if error > 0 else Action.LEFT
         return Action.FORWARD
-
-
-SCRIPTED = "scripted"
-DEFAULT = "default"  # the shipped policy, trained over varied worlds (train --randomize)
-SHIPPED_POLICY = Path(__file__).resolve().parent / "policy" / "default.npz"  # its flight form
-
-
-def load_policy(name: str, frame: str) -> Policy:
-    """'scripted', 'default' (the shipped policy) or the path of a policy file, for a state
-    built in ``frame`` (a policy file trained in another is refused).
-
-    A policy file flies in its flight form (policy_file.py), with numpy alone.
-    """
-    if name == SCRIPTED:
-        return ScriptedPolicy()
-    from mav_master.policy_file import LearnedPolicy
-
-    return LearnedPolicy(SHIPPED_POLICY if name == DEFAULT else Path(name), frame)

@@ -16,7 +16,8 @@ from mav_master.estimator import PairObservation
 from mav_master.lab.env import ENV_ID, MasterSlaveCarryEnv
 from mav_master.lab.evaluate import evaluate
 from mav_master.lab.learner_config import load_learner
-from mav_master.policies import SHIPPED_POLICY, ScriptedPolicy, load_policy
+from mav_master.policies import ScriptedPolicy
+from mav_master.policy_choice import SHIPPED_POLICY, load_policy
 
 
 def test_the_env_passes_gymnasiums_checker() -> None:

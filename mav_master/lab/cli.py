@@ -21,7 +21,7 @@ from mav_master.lab.learner_config import (
     LearnerConfig,
 )
 from mav_master.lab.variants import VARIANTS
-from mav_master.policies import DEFAULT, load_policy
+from mav_master.policy_choice import DEFAULT, load_policy
 
 
 def _variants(text: str) -> list[str]:

@@ -22,7 +22,8 @@ from mav_master.fly import Outcome
 from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.lab.worlds import WorldDraw, mass_band, wind_band, wind_relative
-from mav_master.policies import SCRIPTED, Policy, ScriptedPolicy
+from mav_master.policies import Policy, ScriptedPolicy
+from mav_master.policy_choice import SCRIPTED
 
 EVAL_SEED_STRIDE = 7919  # evaluation episodes are seeded apart from training ones
 SECTOR_DEG = 45.0  # sectors of the goal's bearing from the start heading, centred on ahead

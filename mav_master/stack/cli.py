@@ -23,7 +23,7 @@ from mav_common.cli import (
 from mav_common.errors import UserError
 from mav_master.cli import EXIT_DROPPED
 from mav_master.config import MasterConfig
-from mav_master.policies import DEFAULT, load_policy
+from mav_master.policy_choice import DEFAULT, load_policy
 from mav_master.stack.session_faults import KINDS as SESSION_FAULTS
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 from mav_client import SimLink
+from toml_edit import write_toml
 
 from flightsim import pattern
 from flightsim.copter_params import CopterParams, load_parm
@@ -61,24 +62,18 @@ def airborne_pair(pair: World) -> World:
 
 # The learner's parameters cut down to a few short episodes, for runs that only must work.
 TINY = {
-    'start = "ground"': 'start = "airborne"',
-    "max_steps = 80 ": "max_steps = 12 ",
-    "learning_starts = 200 ": "learning_starts = 20 ",
-    "demo_episodes = 20 ": "demo_episodes = 1 ",
-    "checkpoint_every = 25": "checkpoint_every = 2",
-    "episodes = 500": "episodes = 3",
-    "eval_episodes = 20 ": "eval_episodes = 2 ",
-    "epsilon_decay_episodes = 120 ": "epsilon_decay_episodes = 4 ",
-    "round_episodes = 1 ": "round_episodes = 2 ",  # rounds for two workers to share
+    "scenario": {"start": "airborne", "max_steps": 12},
+    "paper_scenario": {"start": "airborne"},
+    "ddqn": {
+        "learning_starts": 20,
+        "demo_episodes": 1,
+        "epsilon_decay_episodes": 4,
+        "round_episodes": 2,  # rounds for two workers to share
+    },
+    "train": {"checkpoint_every": 2, "episodes": 3, "eval_episodes": 2},
 }
 
 
 @pytest.fixture
 def tiny_config(tmp_path) -> Path:
-    text = DEFAULT_LEARNER.read_text()
-    for old, new in TINY.items():
-        assert old in text, old
-        text = text.replace(old, new)
-    path = tmp_path / "tiny.toml"
-    path.write_text(text)
-    return path
+    return write_toml(tmp_path / "tiny.toml", TINY, DEFAULT_LEARNER)

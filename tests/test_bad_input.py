@@ -10,6 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from toml_edit import edited_toml
 
 from flightsim.cli import main as flightsim_main
 from mav_master.cli import main as master_main
@@ -26,12 +27,8 @@ FILES: dict[str, bytes] = {
     "torch-form.pt": SHIPPED_POLICY.with_suffix(".pt").read_bytes(),  # and no .npz beside it
     "truncated.toml": b'[link]\nsysid = 1\ncompid = "',
     "key": b"a passphrase\n",
-    "home-frame.toml": DEFAULT_MASTER.read_bytes().replace(
-        b'frame = "goal-heading"', b'frame = "home"'
-    ),
-    "no-rounds.toml": DEFAULT_LEARNER.read_bytes().replace(
-        b"round_episodes = 1 ", b"round_episodes = 0 "
-    ),
+    "home-frame.toml": edited_toml(DEFAULT_MASTER, {"state": {"frame": "home"}}).encode(),
+    "no-rounds.toml": edited_toml(DEFAULT_LEARNER, {"ddqn": {"round_episodes": 0}}).encode(),
 }
 
 

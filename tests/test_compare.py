@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from toml_edit import write_toml
 
 from mav_master.cli import main
 from mav_master.lab.compare_runs import LEARNER, RESULT
@@ -249,10 +250,7 @@ def test_a_compare_refuses_runs_of_another_learner_configuration(tiny_config, tm
     _compare(tiny_config, out, work, "master")
     recorded = json.loads((work / "master-seed0" / LEARNER).read_text())
     assert recorded["ddqn"]["gamma"] == 0.9 and recorded["train"]["episodes"] == 3
-    other = tmp_path / "other.toml"
-    text = tiny_config.read_text()
-    assert text.count("gamma = 0.9 ") == 2
-    other.write_text(text.replace("gamma = 0.9 ", "gamma = 0.8 ", 1))  # [ddqn]'s, not [sb3]'s
+    other = write_toml(tmp_path / "other.toml", {"ddqn": {"gamma": 0.8}}, tiny_config)
     args = ["compare", "--config", str(other), "--variants", "master", "--seeds", "1"]
     args += ["--eval-episodes", "2", "--out", str(out), "--work", str(work)]
     assert main(args) == 2

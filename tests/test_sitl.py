@@ -20,6 +20,7 @@ from mav_client import SimLink, take_off_together
 from processes import INSTANCE, PORTS, READY_S
 from processes import sitl as start_sitl
 from pymavlink import mavutil
+from toml_edit import write_toml
 
 from flightsim.copter_params import load_parm
 from flightsim.link import UDP_DATAGRAM_BYTES, tcp_port
@@ -197,7 +198,7 @@ def test_command_acks(tmp_path) -> None:
     # A GPS fix a minute after power-on: the arming before it is asked while this test's
     # client keeps the world's pace, however late a busy machine lets it connect.
     world = tmp_path / "world.toml"
-    world.write_text(DEFAULT_WORLD.read_text().replace("fix_delay_s = 3.0", "fix_delay_s = 60.0"))
+    write_toml(world, {"gps": {"fix_delay_s": 60.0}}, DEFAULT_WORLD)
     sim = start_sitl(tmp_path, "--world", str(world))
     link = SimLink(1)
     try:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from toml_edit import write_toml
 
 from mav_master.actions import MIRRORED, Action
 from mav_master.cli import main
@@ -107,10 +108,7 @@ def test_each_transition_is_stored_with_its_mirror_image(tiny_config, tmp_path) 
     assert np.array_equal(buffer["rewards"][::2], buffer["rewards"][1::2])
     assert {Action.RIGHT, Action.LEFT} <= set(actions.tolist())
 
-    unmirrored = tiny_config.read_text().replace(
-        "mirror_transitions = true ", "mirror_transitions = false "
-    )
-    tiny_config.write_text(unmirrored)
+    write_toml(tiny_config, {"ddqn": {"mirror_transitions": False}}, tiny_config)
     _train(tiny_config, tmp_path / "plain", 2)
     plain = _buffers(tmp_path / "plain")[0]
     assert 2 * len(plain["obs"]) == len(obs)
@@ -144,9 +142,8 @@ def test_two_env_workers_give_the_run_one_gives(tiny_config, tmp_path) -> None:
 def test_per_step_updates_learn_inside_an_episode_in_one_process(
     tiny_config, tmp_path, capsys
 ) -> None:
-    text = tiny_config.read_text().replace("per_step_updates = false", "per_step_updates = true")
     per_step = tmp_path / "per_step.toml"
-    per_step.write_text(text)
+    write_toml(per_step, {"ddqn": {"per_step_updates": True}}, tiny_config)
     _train(per_step, tmp_path / "run", 2)
     assert [int(r["episode"]) for r in _log(tmp_path / "run")] == [1, 2]
     args = ["train", "--config", str(per_step), "--episodes", "2", "--workers", "2"]

@@ -6,6 +6,7 @@ The build records the digest of what it compiled in ``flightsim/kernel.json``.
 
 import importlib.util
 import json
+import os
 from pathlib import Path
 
 import Cython
@@ -25,6 +26,12 @@ DIRECTIVES = {"language_level": 3, "annotation_typing": False}
 
 
 class BuildKernel(build_ext):
+    def finalize_options(self) -> None:
+        """One compiler per core: the modules build at once (``-j`` still chooses)."""
+        super().finalize_options()
+        if not self.parallel:
+            self.parallel = os.cpu_count() or 1
+
     def run(self) -> None:
         self.failed: set[str] = set()
         super().run()
@@ -54,6 +61,8 @@ extensions = [
     for name in kernel.module_names()
 ]
 setup(
-    ext_modules=cythonize(extensions, compiler_directives=DIRECTIVES, quiet=True),
+    ext_modules=cythonize(
+        extensions, compiler_directives=DIRECTIVES, quiet=True, nthreads=os.cpu_count() or 1
+    ),
     cmdclass={"build_ext": BuildKernel},
 )

@@ -15,8 +15,8 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
-REQUEST_EVERY_S = 0.1  # simulated time between TIMESYNC requests
-LAG_S = 0.3  # simulated time the world may run ahead of a pacing client's last answer
+REQUEST_EVERY_S = 0.05  # simulated time between TIMESYNC requests
+LAG_S = 0.1  # simulated time the world may run ahead of a pacing client's last answer
 STALL_WALL_S = 2.0  # wall time without an answer after which a client is not waited for
 _REQUESTS_KEPT = 64  # the stamps of the latest requests, which an answer must echo
 

@@ -2,6 +2,10 @@
 
 Both directions of the radio link are signed: what arrives on it unsigned, signed with
 another key or replayed is dropped and counted by reason in ``dropped``, as the slave does.
+
+The own autopilot's TIMESYNC requests are answered at the next ``receive``, once the mission
+has acted on what came with them: a SITL that keeps the master's pace (flightsim/pacing.py)
+then waits for its decisions and setpoints, not only for its reading.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ class SocketTransport:
         self.dropped: Counter[str] = Counter()
         self.tlogs = tlogs or {}
         self._own_heard_wall = time.monotonic()
+        self._answers: list[mavlink.MAVLink_message] = []  # TIMESYNC answers, sent next receive
 
     def receive(self, wait_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
         out = []
@@ -54,6 +59,9 @@ class SocketTransport:
             self.cpu.timed("parse autopilot", self.own.recv_msg),
             self.cpu.timed("parse radio", self.radio.recv_msg),
         )
+        answers, self._answers = self._answers, []
+        for answer in answers:
+            self.send(self.master_sysid, answer)
         try:
             select.select([self.own.fd, self.radio.fd], [], [], wait_s)
             for index, msg in read_in_turn(readers):
@@ -62,7 +70,7 @@ class SocketTransport:
                     self._own_heard_wall = time.monotonic()
                     answer = timesync_answer(msg)
                     if answer is not None:
-                        self.send(self.master_sysid, answer)
+                        self._answers.append(answer)
                     out.append((self.master_sysid, msg))
                 elif msg.get_type() == "BAD_DATA":
                     self.dropped[refusal(msg, self.key)] += 1

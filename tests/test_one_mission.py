@@ -18,7 +18,7 @@ from mav_master.policies import ScriptedPolicy
 
 GOAL_NE_M = (12.0, -6.0)
 TURN_DECISIONS = 5  # the first decisions, turning toward the goal and setting off
-TURN_DIFFERENCES = 1  # of them (measured: none unloaded; one in about a third of loaded runs)
+TURN_DIFFERENCES = 1  # of them (measured: none in 6 runs, 4 of them with both cores busy)
 MAX_EXTRA_DECISIONS = 5  # of about 24 (measured: 17 to 23 live against 24 in training)
 PERIOD_WITHIN = 0.05  # the live decisions' mean period, relative to period_s
 END_WITHIN_M = 1.0  # the pair's true midpoints when each mission declared the goal reached
@@ -62,9 +62,11 @@ def test_the_env_and_a_live_flight_take_the_same_decisions(tmp_path) -> None:
     flight = json.loads((tmp_path / "master.json").read_text())
     flown = [a["action"] for a in flight["actions"]]
     # The turn toward the goal is geometry: the same but for at most one near-tie, at its end or
-    # the first correction after it, which the GPS noise decides. The live stack samples that
-    # noise at other instants (its mission starts once its companions have connected and
-    # read the first telemetry), so the corrections after it are alike, not identical, and
+    # the first correction after it. The SITL waits for the master to act on each TIMESYNC
+    # request before it runs more than LAG_S on, so a decision and its setpoints land at most
+    # that late on the drones' clock, however busy the machine; the mission itself starts at
+    # another instant (once its companions have read the first telemetry) and samples the GPS
+    # noise at other instants, so the corrections after it are alike, not identical, and
     # both end at one place.
     # A near-tie that turns the pair less or more can make those corrections fewer, so the
     # live flight is held to training's count from above, and each of its actions to

@@ -138,7 +138,7 @@ class Sitl:
         for vehicle, client_id in pacing.stalled(wall):
             self.report(
                 f"vehicle {vehicle + 1}: client {client_id} stopped answering TIMESYNC: "
-                "no longer waited for"
+                f"no longer waited for (at t = {now:.3f} s)"
             )
         if pacing.waiting_for(now, wall) is None:
             return

@@ -4,6 +4,7 @@ them (``mav_master.stack.session.Child``), on this test process's own ports."""
 from __future__ import annotations
 
 import os
+import select
 from pathlib import Path
 
 from mav_master.stack.session import Child, Ports
@@ -47,3 +48,20 @@ def make_key(workdir: Path) -> Path:
     key.write_text("00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff\n")
     key.chmod(0o600)
     return key
+
+
+def still_running(pids: list[int], limit_s: float = READY_S) -> list[int]:
+    """Of ``pids`` (any processes, not only this one's children), those that have not ended
+    within ``limit_s``: each waited for on its own exit (a pidfd), never polled."""
+    running = []
+    for pid in pids:
+        try:
+            fd = os.pidfd_open(pid)
+        except ProcessLookupError:
+            continue  # gone already
+        try:
+            if not select.select([fd], [], [], limit_s)[0]:
+                running.append(pid)
+        finally:
+            os.close(fd)
+    return running

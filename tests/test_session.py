@@ -9,12 +9,11 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 import torch
-from processes import INSTANCE
+from processes import INSTANCE, still_running
 from truth import ESTIMATE_ERROR_M, came_down_together, rows
 
 from flightsim.link import tcp_port
@@ -116,14 +115,12 @@ def test_when_one_process_dies_the_session_stops_the_others(tmp_path) -> None:
     )
     session.wait_for("[flying     ]", 120.0)
     (sitl,) = _children(f"flightsim.cli sitl --speedup 20 --tlog {tmp_path}")
+    children = _children(str(tmp_path))  # the SITL's link process, the slave and the master
     os.kill(sitl, signal.SIGKILL)
     assert session.wait(60) != 0
     out = session.text
     assert "died" in out or "abort" in out
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline and _children(str(tmp_path)):
-        time.sleep(0.2)
-    assert _children(str(tmp_path)) == [], "a child outlived the session"
+    assert still_running(children, limit_s=10.0) == [], "a child outlived the session"
     assert _port_free(tcp_port(0, INSTANCE)) and _port_free(tcp_port(1, INSTANCE))
 
 

@@ -2,29 +2,30 @@
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import math
 import os
+import re
 import signal
 import socket
-import statistics
 import struct
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 from mav_client import SimLink, take_off_together
-from processes import INSTANCE, PORTS, READY_S
+from processes import INSTANCE, PORTS, READY_S, still_running
 from processes import sitl as start_sitl
 from pymavlink import mavutil
 from toml_edit import write_toml
 
 from flightsim.copter_params import load_parm
-from flightsim.link import UDP_DATAGRAM_BYTES, tcp_port
+from flightsim.link import MAX_READ_BYTES, UDP_DATAGRAM_BYTES, Link, tcp_port
+from flightsim.link_records import Records
+from flightsim.pacing import LAG_S
 from flightsim.sim_params import SimParams
+from flightsim.sitl import POLL_EVERY_S
 from flightsim.world_config import DEFAULT_WORLD
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
 from mav_master.stack.session import Child
@@ -307,34 +308,33 @@ def test_bad_input_is_dropped_and_the_vehicle_keeps_flying(sitl, link1) -> None:
     assert "Targets need GUIDED mode" in summary
 
 
-def test_a_flood_does_not_starve_the_physics(sitl) -> None:
-    """One client flooding garbage slows the simulated clock by less than half: the median
-    pace of four flooded spells against four calm ones, alternating in one run, so that a
-    machine busy with something else slows both alike."""
-    other = SimLink(2, pace=False)  # a watcher the SITL does not wait for: its own pace
-    other.recv()
-    flood = socket.create_connection(("127.0.0.1", tcp_port(1, INSTANCE)))
-    flood.setblocking(False)
-    blob = b"\xfd\x09\x00\x00\x00garbage" * 4000
-
-    def sim_rate(flooding: bool, seconds: float = 0.5) -> float:
-        other.drain()
-        t0, w0 = other.sim_time_s, time.monotonic()
-        while time.monotonic() < w0 + seconds:
-            if flooding:
-                with contextlib.suppress(BlockingIOError):
-                    flood.send(blob)
-            other.recv()
-        return (other.sim_time_s - t0) / (time.monotonic() - w0)
-
-    rates = {False: [], True: []}
-    for _ in range(4):
-        for flooding in (False, True):
-            rates[flooding].append(sim_rate(flooding))
-    flood.close()
-    other.close()
-    calm, flooded = statistics.median(rates[False]), statistics.median(rates[True])
-    assert flooded > 0.5 * calm, f"sim rate {flooded:.1f}x under flood vs {calm:.1f}x calm"
+def test_a_flooding_client_gets_one_short_read_a_turn(tmp_path) -> None:
+    """The read budget that keeps a flood from starving the physics, on the link process's
+    own sockets: each ready client gets one read of at most MAX_READ_BYTES a turn, however
+    much it sent, while a quiet client beside it gets its turn too (and the physics serves
+    one such read a poll when it runs behind: sitl.py)."""
+    ours, theirs = socket.socketpair()
+    link = Link(ours, 1, INSTANCE, None, 0)
+    clients = [socket.create_connection(("127.0.0.1", tcp_port(0, INSTANCE))) for _ in range(2)]
+    try:
+        while len(link.endpoints[0].clients) < 2:
+            link._serve_clients(READY_S)  # the accepts
+        flood, quiet = clients
+        flood.sendall(b"\xfd\x09\x00\x00\x00garbage" * 4000)  # 48 kB
+        gcs = ML.MAVLink(None, 255, 190)
+        quiet.sendall(gcs.heartbeat_encode(6, 8, 0, 0, 0).pack(gcs))
+        heard = []
+        while len(heard) < 2:
+            link._serve_clients(READY_S)
+            heard += [r for r in Records().feed(bytes(link._untaken)) if r[0] == "heard"]
+            link._untaken.clear()
+        assert {r[2] for r in heard} == {0, 1}  # one turn each
+        assert all(sum(len(data) for data, _ in r[3]) <= MAX_READ_BYTES for r in heard)
+    finally:
+        for client in clients:
+            client.close()
+        link.close()
+        theirs.close()
 
 
 def test_clients_come_and_go(sitl) -> None:
@@ -373,23 +373,12 @@ def test_a_killed_link_process_stops_the_sitl_with_a_sentence(sitl) -> None:
     assert "Traceback" not in sitl.text
 
 
-def _running(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
-    except FileNotFoundError:
-        return False
-    return state != "Z"
-
-
 def test_a_killed_sitl_takes_its_link_process_and_ports_with_it(tmp_path) -> None:
     first = start_sitl(tmp_path / "first")
     link_pid = _link_pid(first)
     first.proc.kill()
     first.wait(READY_S)
-    end = time.monotonic() + READY_S
-    while _running(link_pid) and time.monotonic() < end:
-        time.sleep(0.01)
-    assert not _running(link_pid)
+    assert still_running([link_pid]) == []
     again = start_sitl(tmp_path / "again")  # on the same ports, free again
     assert again.stop() == 0, again.text
 
@@ -520,39 +509,21 @@ def test_position_targets_in_local_and_body_offset_frames(link2) -> None:
 
 
 def test_the_world_keeps_the_pace_of_a_client_that_answers_timesync(sitl) -> None:
-    """A client that does not answer the vehicle's TIMESYNC requests is not waited for; one
-    that answers and then stops reading holds the world within 0.3 s of simulated time of
-    what it read (and a request's spacing); one silent for 2 s of wall time is let go."""
+    """On the vehicles' own reports (the logic on a synthetic clock: test_pacing.py): a client
+    that does not answer the vehicle's TIMESYNC requests is not waited for; one that answers
+    and then stops holds the world within LAG_S of its last answer, until the SITL lets it go
+    (after STALL_WALL_S of wall time), says so and when, and runs on."""
     free = SimLink(2, pace=False)
-    free.recv()
-
-    def progress_s(wall_s: float) -> float:
-        """The simulated time that passes in ``wall_s`` of wall time, as vehicle 2 says."""
-        free.drain()
-        start_s = free.sim_time_s
-        time.sleep(wall_s)
-        free.drain()
-        return free.sim_time_s - start_s
-
-    assert progress_s(0.5) > 2.0  # 10 s at 20x (a busy machine less): nobody is waited for
+    start_s = free.wait_message("ATTITUDE", 5.0).time_boot_ms / 1000.0
+    free.wait_message("ATTITUDE", 10.0, lambda m: m.time_boot_ms / 1000.0 > start_s + 5.0)
     paced = SimLink(1)
-    paced.wait_message("TIMESYNC", 5.0, lambda m: m.tc1 == 0)  # answered as it is read
-    read_s = paced.wait_message("ATTITUDE", 5.0).time_boot_ms / 1000.0
-    assert progress_s(1.0) < 0.3 + 0.1 + 0.2  # 20 s at 20x, had the world run on
-    queued = [m.time_boot_ms / 1000.0 for m in _queued(paced)]
-    assert max(queued) - read_s < 0.3 + 0.1 + 0.2
-    time.sleep(1.5)  # silent past STALL_WALL_S in all
-    assert progress_s(0.5) > 2.0
-    line = sitl.next_line(5.0)
+    answered = paced.wait_message("TIMESYNC", 5.0, lambda m: m.tc1 == 0)  # answered as read
+    paced.pace = False  # from here on it answers nothing
+    line = sitl.next_line(READY_S)
     while line is not None and "stopped answering TIMESYNC" not in line:
-        line = sitl.next_line(5.0)
+        line = sitl.next_line(READY_S)
     assert line is not None and line.startswith("vehicle 1: client"), sitl.text
-
-
-def _queued(link: SimLink) -> list:
-    """The timestamped messages queued for ``link``, read without answering anything."""
-    out = []
-    while (msg := link.conn.recv_match(blocking=False)) is not None:
-        if hasattr(msg, "time_boot_ms") and msg.get_srcSystem() == link.sysid:
-            out.append(msg)
-    return out
+    let_go_s = float(re.search(r"at t = ([0-9.]+) s", line).group(1))
+    # Held at the first poll past LAG_S, and let go at the poll after.
+    assert LAG_S < let_go_s - answered.ts1 / 1e9 <= LAG_S + 2 * POLL_EVERY_S + 1e-6, line
+    free.wait_message("ATTITUDE", 10.0, lambda m: m.time_boot_ms / 1000.0 > let_go_s + 2.0)

@@ -5,10 +5,12 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import os
+import re
+import select
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +27,7 @@ from mav_master.lab.train import CHECKPOINT, train
 from mav_master.policy_file import LearnedPolicy
 
 SHORT_EPISODES, SHORT_DECAY = 120, 60  # the short run on the wide scenario
+STALLED_S = 120.0  # wall seconds without progress that stop a stalled training run
 
 
 def _train(config: Path, out: Path, episodes: int, *extra: str) -> None:
@@ -151,6 +154,18 @@ def test_per_step_updates_learn_inside_an_episode_in_one_process(
     assert "train with --workers 1" in capsys.readouterr().err
 
 
+def _wait_for_progress(proc: subprocess.Popen, episodes: int, done: int) -> None:
+    """Read ``proc``'s progress bar (its stderr) until it shows ``done`` episodes of
+    ``episodes``; each episode's row is written before the bar moves. A wall-time limit only
+    stops a stalled run."""
+    shown, bar = b"", re.compile(rb"(\d+)/%d\b" % episodes)
+    while not any(int(n) >= done for n in bar.findall(shown)):
+        assert select.select([proc.stderr], [], [], STALLED_S)[0], "no progress: stalled"
+        chunk = os.read(proc.stderr.fileno(), 4096)
+        assert chunk, f"the run ended before episode {done}: {shown[-300:]!r}"
+        shown += chunk
+
+
 def test_a_run_killed_and_resumed_ends_where_an_uninterrupted_one_does(
     tiny_config, tmp_path
 ) -> None:
@@ -160,12 +175,8 @@ def test_a_run_killed_and_resumed_ends_where_an_uninterrupted_one_does(
     killed = tmp_path / "killed"
     args = [sys.executable, "-m", "mav_master.cli", "train", "--config", str(tiny_config)]
     args += ["--episodes", str(episodes), "--seed", "7", "--out", str(killed)]
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # the checkpoint after episode 2, then one more row
-        if _complete_rows(killed / "log.csv") >= 3:
-            break
-        time.sleep(0.05)
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _wait_for_progress(proc, episodes, 3)  # the checkpoint after episode 2, then one more row
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert 3 <= _complete_rows(killed / "log.csv") < episodes, "not killed mid-run"

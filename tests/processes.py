@@ -1,5 +1,5 @@
 """The real processes of the stack for the integration tests, started as ``session`` starts
-them (``mav_master.stack.session.Child``), on this test process's own ports."""
+them (``mav_master.stack.children.Child``), on this test process's own ports."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import os
 import select
 from pathlib import Path
 
-from mav_master.stack.session import Child, Ports
+from mav_master.stack.children import Child
+from mav_master.stack.ports import Ports
 
 SPEEDUP = 20.0
 READY_S = 30.0  # wall seconds a process gets to say it is ready

@@ -46,7 +46,7 @@ def test_one_drones_fault_brings_both_down_with_the_object_set_down(
     assert summary["object_state"] == "set down"
     log = came_down_together(out / "truth.csv")
     made_at_s = float(summary["faults_made"][0].split()[2])
-    # The world waits for the session while a fault is to make (its LAG_S of 0.3 s at most,
+    # The world waits for the session while a fault is to make (its LAG_S at most,
     # plus a TIMESYNC request's period), however busy the machine.
     assert FAULT_AT_S <= made_at_s < FAULT_AT_S + 1.0
     after = [r for r in log if float(r["t_s"]) >= made_at_s]

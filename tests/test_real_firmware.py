@@ -25,7 +25,8 @@ from pymavlink import mavutil
 from mav_common.config import PARAMS_DIR
 from mav_common.radio import open_link
 from mav_master.cli import main as master_main
-from mav_master.stack.session import FIRMWARE_DEFAULTS, Child
+from mav_master.stack.children import Child
+from mav_master.stack.ports import FIRMWARE_DEFAULTS
 
 ARDUCOPTER = os.environ.get("ARDUCOPTER")
 pytestmark = pytest.mark.skipif(

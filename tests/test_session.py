@@ -21,7 +21,7 @@ from mav_master.config import load_master
 from mav_master.lab.export import load_torch_policy
 from mav_master.policy_choice import SHIPPED_POLICY, load_policy
 from mav_master.replay import replay
-from mav_master.stack.session import Child
+from mav_master.stack.children import Child
 
 LIFTED_M = 0.1  # the object this far off the ground: lifted
 BEHIND = (-26.0, -15.0)  # 30 m from home, 150 deg left of the start heading

@@ -28,7 +28,7 @@ from flightsim.sim_params import SimParams
 from flightsim.sitl import POLL_EVERY_S
 from flightsim.world_config import DEFAULT_WORLD
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
-from mav_master.stack.session import Child
+from mav_master.stack.children import Child
 
 ML = mavutil.mavlink
 ACCEPTED = ML.MAV_RESULT_ACCEPTED

@@ -87,7 +87,8 @@ def _cpu_line(account: dict[str, object]) -> str:
 
 def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     from flightsim.world_config import load_world, with_overrides
-    from mav_master.stack.session import Ports, run_session
+    from mav_master.stack.ports import Ports
+    from mav_master.stack.session import run_session
 
     # A bad goal, policy, radio fault, wind or object stops here, before any process starts.
     n, e, d = config.mission.goal_ned_m(args.goal)

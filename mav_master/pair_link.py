@@ -20,8 +20,9 @@ from mav_common.cpu import CpuAccount, Uncounted
 from mav_common.errors import UserError
 from mav_common.gcs_failsafe import ParamSetter, gcs_heartbeat
 from mav_common.geo import GeoOrigin
-from mav_common.protocol import AUTOPILOT_COMPID, command_long, home_of
+from mav_common.protocol import AUTOPILOT_COMPID, home_of
 from mav_common.requests import AutopilotRequests
+from mav_master.command_exchange import ACK_TIMEOUT_S, CommandExchange
 from mav_master.config import MasterConfig
 from mav_master.estimator import FAST_STREAMS, DroneEstimator
 from mav_master.load_estimator import LoadEstimator, ObjectWatch
@@ -29,20 +30,10 @@ from mav_master.pair_geometry import PairGeometry
 from mav_master.streams import master_streams
 
 POLL_S = 0.02  # the longest wait for input: wall time live, simulated time in-process
-ACK_TIMEOUT_S = 5.0  # simulated seconds for every addressed drone to acknowledge a command
-# An unanswered command is sent again after twice the drone's round trip (TIMESYNC), at least
-# this much simulated time, and each further time after twice as long as the last, but never
-# more than ACK_RETRY_MAX_S apart: a busy machine's slower round trips get fewer re-sends,
-# and a lossy link still ten or so within ACK_TIMEOUT_S (at 20 % loss each way, a send and
-# its answer both pass 64 % of the time: five sends all fail one time in 160, ten in 27,000).
-ACK_RETRY_S = 0.25
-ACK_RETRY_MAX_S = ACK_TIMEOUT_S / 10
 ROUND_TRIPS_KEPT = 4  # the latest TIMESYNC answers a drone's round trip is taken from
 CLOCK_WALL_TIMEOUT_S = 30.0  # wall seconds for the own autopilot's first timestamp
 LAG_PROBE_EVERY_S = 0.5  # simulated time between TIMESYNC requests to each autopilot
 MOTOR_SAMPLES_KEPT = 64  # SERVO_OUTPUT_RAW reports kept per drone
-_ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
-_UP = (mavlink.MAV_LANDED_STATE_TAKEOFF, mavlink.MAV_LANDED_STATE_IN_AIR)
 # EKF_STATUS_REPORT flags an autopilot's estimate needs for arming in GUIDED (ArduCopter's
 # "Need Position Estimate" until they are set), and those that mean it cannot be trusted.
 EKF_NEEDED = (
@@ -53,7 +44,6 @@ EKF_NEEDED = (
     | mavlink.EKF_POS_VERT_ABS
 )
 EKF_UNTRUSTED = mavlink.EKF_CONST_POS_MODE | mavlink.EKF_UNINITIALIZED | mavlink.EKF_GPS_GLITCHING
-_COMING_DOWN = (mavlink.MAV_LANDED_STATE_LANDING, mavlink.MAV_LANDED_STATE_ON_GROUND)
 
 
 class MissionError(UserError):
@@ -110,9 +100,9 @@ class PairLink:
         self.origin: GeoOrigin | None = None
         # Per (sysid, command): the results of its acknowledgements since it was last sent
         # afresh, each with the serial number of the message that carried it.
-        self._acks: dict[tuple[int, int], list[tuple[int, int]]] = {}
-        self._serial = 0  # counts the messages handled
-        self._report_serial: dict[tuple[int, str], int] = {}  # (sysid, kind): the newest
+        self.acks: dict[tuple[int, int], list[tuple[int, int]]] = {}
+        self.serial = 0  # counts the messages handled
+        self.report_serial: dict[tuple[int, str], int] = {}  # (sysid, kind): the newest
         self._next_heartbeat_s = 0.0
         self._next_probe_s = 0.0
         # How late the master hears each drone, in simulated seconds, by TIMESYNC: the drone's
@@ -172,16 +162,16 @@ class PairLink:
                 if not self.clock_known:
                     self.first_time_s, self.clock_known = self.time_s, True
         self.last_seen_s[sysid] = self.time_s
-        self._serial += 1
+        self.serial += 1
         if kind == "COMMAND_ACK":
-            self._acks.setdefault((sysid, msg.command), []).append((msg.result, self._serial))
+            self.acks.setdefault((sysid, msg.command), []).append((msg.result, self.serial))
         elif kind == "HEARTBEAT":
             self.armed[sysid] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             self.modes[sysid] = msg.custom_mode
-            self._report_serial[(sysid, kind)] = self._serial
+            self.report_serial[(sysid, kind)] = self.serial
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_states[sysid] = msg.landed_state
-            self._report_serial[(sysid, kind)] = self._serial
+            self.report_serial[(sysid, kind)] = self.serial
         elif kind == "TIMESYNC" and msg.tc1 != 0:
             if (sysid, msg.ts1) in self._probes:  # an answer to one of ours
                 self._probes.discard((sysid, msg.ts1))
@@ -318,88 +308,23 @@ class PairLink:
         command: int,
         *params: float,
     ) -> None:
-        """COMMAND_LONG to each drone at once; return once each has done it.
-
-        Safe to repeat: a drone that has not answered is sent the command again after twice
-        its round trip (at least ACK_RETRY_S), then after twice as long each time up to
-        ACK_RETRY_MAX_S (``confirmation`` counting the sends), so that a lossy link or a busy
-        machine costs time, not the mission. A drone has done it on an ACCEPTED of any send,
-        or as soon as a report of its own sent after the command (HEARTBEAT;
-        EXTENDED_SYS_STATE for a take-off or a landing) shows what the command asks for,
-        whether or not an acknowledgement got through. A refusal
-        stands only when the drone's next report does not show it: the refusal of a repeat
-        whose first send took effect (already armed, in the mode, flying) is success.
-        MissionError on a refusal that stands, or when a drone has not done it within
-        ACK_TIMEOUT_S."""
+        """COMMAND_LONG to each drone at once; return once each has done it (command_exchange.py
+        says when a drone has, and when it is sent again). MissionError on a refusal that
+        stands, or when a drone has not done it within ACK_TIMEOUT_S."""
         for sysid in sysids:
-            self._acks.pop((sysid, command), None)
+            self.acks.pop((sysid, command), None)
         texts_since = len(self.texts)  # a refusal's reasons are said after the command
-        name = mavlink.enums["MAV_CMD"][command].name
-        self.commands[name] += len(sysids)
-        effect = _EFFECTS.get(command)
-        first_serial = self._serial  # reports after it were sent after the command
-        sent = dict.fromkeys(sysids, 0)
-        next_send_s = dict.fromkeys(sysids, -math.inf)
-        done: set[int] = set()
-        refused: dict[int, int] = {}
-
-        def settle(sysid: int) -> None:
-            results = self._acks.get((sysid, command), [])
-            if any(result == _ACCEPTED for result, _ in results):
-                done.add(sysid)
-                return
-            if effect is not None:
-                kind, shows = effect
-                reported = self._report_serial.get((sysid, kind), -1)
-                if reported > first_serial and shows(self, sysid, params):
-                    done.add(sysid)
-                    return
-                if results and reported > results[0][1]:  # its report after the refusal
-                    refused[sysid] = results[0][0]
-            elif results:
-                refused[sysid] = results[0][0]
-
-        def answered() -> bool:
-            for sysid in sysids:
-                if sysid not in done and sysid not in refused:
-                    settle(sysid)
-                due = sysid not in done and not self._acks.get((sysid, command))
-                if due and self.time_s >= next_send_s[sysid]:
-                    n = sent[sysid]
-                    self.send(sysid, command_long(sysid, command, *params, confirmation=n))
-                    retry_s = max(ACK_RETRY_S, 2.0 * self.round_trip_s(sysid))
-                    next_send_s[sysid] = self.time_s + min(retry_s * 2**n, ACK_RETRY_MAX_S)
-                    sent[sysid] = n + 1
-            return len(done) + len(refused) == len(sysids)
-
+        exchange = CommandExchange(self, sysids, command, params)
+        self.commands[exchange.name] += len(sysids)
         who = ", ".join(f"drone {s}" for s in sysids)
         try:
-            self.wait_until(answered, ACK_TIMEOUT_S, f"{name} acknowledged by {who}")
+            self.wait_until(exchange.step, ACK_TIMEOUT_S, f"{exchange.name} acknowledged by {who}")
         finally:
-            self.sends[name] += sum(sent.values())
-        if refused:
+            self.sends[exchange.name] += exchange.sends
+        if exchange.refused:
             results = ", ".join(
                 f"drone {s}: {mavlink.enums['MAV_RESULT'][r].name}"
                 + "".join(f' "{text}"' for text in self.texts_of(s, texts_since))
-                for s, r in refused.items()
+                for s, r in exchange.refused.items()
             )
-            raise MissionError(f"{name} refused ({results})")
-
-
-# What a command brings about, as the drone reports it: the report's kind, and whether the
-# newest one shows it (the link, the drone's sysid, the command's params).
-_EFFECTS: dict[int, tuple[str, Callable[[PairLink, int, tuple[float, ...]], bool]]] = {
-    mavlink.MAV_CMD_COMPONENT_ARM_DISARM: (
-        "HEARTBEAT",
-        lambda link, s, p: link.armed.get(s) == bool(p[0]),
-    ),
-    mavlink.MAV_CMD_DO_SET_MODE: ("HEARTBEAT", lambda link, s, p: link.modes.get(s) == p[1]),
-    mavlink.MAV_CMD_NAV_TAKEOFF: (
-        "EXTENDED_SYS_STATE",
-        lambda link, s, p: link.landed_states.get(s) in _UP,
-    ),
-    mavlink.MAV_CMD_NAV_LAND: (
-        "EXTENDED_SYS_STATE",
-        lambda link, s, p: link.landed_states.get(s) in _COMING_DOWN,
-    ),
-}
+            raise MissionError(f"{exchange.name} refused ({results})")

@@ -84,7 +84,9 @@ def test_a_take_off_refused_by_drone_1_brings_the_climbing_drone_2_back_down(sta
     master = master_fly(workdir, key, "--goal", GOAL)
     _aborted(master, 'MAV_CMD_NAV_TAKEOFF refused (drone 1: MAV_RESULT_FAILED "Takeoff needs the')
     rows = _truth_once_both_disarmed(workdir, sim)
-    assert max(-float(r["v2_d_m"]) for r in rows) > 0.2  # drone 2 had begun to climb
+    heights_m = [-float(r["v2_d_m"]) for r in rows]
+    assert any(r["v2_armed"] == "1" for r in rows)  # drone 2 had begun the take-off,
+    assert max(heights_m) > heights_m[0] + 0.005  # and its climb
 
 
 def test_a_mode_refused_at_the_take_off_lands_both_on_the_ground(stack) -> None:

@@ -21,8 +21,8 @@ from mav_common.plot import plot_tracks
 from mav_master.cli import EXIT_DROPPED
 from mav_master.stack import session_faults
 from mav_master.stack.children import Child
+from mav_master.stack.fault_plan import FaultPlan
 from mav_master.stack.ports import Ports, firmware_argv, json_homes
-from mav_master.stack.session_faults import FaultPlan
 from mav_master.stack.session_summary import sitl_faults_made, summarise
 
 FAULT_POLL_S = 0.005  # wall time between looks at the clock while a fault is still to make

@@ -22,14 +22,11 @@ from dataclasses import dataclass, field
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.sim_params import fault_settings
-from mav_common.cli import SITL_FAULT_DEFAULTS, FaultSpec
+from mav_common.cli import FaultSpec
 from mav_common.errors import UserError
 from mav_common.gcs_failsafe import ParamSetter
 from mav_common.protocol import AUTOPILOT_COMPID, Mode, read_in_turn, set_mode, timesync_answer
 from mav_common.requests import AutopilotRequests
-from mav_master.stack.children import Child
-from mav_master.stack.ports import Ports, firmware_gcs_url
 
 KINDS = ("master-dies", "slave-dies", "gcs-rtl", "low-battery")
 GCS_SYSID = 255  # a ground station's, as MAVProxy's and Mission Planner's
@@ -37,9 +34,6 @@ GCS_TIMEOUT_S = 10.0  # simulated seconds a ground station's command gets to tak
 RESEND_S = 1.0
 CLOCK_STALL_S = 30.0  # wall seconds without the drones' clock moving: the SITL has gone
 LOW_BATTERY_V = 13.0  # BATT_LOW_VOLT raised to this: above a full 3S pack's 12.6 V
-# After a fault, simulated seconds the session waits at most for both drones disarmed once
-# the master has exited (a drone whose companion died lands by its own failsafe).
-AFTER_FAULT_S = 90.0
 CLOCK_INTERVAL_S = 0.2  # SYSTEM_TIME asked of each drone on the session's own link
 
 
@@ -175,72 +169,3 @@ def split(faults: list[FaultSpec], sitl_kinds: set[str]) -> tuple[list[str], lis
     """The SITL's ``--fault`` arguments, and the faults the session makes itself."""
     sitl = [arg for f in faults if f.kind in sitl_kinds for arg in ("--fault", str(f))]
     return sitl, [f for f in faults if f.kind not in sitl_kinds]
-
-
-@dataclass
-class FaultPlan:
-    """The session's own faults, made at their simulated times (py), and what
-    it watches afterwards: both drones' armed state, from their UDP telemetry."""
-
-    faults: list[FaultSpec]
-    ports: Ports
-    firmware: bool = False  # the drones are real ArduCopter SITLs (session --ardupilot)
-    children: dict[str, Child] = field(default_factory=dict)
-    made: list[str] = field(default_factory=list)
-    killed: set[str] = field(default_factory=set)
-
-    def __post_init__(self) -> None:
-        self.faults = sorted(self.faults, key=lambda f: f.at_s)
-        # flightsim's world waits for a client that keeps pace; the firmware keeps its own.
-        paced = [] if self.firmware else [self.ports.autopilot(i) for i in range(2)]
-        self.clock = Clock([self.ports.gcs_udp(i) for i in range(2)], paced)
-
-    def _gcs_url(self, index: int) -> str:
-        return firmware_gcs_url(self.ports, index) if self.firmware else self.ports.autopilot(index)
-
-    def step(self, report: Callable[[str], None]) -> None:
-        """Make the faults that are due. The world waits for the session while one is still
-        to make, from the world's start (every drone has its companion by then) on."""
-        clock = self.clock
-        clock.poll()
-        if self.faults and clock.time_s > 0.0:
-            clock.keep_pace()
-        while self.faults and clock.time_s >= self.faults[0].at_s:
-            fault, at_s = self.faults.pop(0), clock.time_s
-            if fault.kind in self.children:
-                child = self.children[fault.kind]
-                child.proc.kill()
-                self.killed.add(child.name)
-                what = f"{child.name} killed"
-            elif fault.kind in SITL_FAULT_DEFAULTS:  # on the firmware: its SIM_ parameters
-                settings = fault_settings(fault.kind, fault.value)
-                url = self._gcs_url(fault.drone - 1)
-                what = set_params(url, fault.drone, settings, clock)
-            else:
-                url = self._gcs_url(fault.drone - 1)
-                what = ground_station(url, fault.drone, fault.kind, clock)
-            line = f"t = {at_s:.1f} s: {fault.kind} on drone {fault.drone} ({what})"
-            self.made.append(line)
-            report(f"fault: {line}")
-        if not self.faults:
-            clock.stop_pacing()
-
-    def both_disarmed(self) -> bool:
-        return len(self.clock.armed) == 2 and not any(self.clock.armed.values())
-
-    def settle(self, report: Callable[[str], None], sitl: Child) -> None:
-        """Wait (AFTER_FAULT_S of simulated time at most, and while the SITL runs: its clock
-        stops with it) until both drones are disarmed."""
-        self.step(report)
-        until_s = self.clock.time_s + AFTER_FAULT_S
-        while not self.both_disarmed() and self.clock.time_s < until_s:
-            if sitl.proc.poll() is not None:
-                report(f"{sitl.name} exited ({sitl.proc.returncode}) before both drones disarmed")
-                return
-            time.sleep(0.05)
-            self.step(report)
-        if not self.both_disarmed():
-            report(f"a drone is still armed {AFTER_FAULT_S:g} s (sim) after the master stopped")
-
-    def close(self) -> None:
-        self.clock.close()

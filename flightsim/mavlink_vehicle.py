@@ -20,30 +20,21 @@ from flightsim.mission_protocol import (
     MissionProtocol,
     altitude_above_home_m,
     item_of,
-    local_ne_m,
-    on_globe,
 )
 from flightsim.param_protocol import ParamProtocol, Replies
+from flightsim.setpoints import SetpointTargets
 from flightsim.sim_params import MOTORS
+from flightsim.stream_schedule import StreamSchedule
 from flightsim.telemetry import (
     BUILT,
-    DEFAULT_INTERVALS_S,
-    ON_REQUEST_INTERVAL_S,
     STREAM_GROUPS,
     UNASKED_INTERVALS_S,
     Telemetry,
 )
 from flightsim.world import Vehicle, World
 from mav_common.firmware import DEFAULT_FIRMWARE, Firmware
-from mav_common.geo import wrap_pi
 from mav_common.protocol import (
     AUTOPILOT_COMPID,
-    FORCE_SET,
-    IGNORE_ACC,
-    IGNORE_POS,
-    IGNORE_VEL,
-    IGNORE_YAW,
-    IGNORE_YAW_RATE,
     Mode,
 )
 
@@ -51,9 +42,6 @@ from mav_common.protocol import (
 # alike: no stream runs faster than 100 Hz, and each runs at the same rate in both.
 STREAM_CHECK_S = 0.01
 FORCE_DISARM_MAGIC = 21196  # ArduPilot's param2 for a forced arm/disarm
-MAX_TARGET_SPEED_MPS = 20.0  # a velocity target above this is absurd: refused
-MAX_TARGET_RANGE_M = 10_000.0  # likewise for a position target
-MAX_YAW_RATE_RPS = math.radians(360.0)
 GPS_WRONG_DEG = 1e-4  # INJECT_FAILURE's "wrong" GPS: a glitch of 11 m north (SIM_GPS1_GLTCH_X)
 MISSION_HANDLED = (
     "MISSION_COUNT",
@@ -68,8 +56,6 @@ MISSION_HANDLED = (
 GCS_BLOCK_BITS = {Mode.STABILIZE: 0, Mode.AUTO: 3, Mode.GUIDED: 4, Mode.LOITER: 5, Mode.BRAKE: 12}
 
 Params = tuple[float, float, float, float]  # a command's param1 to param4
-# SET_POSITION_TARGET_LOCAL_NED frames ArduCopter accepts in GUIDED.
-_LOCAL_FRAMES = (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
 
 
 class MavlinkVehicle:
@@ -91,14 +77,13 @@ class MavlinkVehicle:
         self.telemetry = Telemetry(world, index, self.mission, epoch_us, firmware)
         # Nothing but the heartbeat streams until a link asks (SET_MESSAGE_INTERVAL,
         # REQUEST_DATA_STREAM), as ArduCopter's MAVn_ stream rates default to 0.
-        self.intervals_s = dict(UNASKED_INTERVALS_S)
-        self._next_due_s: dict[int, float] = {}
-        self._soonest_due_s = 0.0  # the earliest of _next_due_s: no stream is due before it
+        self.streams = StreamSchedule(UNASKED_INTERVALS_S)
         self.dropped: Counter[str] = Counter()  # messages ignored: malformed, misaddressed, bad
         self.refused: Counter[str] = Counter()  # valid commands the autopilot turned down
         self.params = ParamProtocol(
             world, index, self.mav, self._statustext, self.dropped, self.refused, firmware
         )
+        self.targets = SetpointTargets(world, self.vehicle, self.dropped, self.refused)
 
     # --- incoming ------------------------------------------------------------------------------
 
@@ -211,7 +196,7 @@ class MavlinkVehicle:
         msg_id, interval_us = int(p[0]) if math.isfinite(p[0]) else -1, p[1]
         if msg_id not in BUILT or not math.isfinite(interval_us):
             return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
-        self._set_interval(msg_id, interval_us)
+        self.streams.set_interval(msg_id, interval_us)
         return [self._ack(cmd, mavlink.MAV_RESULT_ACCEPTED)]
 
     def _request_message(self, msg: mavlink.MAVLink_message, cmd: int, p: Params) -> Replies:
@@ -256,19 +241,6 @@ class MavlinkVehicle:
             self.world.set_param(self.vehicle.index, name, value)
         return mavlink.MAV_RESULT_ACCEPTED
 
-    def _local_of(self, frame: int, lat_e7: int, lon_e7: int, alt: float):
-        """A global position as the vehicle's local NED (m); None where there is none to fly
-        to: a frame it cannot use (terrain: this vehicle has no terrain data), a place off
-        the globe or beyond MAX_TARGET_RANGE_M, a height that is no number."""
-        origin = self.vehicle.origin
-        above_m = altitude_above_home_m(frame, alt, origin)
-        if above_m is None or not math.isfinite(above_m) or not on_globe(lat_e7, lon_e7):
-            return None
-        n, e = local_ne_m(origin, lat_e7, lon_e7)
-        if math.hypot(n, e, above_m) > MAX_TARGET_RANGE_M:
-            return None
-        return n, e, -above_m
-
     def _reposition(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         """MAV_CMD_DO_REPOSITION as ArduCopter: fly to x, y, z in GUIDED, switching to GUIDED
         only when param2 asks (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE), and only for a vehicle
@@ -283,7 +255,7 @@ class MavlinkVehicle:
         if math.isnan(alt):  # MAVLink's "as it is"
             alt = -self.world.states[self.vehicle.index].pos_ned_m[2]
             frame = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
-        target = self._local_of(frame, msg.x, msg.y, alt)
+        target = self.targets.local_of(frame, msg.x, msg.y, alt)
         if target is None or (msg.x == 0 and msg.y == 0):
             return [self._ack(cmd, mavlink.MAV_RESULT_DENIED)]
         if not ap.armed or ap.landed:
@@ -328,16 +300,6 @@ class MavlinkVehicle:
     def _set_mode_message(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         return self._set_mode(mavlink.MAV_CMD_DO_SET_MODE, msg.base_mode, msg.custom_mode)
 
-    def _set_interval(self, msg_id: int, interval_us: float) -> None:
-        if interval_us < 0:
-            self.intervals_s.pop(msg_id, None)
-        elif interval_us == 0:
-            self.intervals_s[msg_id] = DEFAULT_INTERVALS_S.get(msg_id, ON_REQUEST_INTERVAL_S)
-        else:
-            self.intervals_s[msg_id] = interval_us / 1e6
-        self._next_due_s.pop(msg_id, None)
-        self._soonest_due_s = 0.0
-
     def _request_data_stream(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         group = STREAM_GROUPS.get(msg.req_stream_id)
         if group is None:
@@ -345,84 +307,10 @@ class MavlinkVehicle:
             return []
         for msg_id in group:
             if msg.start_stop and msg.req_message_rate > 0:
-                self._set_interval(msg_id, 1e6 / msg.req_message_rate)
+                self.streams.set_interval(msg_id, 1e6 / msg.req_message_rate)
             elif not msg.start_stop:
-                self._set_interval(msg_id, -1)
+                self.streams.set_interval(msg_id, -1)
         return []
-
-    def _position_target(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
-        """SET_POSITION_TARGET_LOCAL_NED, in LOCAL_NED or BODY_OFFSET_NED."""
-        if msg.coordinate_frame not in _LOCAL_FRAMES:
-            self.dropped["unsupported frame"] += 1
-            return []
-        if not self._valid_target(msg, (msg.x, msg.y, msg.z)):
-            return []
-        nav = self.world.states[self.vehicle.index]
-        pos, vel = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
-        yaw = msg.yaw
-        if msg.coordinate_frame == mavlink.MAV_FRAME_BODY_OFFSET_NED:
-            c, s = math.cos(nav.yaw_rad), math.sin(nav.yaw_rad)
-            pos = (
-                nav.pos_ned_m[0] + c * pos[0] - s * pos[1],
-                nav.pos_ned_m[1] + s * pos[0] + c * pos[1],
-                nav.pos_ned_m[2] + pos[2],
-            )
-            vel = (c * vel[0] - s * vel[1], s * vel[0] + c * vel[1], vel[2])
-            yaw = wrap_pi(nav.yaw_rad + yaw)
-        self._apply_target(msg.type_mask, pos, vel, yaw, msg.yaw_rate)
-        return []
-
-    def _global_target(self, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
-        """SET_POSITION_TARGET_GLOBAL_INT, in an absolute or relative-altitude frame (no
-        terrain frames: this vehicle has no terrain data); ignored outside GUIDED, without
-        an answer, as ArduCopter does."""
-        use_pos = not msg.type_mask & IGNORE_POS
-        pos = self._local_of(msg.coordinate_frame, msg.lat_int, msg.lon_int, msg.alt)
-        if pos is None:
-            self.dropped["unsupported frame"] += 1
-            return []
-        if not self._valid_target(msg, pos if use_pos else (0.0, 0.0, 0.0)):
-            return []
-        self._apply_target(msg.type_mask, pos, (msg.vx, msg.vy, msg.vz), msg.yaw, msg.yaw_rate)
-        return []
-
-    def _valid_target(self, msg: mavlink.MAVLink_message, pos: tuple[float, ...]) -> bool:
-        """A target's numbers and type mask make sense (else it is dropped, and counted)."""
-        values = (*pos, msg.vx, msg.vy, msg.vz, msg.yaw, msg.yaw_rate)
-        mask = msg.type_mask
-        if not all(math.isfinite(v) for v in values):
-            self.dropped["non-finite setpoint"] += 1
-            return False
-        use_pos, use_vel = not mask & IGNORE_POS, not mask & IGNORE_VEL
-        if (mask & IGNORE_ACC) != IGNORE_ACC or mask & FORCE_SET or not (use_pos or use_vel):
-            self.dropped["unsupported type mask"] += 1
-            return False
-        if (
-            math.hypot(msg.vx, msg.vy, msg.vz) > MAX_TARGET_SPEED_MPS
-            or (use_pos and math.hypot(*pos) > MAX_TARGET_RANGE_M)
-            or abs(msg.yaw_rate) > MAX_YAW_RATE_RPS
-        ):
-            self.dropped["absurd setpoint"] += 1
-            return False
-        return True
-
-    def _apply_target(
-        self,
-        mask: int,
-        pos_ned_m: tuple[float, float, float],
-        vel_ned_mps: tuple[float, float, float],
-        yaw_rad: float,
-        yaw_rate_rps: float,
-    ) -> None:
-        ap = self.vehicle.autopilot
-        yaw = None if mask & IGNORE_YAW else yaw_rad
-        if not mask & IGNORE_POS:
-            reason = ap.set_position_target(pos_ned_m, yaw)
-        else:
-            yaw_rate = 0.0 if mask & IGNORE_YAW_RATE else yaw_rate_rps
-            reason = ap.set_velocity_target(vel_ned_mps, yaw_rate, yaw)
-        if reason is not None:
-            self.refused[reason] += 1
 
     # --- missions -------------------------------------------------------------------------------
 
@@ -443,7 +331,7 @@ class MavlinkVehicle:
                 n, e, _ = ap.pos_target_ned_m
                 ap.set_position_target((n, e, -height), None)
             return [self.mav.mission_ack_encode(*peer, mavlink.MAV_MISSION_ACCEPTED, 0)]
-        target = self._local_of(item.frame, item.x, item.y, item.z)
+        target = self.targets.local_of(item.frame, item.x, item.y, item.z)
         result = mavlink.MAV_MISSION_ERROR
         in_guided = target is not None and ap.mode == Mode.GUIDED
         if in_guided and ap.set_position_target(target, None) is None:
@@ -485,7 +373,7 @@ class MavlinkVehicle:
     @property
     def next_due_s(self) -> float:
         """No stream is due before this (simulated); 0 when a rate has just changed."""
-        return self._soonest_due_s
+        return self.streams.next_due_s
 
     def due(self, now_s: float) -> list[Spec]:
         """The stream messages due at ``now_s`` (simulated), and what the autopilot and the
@@ -501,17 +389,10 @@ class MavlinkVehicle:
             said.append(self.mav.mission_item_reached_encode(seq))
         ap.mission.reached.clear()
         out = [spec_of(msg) for msg in said]
-        if now_s + 1e-9 >= self._soonest_due_s:
-            next_due_s, spec = self._next_due_s, self.telemetry.spec
-            for msg_id, interval in self.intervals_s.items():
-                if now_s + 1e-9 >= next_due_s.get(msg_id, 0.0):
-                    next_due_s[msg_id] = now_s + interval
-                    built = spec(msg_id)
-                    if built is not None:
-                        out.append(built)
-            self._soonest_due_s = min(
-                (next_due_s.get(msg_id, 0.0) for msg_id in self.intervals_s), default=math.inf
-            )
+        for msg_id in self.streams.due(now_s):
+            built = self.telemetry.spec(msg_id)
+            if built is not None:
+                out.append(built)
         return out
 
     def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:
@@ -545,8 +426,8 @@ _HANDLERS = {
     "COMMAND_LONG": MavlinkVehicle._command,
     "COMMAND_INT": MavlinkVehicle._command,
     "SET_MODE": MavlinkVehicle._set_mode_message,
-    "SET_POSITION_TARGET_LOCAL_NED": MavlinkVehicle._position_target,
-    "SET_POSITION_TARGET_GLOBAL_INT": MavlinkVehicle._global_target,
+    "SET_POSITION_TARGET_LOCAL_NED": lambda face, msg: face.targets.position_target(msg),
+    "SET_POSITION_TARGET_GLOBAL_INT": lambda face, msg: face.targets.global_target(msg),
     "MISSION_ITEM_INT": MavlinkVehicle._mission_item,
     "MISSION_ITEM": MavlinkVehicle._mission_item,
     "MISSION_SET_CURRENT": MavlinkVehicle._mission_set_current,

@@ -23,7 +23,7 @@ from toml_edit import write_toml
 from flightsim.copter_params import load_parm
 from flightsim.link import MAX_READ_BYTES, UDP_DATAGRAM_BYTES, Link, tcp_port
 from flightsim.link_records import Records
-from flightsim.pacing import LAG_S
+from flightsim.pacing import LAG_S, REQUEST_EVERY_S
 from flightsim.sim_params import SimParams
 from flightsim.sitl import POLL_EVERY_S
 from flightsim.world_config import DEFAULT_WORLD
@@ -524,6 +524,8 @@ def test_the_world_keeps_the_pace_of_a_client_that_answers_timesync(sitl) -> Non
         line = sitl.next_line(READY_S)
     assert line is not None and line.startswith("vehicle 1: client"), sitl.text
     let_go_s = float(re.search(r"at t = ([0-9.]+) s", line).group(1))
-    # Held at the first poll past LAG_S, and let go at the poll after.
-    assert LAG_S < let_go_s - answered.ts1 / 1e9 <= LAG_S + 2 * POLL_EVERY_S + 1e-6, line
+    # Held LAG_S past its last answer (this request's, or the next one's if it was already
+    # on its way), and let go at a poll after.
+    assert LAG_S < let_go_s - answered.ts1 / 1e9 <= LAG_S + REQUEST_EVERY_S + 2 * POLL_EVERY_S
+
     free.wait_message("ATTITUDE", 10.0, lambda m: m.time_boot_ms / 1000.0 > let_go_s + 2.0)

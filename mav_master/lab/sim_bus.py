@@ -31,7 +31,7 @@ class SimBus:
         self.world = world
         self.faces = [MavlinkVehicle(world, i) for i in range(len(world.vehicles))]
         for face in self.faces:
-            face.intervals_s.update(stream_intervals_s or {})
+            face.streams.intervals_s.update(stream_intervals_s or {})
         self._decoder = mavlink.MAVLink(None)
         self._encoder = mavlink.MAVLink(None, srcSystem=source[0], srcComponent=source[1])
         self._replies: list[tuple[int, mavlink.MAVLink_message]] = []

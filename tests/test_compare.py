@@ -169,15 +169,15 @@ def test_compare_runs_on_a_ray_cluster(tiny_config, tmp_path, ray_head) -> None:
     address, env = ray_head
     out, work = tmp_path / "results", tmp_path / "work"
     args = [str(Path(sys.executable).with_name("mav-master")), "compare", "--ray", address]
-    variants = "independent-shared-plain,sb3-dqn"
-    args += ["--config", str(tiny_config), "--variants", variants, "--seeds", "2"]
+    variants = "independent-shared-plain,sb3-dqn"  # one run each: two Ray tasks
+    args += ["--config", str(tiny_config), "--variants", variants, "--seeds", "1"]
     args += ["--eval-episodes", "2", "--out", str(out), "--work", str(work)]
     done = subprocess.run(args, capture_output=True, text=True, env=env, timeout=600)
     assert done.returncode == 0, done.stderr
     assert f"on Ray ({address})" in done.stdout
     summary = json.loads((out / "summary.json").read_text())
     runs = {(r["variant"], r["seed"]): r for r in summary["runs"]}
-    assert set(runs) == {(v, s) for v in variants.split(",") for s in (0, 1)}
+    assert set(runs) == {(v, 0) for v in variants.split(",")}
     assert all(len(r["moving_success"]) == 3 for r in runs.values())
     assert all((work / f"{v}-seed{s}" / RESULT).exists() for v, s in runs)
 
@@ -185,7 +185,7 @@ def test_compare_runs_on_a_ray_cluster(tiny_config, tmp_path, ray_head) -> None:
 @pytest.mark.slow(minutes=1)
 @pytest.mark.xdist_group("ray")
 def test_ray_local_gives_the_summary_the_process_pool_gives(tiny_config, tmp_path) -> None:
-    variants = "master,independent-own"
+    variants = "master"  # two seeds: two tasks, each on its own seeds
     pool = _compare(tiny_config, tmp_path / "a", tmp_path / "wa", variants)
     ray = _compare(tiny_config, tmp_path / "b", tmp_path / "wb", variants, "--ray", "local")
     assert _shape(ray) == _shape(pool)

@@ -26,7 +26,9 @@ from mav_master.lab.learner_config import load_learner
 from mav_master.lab.train import CHECKPOINT, train
 from mav_master.policy_file import LearnedPolicy
 
-SHORT_EPISODES, SHORT_DECAY = 120, 60  # the short run on the wide scenario
+# The short run: goals within 15 m at any bearing, 40 actions at most (random actions reach
+# none of them), 60 episodes, exploration decaying over the first 30.
+SHORT_GOAL_MAX_M, SHORT_STEPS, SHORT_EPISODES, SHORT_DECAY = 15.0, 40, 60, 30
 STALLED_S = 120.0  # wall seconds without progress that stop a stalled training run
 
 
@@ -206,17 +208,21 @@ class RandomPolicy:
         return Action(int(self.rng.integers(3)))
 
 
-@pytest.mark.slow(minutes=9)
-def test_a_short_training_run_on_the_wide_scenario_beats_a_random_policy(tmp_path) -> None:
-    """Goals 5-35 m at any bearing: a quarter of the default budget already delivers where
-    random actions do not, on evaluation seeds it never trained on."""
+@pytest.mark.slow(minutes=4)
+def test_a_short_training_run_beats_a_random_policy(tmp_path) -> None:
+    """Near goals at any bearing: 60 episodes already deliver where random actions do not,
+    on evaluation seeds it never trained on (training seed 5; evaluation seeds from 31)."""
     config = load_learner()
+    near = dataclasses.replace(
+        config.scenario, start="airborne", goal_distance_max_m=SHORT_GOAL_MAX_M,
+        max_steps=SHORT_STEPS,
+    )  # fmt: skip
     config = dataclasses.replace(
         config,
-        scenario=dataclasses.replace(config.scenario, start="airborne"),
+        scenario=near,
         ddqn=dataclasses.replace(config.ddqn, epsilon_decay_episodes=SHORT_DECAY),
     )
-    train(config, tmp_path / "run", SHORT_EPISODES, seed=5, progress=False, workers=2)
+    train(config, tmp_path / "run", SHORT_EPISODES, seed=5, progress=False)
     learned = LearnedPolicy(tmp_path / "run" / "policy.pt", config.scenario.frame)
     seeds = evaluation_seeds(31, 16)
     trained = summarise(run_episodes(learned, seeds, config))

@@ -279,7 +279,7 @@ def fly(scenario: Scenario, base: WorldConfig, params: CopterParams, findings: F
     )
     energies = [_Energy(v) for v in world.vehicles]
     actor, other = world.vehicles[scenario.which], world.vehicles[1 - scenario.which]
-    script = _script(scenario, world, actor, other)
+    script = _Script(scenario, world, actor, other)
     next_target_s = 0.0
     steps = round(scenario.duration_s / world.dt_s)
     label = f"scenario {scenario.index} ({scenario.kind})"
@@ -340,47 +340,66 @@ def _check(
     return True
 
 
-def _script(scenario: Scenario, world: World, actor: Vehicle, other: Vehicle) -> Callable[[], None]:
-    """What the autopilots are told, called every TARGET_EVERY_S of simulated time."""
-    kind, event_s = scenario.kind, scenario.event_s
-    speed, bearing = scenario.speed_mps, scenario.bearing_rad
-    away = (speed * math.cos(bearing), speed * math.sin(bearing), 0.0)
-    done: set[str] = set()
+class _Script:
+    """What the autopilots are told, called every TARGET_EVERY_S of simulated time: from the
+    scenario's event on, its kind's step."""
 
-    def velocity(vehicle: Vehicle, vel_ned_mps: tuple[float, float, float]) -> None:
+    def __init__(self, scenario: Scenario, world: World, actor: Vehicle, other: Vehicle) -> None:
+        self.scenario, self.world, self.actor, self.other = scenario, world, actor, other
+        speed, bearing = scenario.speed_mps, scenario.bearing_rad
+        self.away = (speed * math.cos(bearing), speed * math.sin(bearing), 0.0)
+        self.done: set[str] = set()
+        kind = scenario.kind
+        self.step = _STEPS["land" if kind.startswith("land") else kind]
+
+    def __call__(self) -> None:
+        if self.world.time_s >= self.scenario.event_s:
+            self.step(self)
+
+    def _velocity(self, vehicle: Vehicle, vel_ned_mps: tuple[float, float, float]) -> None:
         if vehicle.autopilot.mode == Mode.GUIDED and vehicle.autopilot.armed:
             vehicle.autopilot.set_velocity_target(vel_ned_mps)
 
-    def once(name: str, action: Callable[[], object]) -> None:
-        if name not in done:
-            done.add(name)
+    def _once(self, name: str, action: Callable[[], object]) -> None:
+        if name not in self.done:
+            self.done.add(name)
             action()
 
-    def step() -> None:
-        if world.time_s < event_s:
-            return
-        if kind == "release":
-            velocity(actor, (away[0] * 0.3, away[1] * 0.3, -speed))
-        elif kind == "drop":
-            once("disarm", lambda: actor.autopilot.disarm(force=True))
-        elif kind.startswith("land"):
-            once("land", lambda: actor.autopilot.set_mode(Mode.LAND))
-            if kind == "land and climb":
-                velocity(other, (0.0, 0.0, -speed))
-            elif kind == "land and fly away":
-                velocity(other, away)
-        elif kind == "dragged":
-            once("disarm", lambda: actor.autopilot.disarm(force=True))
-            if world.time_s >= event_s + 1.0:
-                velocity(other, (away[0], away[1], -0.3))
-        elif kind == "touch-down":
-            down_s = event_s + scenario.alt_m / speed + 0.5  # on the ground by then
-            for vehicle in (actor, other):
-                velocity(vehicle, (0.0, 0.0, speed))
-                if world.time_s >= down_s:
-                    vehicle.autopilot.disarm(force=True)
+    def _release(self) -> None:
+        away, speed = self.away, self.scenario.speed_mps
+        self._velocity(self.actor, (away[0] * 0.3, away[1] * 0.3, -speed))
 
-    return step
+    def _drop(self) -> None:
+        self._once("disarm", lambda: self.actor.autopilot.disarm(force=True))
+
+    def _land(self) -> None:
+        self._once("land", lambda: self.actor.autopilot.set_mode(Mode.LAND))
+        if self.scenario.kind == "land and climb":
+            self._velocity(self.other, (0.0, 0.0, -self.scenario.speed_mps))
+        elif self.scenario.kind == "land and fly away":
+            self._velocity(self.other, self.away)
+
+    def _dragged(self) -> None:
+        self._once("disarm", lambda: self.actor.autopilot.disarm(force=True))
+        if self.world.time_s >= self.scenario.event_s + 1.0:
+            self._velocity(self.other, (self.away[0], self.away[1], -0.3))
+
+    def _touch_down(self) -> None:
+        scenario = self.scenario
+        down_s = scenario.event_s + scenario.alt_m / scenario.speed_mps + 0.5  # landed by then
+        for vehicle in (self.actor, self.other):
+            self._velocity(vehicle, (0.0, 0.0, scenario.speed_mps))
+            if self.world.time_s >= down_s:
+                vehicle.autopilot.disarm(force=True)
+
+
+_STEPS: dict[str, Callable[[_Script], None]] = {
+    "release": _Script._release,
+    "drop": _Script._drop,
+    "land": _Script._land,
+    "dragged": _Script._dragged,
+    "touch-down": _Script._touch_down,
+}
 
 
 def run(

@@ -163,39 +163,9 @@ class PairLink:
                     self.first_time_s, self.clock_known = self.time_s, True
         self.last_seen_s[sysid] = self.time_s
         self.serial += 1
-        if kind == "COMMAND_ACK":
-            self.acks.setdefault((sysid, msg.command), []).append((msg.result, self.serial))
-        elif kind == "HEARTBEAT":
-            self.armed[sysid] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            self.modes[sysid] = msg.custom_mode
-            self.report_serial[(sysid, kind)] = self.serial
-        elif kind == "EXTENDED_SYS_STATE":
-            self.landed_states[sysid] = msg.landed_state
-            self.report_serial[(sysid, kind)] = self.serial
-        elif kind == "TIMESYNC" and msg.tc1 != 0:
-            if (sysid, msg.ts1) in self._probes:  # an answer to one of ours
-                self._probes.discard((sysid, msg.ts1))
-                self.lags_s.append((self.time_s, sysid, max(0.0, (msg.tc1 - msg.ts1) / 1e9)))
-        elif kind == "HOME_POSITION":
-            self.homes[sysid] = home_of(msg)
-        elif kind == "GPS_RAW_INT":
-            self.gps_fix[sysid] = msg.fix_type
-        elif kind == "GLOBAL_POSITION_INT":
-            self.heights_m[sysid] = msg.relative_alt / 1000.0
-        elif kind == "SYS_STATUS":
-            prearm = mavlink.MAV_SYS_STATUS_PREARM_CHECK
-            checked = msg.onboard_control_sensors_enabled & prearm
-            self.prearm_ok[sysid] = not checked or bool(msg.onboard_control_sensors_health & prearm)
-        elif kind == "EKF_STATUS_REPORT":
-            self.ekf_flags[sysid] = msg.flags
-        elif kind == "STATUSTEXT":
-            self.texts.append((self.time_s, sysid, msg.severity, msg.text))
-        elif kind == "SERVO_OUTPUT_RAW":
-            outputs = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw)
-            kept = self.motor_pwm.setdefault(sysid, deque(maxlen=MOTOR_SAMPLES_KEPT))
-            kept.append((self.time_s, outputs))
-        elif kind == "PARAM_VALUE" and self._param_setter is not None:
-            self._param_setter.heard(msg, sysid)
+        note = _NOTES.get(kind)
+        if note is not None:
+            note(self, sysid, msg)
         if sysid in self.loads:
             self.loads[sysid].feed(msg)
         estimator = self.estimators.get(sysid)
@@ -204,6 +174,54 @@ class PairLink:
                 estimator.feed(msg)
                 if kind == "GPS_RAW_INT":
                     self.geometry.after_fix(sysid, self.time_s)
+
+    # --- what each kind of report says, noted ---------------------------------------------
+
+    def _note_ack(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        self.acks.setdefault((sysid, msg.command), []).append((msg.result, self.serial))
+
+    def _note_heartbeat(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        self.armed[sysid] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        self.modes[sysid] = msg.custom_mode
+        self.report_serial[(sysid, "HEARTBEAT")] = self.serial
+
+    def _note_landed_state(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        self.landed_states[sysid] = msg.landed_state
+        self.report_serial[(sysid, "EXTENDED_SYS_STATE")] = self.serial
+
+    def _note_timesync(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        if msg.tc1 != 0 and (sysid, msg.ts1) in self._probes:  # an answer to one of ours
+            self._probes.discard((sysid, msg.ts1))
+            self.lags_s.append((self.time_s, sysid, max(0.0, (msg.tc1 - msg.ts1) / 1e9)))
+
+    def _note_home(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        self.homes[sysid] = home_of(msg)
+
+    def _note_fix(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        self.gps_fix[sysid] = msg.fix_type
+
+    def _note_height(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        self.heights_m[sysid] = msg.relative_alt / 1000.0
+
+    def _note_prearm(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        prearm = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        checked = msg.onboard_control_sensors_enabled & prearm
+        self.prearm_ok[sysid] = not checked or bool(msg.onboard_control_sensors_health & prearm)
+
+    def _note_ekf(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        self.ekf_flags[sysid] = msg.flags
+
+    def _note_text(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        self.texts.append((self.time_s, sysid, msg.severity, msg.text))
+
+    def _note_motors(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        outputs = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw)
+        kept = self.motor_pwm.setdefault(sysid, deque(maxlen=MOTOR_SAMPLES_KEPT))
+        kept.append((self.time_s, outputs))
+
+    def _note_param(self, sysid: int, msg: mavlink.MAVLink_message) -> None:
+        if self._param_setter is not None:
+            self._param_setter.heard(msg, sysid)
 
     def ready_to_arm(self, sysid: int) -> bool:
         """Drone ``sysid``'s autopilot says it would arm: its pre-arm checks pass, and its
@@ -328,3 +346,20 @@ class PairLink:
                 for s, r in exchange.refused.items()
             )
             raise MissionError(f"{exchange.name} refused ({results})")
+
+
+# Each kind of report PairLink keeps, and the method that notes it.
+_NOTES: dict[str, Callable[[PairLink, int, mavlink.MAVLink_message], None]] = {
+    "COMMAND_ACK": PairLink._note_ack,
+    "HEARTBEAT": PairLink._note_heartbeat,
+    "EXTENDED_SYS_STATE": PairLink._note_landed_state,
+    "TIMESYNC": PairLink._note_timesync,
+    "HOME_POSITION": PairLink._note_home,
+    "GPS_RAW_INT": PairLink._note_fix,
+    "GLOBAL_POSITION_INT": PairLink._note_height,
+    "SYS_STATUS": PairLink._note_prearm,
+    "EKF_STATUS_REPORT": PairLink._note_ekf,
+    "STATUSTEXT": PairLink._note_text,
+    "SERVO_OUTPUT_RAW": PairLink._note_motors,
+    "PARAM_VALUE": PairLink._note_param,
+}

@@ -99,23 +99,11 @@ def replay(
     decisions of the first two vehicles from the same 14-D observation a live mission builds
     (the goal is ``goal_ned_m``, else the one the master recorded in its logs; without either,
     the states are measured from home, and a policy is refused)."""
-    messages: list[tuple[float, mavlink.MAVLink_message]] = []
-    frames = bad = 0
-    truncated = False
-    contents = [read_tlog(log) for log in logs]
-    present = set().union(*(c.message_ids() for c in contents))
-    imu = [msg_id for msg_id in IMU_PREFERENCE if msg_id in present][:1]
-    imu_type = mavlink.mavlink_map[imu[0]].msgname if imu else None
-    for log in contents:
-        messages += log.decode((*WANTED, *imu))
-        frames += log.frames
-        bad += log.bad_frames
-        truncated |= log.truncated
-    messages.sort(key=lambda tm: tm[0])
-    origin, vehicles = _origin(messages, logs)
+    read = _read(logs)
+    origin, vehicles = _origin(read.messages, logs)
     master = (config.link.sysid, config.link.compid)
     said = read_record(
-        [m for _, m in messages if (m.get_srcSystem(), m.get_srcComponent()) == master]
+        [m for _, m in read.messages if (m.get_srcSystem(), m.get_srcComponent()) == master]
     )
     if said.frame is not None and said.frame != config.state.frame:
         raise UserError(
@@ -130,85 +118,143 @@ def replay(
             "give the mission's --goal N,E to compare a policy's decisions"
         )
     goal = np.array(goal_ned_m if goal_ned_m is not None else (0.0, 0.0, 0.0))
-    estimators = {s: DroneEstimator(config.estimator, origin, imu_type) for s in vehicles}
-    observation = PairObservation(config.state.frame)
-    states = {s: PaperState(config.state.frame) for s in vehicles}
-    next_sample = {s: -math.inf for s in vehicles}
-    tracks: dict[int, Track] = {s: Track(f"vehicle {s}", [], [], [], []) for s in vehicles}
-    rows: list[list[float]] = []
-    matches = compared = 0
-    decisions: list[np.ndarray] = []
-    period = config.actions.period_s
-    pair = vehicles[:2] if policy is not None and len(vehicles) >= 2 else None
-    periods = PeriodGrid(period)  # the mission's own grid of decisions
-    set_off = False  # the master has said its mission record: its setpoints are decisions
-    shares: list[list[float]] = []  # the master's estimates of each drone's share of the object
-    for _, msg in messages[_estimators_start(messages) :]:
+    run = _Replay(config, origin, vehicles, read.imu_type, goal, policy)
+    for _, msg in read.messages[_estimators_start(read.messages) :]:
+        run.feed(msg)
+    _write_csv(out_dir / "states.csv", STATE_COLUMNS, run.rows)
+    if run.shares:
+        _write_csv(out_dir / "loads.csv", LOAD_COLUMNS, run.shares)
+    return ReplayResult(
+        read.frames,
+        read.bad_frames,
+        read.truncated,
+        vehicles,
+        len(run.rows),
+        run.matches / run.compared if run.compared else None,
+        run.compared,
+        {s: (e.gps_accepted, e.gps_rejected) for s, e in run.estimators.items()},
+        [run.tracks[s] for s in vehicles],
+        (float(goal[0]), float(goal[1])),
+        goal_recorded,
+        run.decisions,
+        len(run.shares),
+    )
+
+
+@dataclass
+class _Logs:
+    """What the logs hold, merged in time order: the messages replay reads, and the counts."""
+
+    messages: list[tuple[float, mavlink.MAVLink_message]]
+    imu_type: str | None  # the IMU stream the estimators are fed
+    frames: int
+    bad_frames: int
+    truncated: bool
+
+
+def _read(logs: list[Path]) -> _Logs:
+    contents = [read_tlog(log) for log in logs]
+    present = set().union(*(c.message_ids() for c in contents))
+    imu = [msg_id for msg_id in IMU_PREFERENCE if msg_id in present][:1]
+    messages = [m for c in contents for m in c.decode((*WANTED, *imu))]
+    messages.sort(key=lambda tm: tm[0])
+    return _Logs(
+        messages,
+        mavlink.mavlink_map[imu[0]].msgname if imu else None,
+        sum(c.frames for c in contents),
+        sum(c.bad_frames for c in contents),
+        any(c.truncated for c in contents),
+    )
+
+
+class _Replay:
+    """The estimators over the logs' messages, in order: each vehicle's states and track, the
+    master's shares of the object, and (with a policy) each recorded decision against the
+    policy's."""
+
+    def __init__(
+        self,
+        config: MasterConfig,
+        origin: GeoOrigin,
+        vehicles: list[int],
+        imu_type: str | None,
+        goal: np.ndarray,
+        policy: Policy | None,
+    ) -> None:
+        self.config = config
+        self.goal = goal
+        self.policy = policy
+        self.master = (config.link.sysid, config.link.compid)
+        self.estimators = {s: DroneEstimator(config.estimator, origin, imu_type) for s in vehicles}
+        self.observation = PairObservation(config.state.frame)
+        self.states = {s: PaperState(config.state.frame) for s in vehicles}
+        self.next_sample = {s: -math.inf for s in vehicles}
+        self.tracks: dict[int, Track] = {s: Track(f"vehicle {s}", [], [], [], []) for s in vehicles}
+        self.rows: list[list[float]] = []
+        self.matches = self.compared = 0
+        self.decisions: list[np.ndarray] = []
+        self.pair = vehicles[:2] if policy is not None and len(vehicles) >= 2 else None
+        self.periods = PeriodGrid(config.actions.period_s)  # the mission's own grid
+        self.set_off = False  # the master has said its mission record: its setpoints decide
+        self.shares: list[list[float]] = []  # the master's estimates of each drone's share
+
+    def feed(self, msg: mavlink.MAVLink_message) -> None:
+        if (msg.get_srcSystem(), msg.get_srcComponent()) == self.master:
+            self._master_said(msg)
+        if self.pair and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            self._setpoint(msg)
+        elif msg.get_srcComponent() == AUTOPILOT_COMPID and msg.get_type() not in NOT_ESTIMATED:
+            self._estimate(msg)
+
+    def _master_said(self, msg: mavlink.MAVLink_message) -> None:
+        self.set_off = self.set_off or is_record_text(msg)
+        if msg.get_type() == "NAMED_VALUE_FLOAT" and msg.name in LOAD_NAMES:
+            share = [msg.time_boot_ms / 1000.0, LOAD_NAMES.index(msg.name) + 1, msg.value]
+            self.shares.append(share)
+
+    def _setpoint(self, msg: mavlink.MAVLink_message) -> None:
+        """Decisions come once a period, on the mission's grid; the setpoints between them are
+        re-sends, each sent before the period ends (however late a loaded master sends it),
+        and the next decision at its end or after, both stamped with the autopilot's exact ms."""
+        decided_s, pair = msg.time_boot_ms / 1000.0, self.pair
+        if not self.set_off or msg.target_system != pair[0]:
+            return
+        if decided_s < self.periods.end_s - 0.0005:
+            return
+        pair_estimators = [self.estimators[s] for s in pair]
+        if not all(e.initialised for e in pair_estimators):
+            return
+        self.periods.begin(decided_s)
+        situation = Situation.of(pair_estimators, self.goal, self.config)
+        recorded = recorded_action(
+            msg, situation.heading_rad, self.config.actions.forward_speed_mps
+        )
+        obs = self.observation.sample(pair_estimators, self.goal)  # every decision
+        if recorded is not None:
+            self.compared += 1
+            self.matches += self.policy.act(obs, situation) == recorded
+            self.decisions.append(obs)
+
+    def _estimate(self, msg: mavlink.MAVLink_message) -> None:
         sysid = msg.get_srcSystem()
-        if (sysid, msg.get_srcComponent()) == master:
-            set_off = set_off or is_record_text(msg)
-            if msg.get_type() == "NAMED_VALUE_FLOAT" and msg.name in LOAD_NAMES:
-                shares.append(
-                    [msg.time_boot_ms / 1000.0, LOAD_NAMES.index(msg.name) + 1, msg.value]
-                )
-        if pair and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-            # Decisions come once a period, on the mission's grid; the setpoints between them
-            # are re-sends, each sent before the period ends (however late a loaded master
-            # sends it), and the next decision at its end or after, both stamped with the
-            # autopilot's exact ms.
-            decided_s = msg.time_boot_ms / 1000.0
-            if not set_off or msg.target_system != pair[0] or decided_s < periods.end_s - 0.0005:
-                continue
-            if all(estimators[s].initialised for s in pair):
-                periods.begin(decided_s)
-                situation = Situation.of([estimators[s] for s in pair], goal, config)
-                forward_mps = config.actions.forward_speed_mps
-                recorded = recorded_action(msg, situation.heading_rad, forward_mps)
-                obs = observation.sample([estimators[s] for s in pair], goal)  # every decision
-                if recorded is not None:
-                    chosen = policy.act(obs, situation)
-                    compared += 1
-                    matches += chosen == recorded
-                    decisions.append(obs)
-            continue
-        est = estimators.get(sysid)
-        if est is None or msg.get_srcComponent() != AUTOPILOT_COMPID:
-            continue
-        if msg.get_type() in NOT_ESTIMATED:
-            continue
+        est = self.estimators.get(sysid)
+        if est is None:
+            return
         est.feed(msg)
         if not est.initialised:
-            continue
+            return
         t = est.time_s  # the vehicle's own clock (tlog stamps may run at another pace)
         if msg.get_type() == "GPS_RAW_INT":
             p = est.pos_ned_m
-            track = tracks[sysid]
+            track = self.tracks[sysid]
             track.t_s.append(t)
             track.n_m.append(float(p[0]))
             track.e_m.append(float(p[1]))
             track.d_m.append(float(p[2]))
-        if t >= next_sample[sysid] and est.attitude_rad is not None:
-            next_sample[sysid] = t + period
-            state = states[sysid].sample(est, goal, est.attitude_rad[2])
-            rows.append([round(t, 3), sysid, *[float(v) for v in state]])
-    _write_csv(out_dir / "states.csv", STATE_COLUMNS, rows)
-    if shares:
-        _write_csv(out_dir / "loads.csv", LOAD_COLUMNS, shares)
-    return ReplayResult(
-        frames,
-        bad,
-        truncated,
-        vehicles,
-        len(rows),
-        matches / compared if compared else None,
-        compared,
-        {s: (e.gps_accepted, e.gps_rejected) for s, e in estimators.items()},
-        [tracks[s] for s in vehicles],
-        (float(goal[0]), float(goal[1])),
-        goal_recorded,
-        decisions,
-        len(shares),
-    )
+        if t >= self.next_sample[sysid] and est.attitude_rad is not None:
+            self.next_sample[sysid] = t + self.config.actions.period_s
+            state = self.states[sysid].sample(est, self.goal, est.attitude_rad[2])
+            self.rows.append([round(t, 3), sysid, *[float(v) for v in state]])
 
 
 def _estimators_start(messages: list[tuple[float, mavlink.MAVLink_message]]) -> int:

@@ -285,7 +285,7 @@ class Relay:
 
 def check(msg: mavlink.MAVLink_message, config: SlaveConfig) -> str | None:
     """None if ``msg`` from the radio link may pass to the autopilot, else why not."""
-    link, limits = config.link, config.limits
+    link = config.link
     if (msg.get_srcSystem(), msg.get_srcComponent()) != (link.master_sysid, link.master_compid):
         return "other sender"
     if not msg.get_signed():
@@ -297,22 +297,30 @@ def check(msg: mavlink.MAVLink_message, config: SlaveConfig) -> str | None:
         return None if msg.tc1 == 0 else "not on the allow-list"
     if getattr(msg, "target_system", None) != link.sysid:
         return "not for this drone"
-    if kind == "COMMAND_LONG":
-        return _check_command(msg, limits)
-    values = [v for v in msg.to_dict().values() if isinstance(v, float)]
-    if not all(math.isfinite(v) for v in values):
+    checker = _CHECKS.get(kind)
+    return "not on the allow-list" if checker is None else checker(msg, config.limits)
+
+
+def _finite(msg: mavlink.MAVLink_message) -> bool:
+    return all(math.isfinite(v) for v in msg.to_dict().values() if isinstance(v, float))
+
+
+def _check_setpoint(msg: mavlink.MAVLink_message, limits: LimitsConfig) -> str | None:
+    if not _finite(msg):
         return "non-finite value"
-    if kind == "SET_POSITION_TARGET_LOCAL_NED":
-        if msg.type_mask & _IGNORE_POS_ACC != _IGNORE_POS_ACC:
-            return "setpoint not velocity-only"
-        if math.hypot(msg.vx, msg.vy, msg.vz) > limits.max_speed_mps:
-            return "speed over limit"
-        if abs(math.degrees(msg.yaw_rate)) > limits.max_yaw_rate_dps:
-            return "yaw rate over limit"
-        return None
-    if kind == "SET_MODE":
-        return None if _mode_allowed(msg.custom_mode) else "mode not allowed"
-    return "not on the allow-list"
+    if msg.type_mask & _IGNORE_POS_ACC != _IGNORE_POS_ACC:
+        return "setpoint not velocity-only"
+    if math.hypot(msg.vx, msg.vy, msg.vz) > limits.max_speed_mps:
+        return "speed over limit"
+    if abs(math.degrees(msg.yaw_rate)) > limits.max_yaw_rate_dps:
+        return "yaw rate over limit"
+    return None
+
+
+def _check_mode(msg: mavlink.MAVLink_message, limits: LimitsConfig) -> str | None:
+    if not _finite(msg):
+        return "non-finite value"
+    return None if _mode_allowed(msg.custom_mode) else "mode not allowed"
 
 
 def _check_command(msg: mavlink.MAVLink_message, limits: LimitsConfig) -> str | None:
@@ -323,10 +331,10 @@ def _check_command(msg: mavlink.MAVLink_message, limits: LimitsConfig) -> str | 
         value = getattr(msg, f"param{i}")
         if not math.isfinite(value) and not (math.isnan(value) and _nan_allowed(cmd, i)):
             return "non-finite value"
-    if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 not in (0.0, 1.0):
-        return "bad arm parameter"
-    if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM and msg.param2 != 0.0:
-        return "forced arming refused"
+    if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+        if msg.param1 not in (0.0, 1.0):
+            return "bad arm parameter"
+        return "forced arming refused" if msg.param2 != 0.0 else None
     if cmd == mavlink.MAV_CMD_NAV_TAKEOFF and not 0.0 < msg.param7 <= limits.max_takeoff_alt_m:
         return "take-off altitude over limit"
     if cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED and not (
@@ -336,6 +344,15 @@ def _check_command(msg: mavlink.MAVLink_message, limits: LimitsConfig) -> str | 
     if cmd == mavlink.MAV_CMD_DO_SET_MODE and not _mode_allowed(msg.param2):
         return "mode not allowed"
     return None
+
+
+# What may pass down the radio link besides HEARTBEAT and TIMESYNC requests, by kind, and
+# the check of each.
+_CHECKS: dict[str, Callable[[mavlink.MAVLink_message, LimitsConfig], str | None]] = {
+    "COMMAND_LONG": _check_command,
+    "SET_POSITION_TARGET_LOCAL_NED": _check_setpoint,
+    "SET_MODE": _check_mode,
+}
 
 
 def _nan_allowed(command: int, param: int) -> bool:

@@ -88,7 +88,7 @@ def _cpu_line(account: dict[str, object]) -> str:
 def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     from flightsim.world_config import load_world, with_overrides
     from mav_master.stack.ports import Ports
-    from mav_master.stack.session import run_session
+    from mav_master.stack.session import SessionSpec, run_session
 
     # A bad goal, policy, radio fault, wind or object stops here, before any process starts.
     n, e, d = config.mission.goal_ned_m(args.goal)
@@ -114,10 +114,11 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
         f"{ports.gcs_udp(1)} (drone 2)"
     )
     signal.signal(signal.SIGTERM, _interrupt)  # stop the children as on Ctrl-C
-    summary = run_session(
-        out, args.speedup, goal, args.policy, lambda line: print(line, flush=True), args.wind,
-        faults, ports, args.fault, args.object_kg, ardupilot,
+    spec = SessionSpec(
+        args.speedup, goal, args.policy, ports, args.wind, args.object_kg, faults,
+        args.fault or [], ardupilot,
     )  # fmt: skip
+    summary = run_session(out, spec, lambda line: print(line, flush=True))
     print("summary:")
     for key, value in summary.items():
         if key.startswith("cpu_") and isinstance(value, dict):

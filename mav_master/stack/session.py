@@ -12,6 +12,7 @@ import json
 import os
 import secrets
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from flightsim.plot import truth_tracks
@@ -25,6 +26,7 @@ from mav_master.stack.fault_plan import FaultPlan
 from mav_master.stack.ports import Ports, firmware_argv, json_homes
 from mav_master.stack.session_summary import sitl_faults_made, summarise
 
+READY_S = 60.0  # wall seconds a child gets to say it is ready
 FAULT_POLL_S = 0.005  # wall time between looks at the clock while a fault is still to make
 FIRST_PORTS = Ports()  # instance 0's: the SITL's defaults
 
@@ -38,111 +40,141 @@ def _write_key(path: Path) -> None:
         fh.write(secrets.token_hex(32) + "\n")
 
 
+@dataclass(frozen=True)
+class SessionSpec:
+    """What a session flies: the goal and the policy, at a speed-up, on ``ports``; the world's
+    wind and object, if other than world.toml's; ``radio_faults`` (``flightsim radio``'s
+    arguments) for a faulty channel between the companions; ``faults`` to make on the way
+    (the SITL's, or the session's own: session_faults.py); with ``ardupilot``, an ArduCopter
+    SITL binary, each drone that firmware flying the world over ArduPilot's JSON physics."""
+
+    speedup: float
+    goal: tuple[float, ...]
+    policy: str
+    ports: Ports = FIRST_PORTS
+    wind_ne_mps: tuple[float, float] | None = None
+    object_kg: float | None = None
+    radio_faults: list[str] = field(default_factory=list)
+    faults: list[FaultSpec] = field(default_factory=list)
+    ardupilot: Path | None = None
+
+
 def run_session(
-    out_dir: Path,
-    speedup: float,
-    goal: tuple[float, ...],
-    policy: str,
-    report: Callable[[str], None] = print,
-    wind_ne_mps: tuple[float, float] | None = None,
-    radio_faults: list[str] | None = None,
-    ports: Ports = FIRST_PORTS,
-    faults: list[FaultSpec] | None = None,
-    object_kg: float | None = None,
-    ardupilot: Path | None = None,
+    out_dir: Path, spec: SessionSpec, report: Callable[[str], None] = print
 ) -> dict[str, object]:
-    """Fly the three processes (and, with ``radio_faults``, ``flightsim radio``'s arguments,
-    the faulty radio channel between the companions) into ``out_dir``, on ``ports``, making
-    ``faults`` (the SITL's, or the session's own: session_faults.py) on the way. With
-    ``ardupilot``, an ArduCopter SITL binary, each drone is that firmware (its own folder in
-    ``out_dir``) flying the world over ArduPilot's JSON physics interface."""
+    """Fly the three processes of ``spec`` into ``out_dir``; its summary."""
     out_dir.mkdir(parents=True, exist_ok=True)
     key = out_dir / "radio.key"
     _write_key(key)
-    tlogs = out_dir / "tlogs"
-    goal_arg = ",".join(f"{g:g}" for g in goal)
-    children: list[Child] = []
-    firmware: list[Child] = []  # with ``ardupilot``: each drone's ArduCopter
-    outcome = "interrupted"
-    if ardupilot is None:
-        sitl_faults, own_faults = session_faults.split(faults or [], set(SITL_FAULT_DEFAULTS))
+    if spec.ardupilot is None:
+        sitl_faults, own_faults = session_faults.split(spec.faults, set(SITL_FAULT_DEFAULTS))
     else:  # the firmware makes them, by its SIM_ parameters, set by the session
-        if any(f.kind == "tether-cut" for f in faults or []):
+        if any(f.kind == "tether-cut" for f in spec.faults):
             raise UserError(
                 "--fault tether-cut cuts flightsim's own object, which ArduCopter's SIM_ "
                 "parameters cannot: fly it without --ardupilot"
             )
-        sitl_faults, own_faults = [], list(faults or [])
-    plan = FaultPlan(own_faults, ports, ardupilot is not None) if faults else None
+        sitl_faults, own_faults = [], list(spec.faults)
+    plan = FaultPlan(own_faults, spec.ports, spec.ardupilot is not None) if spec.faults else None
+    launcher = _Launcher(out_dir)
+    outcome = "interrupted"
     try:
-
-        def launch(name: str, module: str, args: list[str], log: str, ready: str | None) -> Child:
-            child = Child.start(name, module, args, out_dir / log)
-            children.append(child)
-            if ready is not None:
-                child.wait_for(ready, 60.0)
-            return child
-
-        sitl_args = ["sitl"]
-        if ardupilot is None:  # the firmware keeps its own pace, and its own tlogs
-            sitl_args += ["--speedup", f"{speedup:g}", "--tlog", str(tlogs)]
-        sitl_args += ["--truth-log", str(out_dir / "truth.csv")]
-        sitl_args += ["--instance", str(ports.instance), *sitl_faults]
-        if wind_ne_mps is not None:
-            sitl_args += ["--wind", ",".join(f"{w:g}" for w in wind_ne_mps)]
-        if object_kg is not None:
-            sitl_args += ["--object-kg", f"{object_kg:g}"]
-        if ardupilot is None:
-            sitl_args += ["--wait"]
-            sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running at")
-        else:
-            sitl_args += ["--physics", "ardupilot-json"]
-            sitl = launch("flightsim sitl", "flightsim.cli", sitl_args, "sitl.log", "running in")
-            for i, home in enumerate(json_homes(sitl.text)):
-                folder = out_dir / f"arducopter{i + 1}"
-                folder.mkdir(exist_ok=True)
-                argv = firmware_argv(ardupilot, ports, i, home, speedup)
-                firmware.append(Child.run(f"arducopter {i + 1}", argv, folder / "out.log", folder))
-                children.append(firmware[-1])
-        slave_args = ["--key-file", str(key), "--tlog", str(tlogs)]
-        slave_args += ["--stats", str(out_dir / "slave.json")]
-        slave_args += [
-            "--autopilot",
-            ports.autopilot(1),
-            "--listen",
-            f"udpin:0.0.0.0:{ports.radio}",
-        ]
-        slave = launch("mav-slave", "mav_slave.cli", slave_args, "slave.log", "mav-slave: relaying")
-        master_args = ["fly", "--policy", policy, "--goal", goal_arg, "--key-file", str(key)]
-        master_args += ["--autopilot", ports.autopilot(0)]
-        radio_port = ports.radio
-        if radio_faults:
-            radio_args = ["radio", "--listen", str(ports.channel)]
-            radio_args += ["--to", str(ports.radio)]
-            radio_args += [*radio_faults, "--stats", str(out_dir / "radio.json")]
-            launch("flightsim radio", "flightsim.cli", radio_args, "radio.log", "radio: relaying")
-            radio_port = ports.channel
-        master_args += ["--slave", f"udpout:127.0.0.1:{radio_port}"]
-        master_args += ["--progress", "json"]
-        master_args += ["--tlog", str(tlogs), "--stats", str(out_dir / "master.json")]
-        master = launch("mav-master fly", "mav_master.cli", master_args, "master.log", None)
+        sitl = launcher.sitl(spec, sitl_faults)
+        firmware = launcher.firmware(spec, sitl) if spec.ardupilot is not None else []
+        slave = launcher.launch(
+            "mav-slave", "mav_slave.cli", _slave_args(out_dir, key, spec.ports), "slave.log",
+            "mav-slave: relaying",
+        )  # fmt: skip
+        radio_port = spec.ports.radio
+        if spec.radio_faults:
+            launcher.radio(spec)
+            radio_port = spec.ports.channel
+        master_args = _master_args(out_dir, key, spec, radio_port)
+        master = launcher.launch("mav-master fly", "mav_master.cli", master_args, "master.log")
         if plan is not None:
             plan.children = {"master-dies": master, "slave-dies": slave}
         outcome = _follow(master, [sitl, slave, *firmware], report, plan)
     except KeyboardInterrupt:
         report("interrupted: stopping every process")
     finally:
-        codes = {c.name: c.stop() for c in reversed(children)}
+        codes = launcher.stop_all()
         if plan is not None:
             plan.close()
-    summary = summarise(out_dir, goal, outcome, codes)
-    if faults:
-        summary["faults"] = [str(f) for f in faults]
+    summary = summarise(out_dir, spec.goal, outcome, codes)
+    if spec.faults:
+        summary["faults"] = [str(f) for f in spec.faults]
         summary["faults_made"] = (plan.made if plan else []) + sitl_faults_made(out_dir)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if (out_dir / "truth.csv").exists():
-        plot_tracks(truth_tracks(out_dir / "truth.csv"), out_dir / "tracks.png", goal[:2])
+        plot_tracks(truth_tracks(out_dir / "truth.csv"), out_dir / "tracks.png", spec.goal[:2])
     return summary
+
+
+class _Launcher:
+    """The session's children, started into ``out_dir`` (each with its log), and stopped in
+    the reverse order."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.out_dir = out_dir
+        self.children: list[Child] = []
+
+    def launch(
+        self, name: str, module: str, args: list[str], log: str, ready: str | None = None
+    ) -> Child:
+        child = Child.start(name, module, args, self.out_dir / log)
+        self.children.append(child)
+        if ready is not None:
+            child.wait_for(ready, READY_S)
+        return child
+
+    def sitl(self, spec: SessionSpec, faults: list[str]) -> Child:
+        args = ["sitl"]
+        if spec.ardupilot is None:  # the firmware keeps its own pace, and its own tlogs
+            args += ["--speedup", f"{spec.speedup:g}", "--tlog", str(self.out_dir / "tlogs")]
+        args += ["--truth-log", str(self.out_dir / "truth.csv")]
+        args += ["--instance", str(spec.ports.instance), *faults]
+        if spec.wind_ne_mps is not None:
+            args += ["--wind", ",".join(f"{w:g}" for w in spec.wind_ne_mps)]
+        if spec.object_kg is not None:
+            args += ["--object-kg", f"{spec.object_kg:g}"]
+        if spec.ardupilot is None:
+            args += ["--wait"]
+            return self.launch("flightsim sitl", "flightsim.cli", args, "sitl.log", "running at")
+        args += ["--physics", "ardupilot-json"]
+        return self.launch("flightsim sitl", "flightsim.cli", args, "sitl.log", "running in")
+
+    def firmware(self, spec: SessionSpec, sitl: Child) -> list[Child]:
+        """Each drone's ArduCopter, in its own folder, on the homes the world says."""
+        started = []
+        for i, home in enumerate(json_homes(sitl.text)):
+            folder = self.out_dir / f"arducopter{i + 1}"
+            folder.mkdir(exist_ok=True)
+            argv = firmware_argv(spec.ardupilot, spec.ports, i, home, spec.speedup)
+            started.append(Child.run(f"arducopter {i + 1}", argv, folder / "out.log", folder))
+        self.children += started
+        return started
+
+    def radio(self, spec: SessionSpec) -> Child:
+        args = ["radio", "--listen", str(spec.ports.channel), "--to", str(spec.ports.radio)]
+        args += [*spec.radio_faults, "--stats", str(self.out_dir / "radio.json")]
+        return self.launch("flightsim radio", "flightsim.cli", args, "radio.log", "radio: relaying")
+
+    def stop_all(self) -> dict[str, int]:
+        return {c.name: c.stop() for c in reversed(self.children)}
+
+
+def _slave_args(out_dir: Path, key: Path, ports: Ports) -> list[str]:
+    args = ["--key-file", str(key), "--tlog", str(out_dir / "tlogs")]
+    args += ["--stats", str(out_dir / "slave.json")]
+    return [*args, "--autopilot", ports.autopilot(1), "--listen", f"udpin:0.0.0.0:{ports.radio}"]
+
+
+def _master_args(out_dir: Path, key: Path, spec: SessionSpec, radio_port: int) -> list[str]:
+    goal = ",".join(f"{g:g}" for g in spec.goal)
+    args = ["fly", "--policy", spec.policy, "--goal", goal, "--key-file", str(key)]
+    args += ["--autopilot", spec.ports.autopilot(0)]
+    args += ["--slave", f"udpout:127.0.0.1:{radio_port}", "--progress", "json"]
+    return [*args, "--tlog", str(out_dir / "tlogs"), "--stats", str(out_dir / "master.json")]
 
 
 def _follow(

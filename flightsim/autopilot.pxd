@@ -20,8 +20,7 @@ cdef class Autopilot:
     cdef public object fix_since_s
     cdef public bint position_ok
     cdef public double _next_prearm_text_s
-    cdef public object nav, speed_xy_mps, rtl, mission, battery, battery_low
-    cdef public object _battery_low_since_s
+    cdef public object nav, speed_xy_mps, rtl, mission, battery
     cdef public list messages
     cdef public object failsafes, land_pause_until_s, ekf_gps
 
@@ -38,8 +37,6 @@ cdef class Autopilot:
     cdef _targets(self, double time_s, object nav)
 
     cdef void _use_speed(self, object speed_mps)
-
-    cdef void _check_battery(self, double time_s, object battery)
 
     cdef void _settle_ekf(self, double time_s, int fix_type)
 

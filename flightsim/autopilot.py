@@ -5,9 +5,8 @@ the battery (the same pre-arm checks SYS_STATUS reports). GUIDED takes off to an
 follows position, velocity and velocity+yaw-rate targets; velocity targets older than
 GUID_TIMEOUT (simulation time) are replaced by a stop. LAND descends and disarms once the land
 detector fires. BRAKE and LOITER hold position. RTL and AUTO fly the legs navigation.py gives
-them. A low battery (BATT_LOW_VOLT for BATT_LOW_TIMER, or BATT_LOW_MAH left) warns, then lands
-or returns as BATT_FS_LOW_ACT says; the GCS and EKF failsafes are failsafes.py's. A failsafe's
-LAND holds its height for FAILSAFE_LAND_PAUSE_S first.
+them. The failsafes (battery, GCS, EKF) are failsafes.py's. A failsafe's LAND holds its height
+for FAILSAFE_LAND_PAUSE_S first.
 
 Navigation uses the vehicle's own local NED frame, whose origin is where it started on the
 ground (ArduPilot's EKF origin). Its position estimate is the airframe's truth, moved by the
@@ -51,7 +50,6 @@ AUTO_TAKEOFF_WITHOUT_THROTTLE = 2  # AUTO_OPTIONS bit 1
 # before then it has no position estimate, and arming is refused.
 EKF_SETTLE_S = 5.0
 PREARM_DISPLAY_S = 30.0  # AP_Arming's PREARM_DISPLAY_PERIOD: a failing check said this often
-BATT_FS_ACTIONS = {0: None, 1: Mode.LAND, 2: Mode.RTL}  # BATT_FS_LOW_ACT: what is supported
 
 
 class Guided(enum.Enum):
@@ -107,8 +105,6 @@ class Autopilot:
         self.rtl: Rtl | None = None
         self.mission = AutoMission(params, self.set_speed)
         self.battery: Battery | None = None
-        self.battery_low: str | None = None  # why the low-battery failsafe fired
-        self._battery_low_since_s: float | None = None
         self.landing = False  # descending to land (LAND, or the last leg of RTL or AUTO)
         self.messages: list[tuple[int, str]] = []  # (MAV_SEVERITY, text) for STATUSTEXT
         self.ekf_gps = GpsFusion(params.EK3_POS_I_GATE, params.EK3_POSNE_M_NSE, self.messages)
@@ -143,7 +139,7 @@ class Autopilot:
                 return f"Battery 1 below minimum arming voltage {volts:.2f}V"
             if p.BATT_LOW_VOLT > 0 and volts < p.BATT_LOW_VOLT:
                 return f"Battery 1 low voltage failsafe {volts:.2f}V"
-            if self.battery_low is not None:
+            if self.failsafes.battery_low is not None:
                 return "Battery 1 low battery failsafe"
         return None
 
@@ -357,7 +353,7 @@ class Autopilot:
         self.nav = nav
         self.gps_fix_type = fix_type
         self._settle_ekf(time_s, fix_type)
-        self._check_battery(time_s, battery)
+        self.battery = battery
         self.failsafes.check(self, time_s, fix_type)
         if not self.armed:
             self.landed = True
@@ -480,40 +476,6 @@ class Autopilot:
         if reason is not None:
             self.messages.append((mavlink.MAV_SEVERITY_CRITICAL, f"PreArm: {reason}"))
             self._next_prearm_text_s = time_s + PREARM_DISPLAY_S
-
-    def _check_battery(self, time_s: float, battery: Battery | None) -> None:
-        """The low-battery failsafe, once: warn, then BATT_FS_LOW_ACT's mode while flying, or
-        disarm on the ground."""
-        self.battery = battery
-        if battery is None or self.battery_low is not None or not self.armed:
-            self._battery_low_since_s = None  # ArduPilot watches the battery in flight only
-            return
-        p = self.params
-        if p.BATT_LOW_VOLT > 0 and battery.voltage_v < p.BATT_LOW_VOLT:
-            if self._battery_low_since_s is None:
-                self._battery_low_since_s = time_s
-        else:
-            self._battery_low_since_s = None
-        low_voltage = (
-            self._battery_low_since_s is not None
-            and time_s - self._battery_low_since_s >= p.BATT_LOW_TIMER
-        )
-        low_capacity = (
-            p.BATT_LOW_MAH > 0 and p.BATT_CAPACITY - battery.consumed_mah < p.BATT_LOW_MAH
-        )
-        if not (low_voltage or low_capacity):
-            return
-        self.battery_low = (
-            f"Battery 1 is low {battery.voltage_v:.2f}V used {battery.consumed_mah:.0f} mAh"
-        )
-        self.messages.append((mavlink.MAV_SEVERITY_WARNING, self.battery_low))
-        action = BATT_FS_ACTIONS[int(p.BATT_FS_LOW_ACT)]
-        if action is None:
-            return
-        if self.landed:
-            self.armed = False
-        elif self.mode != Mode.LAND and self.mode != action:
-            self.failsafe_mode(action)
 
     def _detect_landing(self, time_s: float, nav: AirframeState, accel_d: float) -> None:
         """ArduCopter's land detector: throttle at its floor, no climb, no acceleration, for 1 s."""

@@ -1,6 +1,9 @@
 """The autopilot's failsafes that a companion computer relies on, as ArduCopter's
-(events.cpp, ekf_check.cpp), checked at 10 Hz:
+(events.cpp, ekf_check.cpp, AP_BattMonitor), checked at 10 Hz:
 
+- *Battery*: in flight, BATT_LOW_VOLT undercut for BATT_LOW_TIMER, or less than BATT_LOW_MAH
+  left, warns once ("Battery 1 is low"), then lands or returns as BATT_FS_LOW_ACT says, or
+  disarms a vehicle on the ground.
 - *GCS*: with FS_GCS_ENABLE set, once a HEARTBEAT from MAV_GCS_SYSID has been heard, none for
   FS_GCS_TIMEOUT lands (5) or returns (1) a flying vehicle, lets a landing go on, and disarms
   one on the ground. A heartbeat again clears it; the vehicle stays in the failsafe's mode.
@@ -30,10 +33,11 @@ EKF_VARIANCE_PER_S = 0.2  # the variance ratio's rise without a 3D fix
 EKF_TRIP_S = 1.0  # over the threshold this long: ekf_check's ten bad iterations
 POSITION_MODES = frozenset({Mode.GUIDED, Mode.LOITER, Mode.BRAKE, Mode.RTL, Mode.AUTO})
 GCS_ACTIONS = {1: Mode.RTL, 5: Mode.LAND}  # FS_GCS_ENABLE's supported values
+BATT_FS_ACTIONS = {0: None, 1: Mode.LAND, 2: Mode.RTL}  # BATT_FS_LOW_ACT: what is supported
 
 
 class Failsafes:
-    """The GCS and EKF failsafes' state for one autopilot."""
+    """The battery, GCS and EKF failsafes' state for one autopilot."""
 
     def __init__(self) -> None:
         self.gcs_heard_s: float | None = None  # the last HEARTBEAT from MAV_GCS_SYSID
@@ -42,6 +46,8 @@ class Failsafes:
         self.ekf_over_since_s: float | None = None
         self.ekf_active = False
         self._fix_lost_s: float | None = None
+        self.battery_low: str | None = None  # why the low-battery failsafe fired
+        self._battery_low_since_s: float | None = None
         self._next_check_s = 0.0
 
     def heard(self, ap: Autopilot, sysid: int) -> None:
@@ -57,8 +63,43 @@ class Failsafes:
         if time_s < self._next_check_s:
             return
         self._next_check_s = time_s + CHECK_EVERY_S
+        self._check_battery(ap, time_s)
         self._check_gcs(ap, time_s)
         self._check_ekf(ap, time_s, fix_type)
+
+    def _check_battery(self, ap: Autopilot, time_s: float) -> None:
+        """The low-battery failsafe, once: warn, then BATT_FS_LOW_ACT's mode while flying, or
+        disarm on the ground."""
+        battery = ap.battery
+        if battery is None or self.battery_low is not None or not ap.armed:
+            self._battery_low_since_s = None  # ArduPilot watches the battery in flight only
+            return
+        p = ap.params
+        if p.BATT_LOW_VOLT > 0 and battery.voltage_v < p.BATT_LOW_VOLT:
+            if self._battery_low_since_s is None:
+                self._battery_low_since_s = time_s
+        else:
+            self._battery_low_since_s = None
+        low_voltage = (
+            self._battery_low_since_s is not None
+            and time_s - self._battery_low_since_s >= p.BATT_LOW_TIMER
+        )
+        low_capacity = (
+            p.BATT_LOW_MAH > 0 and p.BATT_CAPACITY - battery.consumed_mah < p.BATT_LOW_MAH
+        )
+        if not (low_voltage or low_capacity):
+            return
+        self.battery_low = (
+            f"Battery 1 is low {battery.voltage_v:.2f}V used {battery.consumed_mah:.0f} mAh"
+        )
+        ap.messages.append((mavlink.MAV_SEVERITY_WARNING, self.battery_low))
+        action = BATT_FS_ACTIONS[int(p.BATT_FS_LOW_ACT)]
+        if action is None:
+            return
+        if ap.landed:
+            ap.armed = False
+        elif ap.mode != Mode.LAND and ap.mode != action:
+            ap.failsafe_mode(action)
 
     def _check_gcs(self, ap: Autopilot, time_s: float) -> None:
         p = ap.params

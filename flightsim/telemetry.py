@@ -184,7 +184,7 @@ class Telemetry:
         status = (
             mavlink.MAV_STATE_ACTIVE if ap.armed and not ap.landed else mavlink.MAV_STATE_STANDBY
         )
-        if ap.battery_low is not None:
+        if ap.failsafes.battery_low is not None:
             status = mavlink.MAV_STATE_CRITICAL
         return (
             mavlink.MAV_TYPE_QUADROTOR,
@@ -206,7 +206,7 @@ class Telemetry:
         health = enabled
         if self.vehicle.gps_sample.fix_type < GPS_FIX_3D:
             health &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
-        if ap.battery_low is not None:
+        if ap.failsafes.battery_low is not None:
             health &= ~mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
         if not ap.armed and ap.prearm_failure() is not None:
             health &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
@@ -245,7 +245,7 @@ class Telemetry:
         millivolts, centiamps = self._pack_mv_ca()
         voltages = [millivolts] + [UINT16_MAX] * 9
         state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
-        if ap.battery_low is not None:
+        if ap.failsafes.battery_low is not None:
             state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
         return (
             0,

@@ -6,7 +6,7 @@ Wait for both drones to be healthy, take both off together, fly one decision per
 until answered, and are safe to repeat. If drone 2 goes unheard (the radio link), hold both
 until it is heard again, then carry on. If it stays unheard past ``radio_lost_land_s``, if
 the own autopilot goes unheard, if either estimate is lost, or if anything is refused, the
-mission aborts and the pair comes down together (``Mission._abort``).
+mission aborts and the pair comes down together (pair_descent.py).
 ``mav-master fly`` runs ``Mission.fly`` over sockets; ``MasterSlaveCarry-v0`` runs
 ``prepare``, ``take_off`` and ``fly_period`` over the in-process ``SimBus``.
 """
@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.gcs_failsafe import describe as describe_gcs_failsafe
 from mav_common.gcs_failsafe import gcs_failsafe_params
-from mav_common.protocol import GPS_FIX_3D, Mode, mode_params, set_mode
+from mav_common.protocol import GPS_FIX_3D, Mode, mode_params
 from mav_master.actions import (
     HOLD,
     PeriodGrid,
@@ -35,19 +35,18 @@ from mav_master.actions import (
 )
 from mav_master.config import MasterConfig
 from mav_master.estimator import (
-    MAX_IMU_GAP_S,
     DroneEstimator,
     PairObservation,
     formation_heading,
 )
+from mav_master.flight_watch import FlightWatch
 from mav_master.formation import corrections, height_correction_mps
-from mav_master.mission_record import LOAD_NAMES, named_value, record
-from mav_master.pair_failsafe import FaultWatch, Follower, PairFaultError
+from mav_master.mission_record import record
+from mav_master.pair_descent import LAND_TIMEOUT_S, PairDescent
+from mav_master.pair_failsafe import PairFaultError
 from mav_master.pair_link import MissionError, PairLink
 from mav_master.policies import Policy, Situation
 
-ABORT_HOLD_S = 2.0  # BRAKE this long before landing after an abort in flight
-LAND_TIMEOUT_S = 120.0
 TAKEOFF_TIMEOUT_S = 60.0
 CLIMB_GAIN_PER_S = 1.0  # the take-off's climb slows to this times the height to go
 SLACK_REACHED_M = 0.2  # both this close below takeoff_slack_alt_m: the climb together begins
@@ -138,10 +137,6 @@ class FlightLog:
         }
 
 
-class DropError(MissionError):
-    """The object no longer hangs between the two drones."""
-
-
 class Mission:
     def __init__(
         self,
@@ -158,11 +153,11 @@ class Mission:
         self.both = (link.master_sysid, link.slave_sysid)
         self._observation = PairObservation(config.state.frame)
         self.phase = "ground"  # ground, take-off, flight: how an abort brings the pair down
-        self._next_land_s = 0.0  # when an abort tells an unheard drone 2 to land again
         self._periods = PeriodGrid(config.actions.period_s)
-        self._watch = FaultWatch(link, config.pair_failsafe)
-        self._gps_events_seen = 0
-        self._next_load_report_s = 0.0
+        self._descent = PairDescent(config, link, self._say)
+        self._watch = FlightWatch(
+            config, link, self._say, lambda: self._send(HOLD), self.log.gps_events
+        )
 
     def fly(self, policy: Policy) -> FlightLog:
         """The whole mission; a MissionError on the way aborts it to a hold and a landing."""
@@ -179,13 +174,13 @@ class Mission:
             self.log.fault = {"drone": fault.sysid, "what": fault.what, "t_s": fault.t_s}
             self._say("pair failsafe", f"pair failsafe: {fault}")
             if fault.taken_over:
-                self._follow_down(fault)
+                self._descent.follow_down(fault)
             else:
-                self._abort()
+                self._descent.abort(self.phase)
         except MissionError as exc:
             self.log.aborted = str(exc)
             self._say("abort", f"abort: {exc}")
-            self._abort()
+            self._descent.abort(self.phase)
         return self.log
 
     # --- phases -----------------------------------------------------------------------------
@@ -358,7 +353,7 @@ class Mission:
             while link.time_s < until_s:
                 link.poll()
                 self._takeoff_heard()
-                self._watch_object(landing=False)
+                self._watch.watch_object(landing=False)
 
     def _takeoff_heard(self) -> bool:
         """Drone 2 unheard for ``takeoff_radio_lost_s`` in the take-off: its relay holds it,
@@ -400,7 +395,7 @@ class Mission:
                 self._send(speeds)
                 next_send_s += 1.0 / actions.resend_hz
             link.poll()
-            self._check_links()
+            self._watch.check()
             outcome = watch()
             if outcome is not None:
                 return outcome
@@ -434,7 +429,7 @@ class Mission:
         while link.time_s < until:
             self._send(HOLD)
             link.sleep(resend_s)
-            self._check_links()
+            self._watch.check()
 
     def _land(self) -> None:
         """Both land; a delivery only once the shares have told the object set down."""
@@ -443,7 +438,7 @@ class Mission:
         link.command(self.both, mavlink.MAV_CMD_NAV_LAND)
 
         def down() -> bool:
-            self._watch_object(landing=True)
+            self._watch.watch_object(landing=True)
             return not any(link.armed.get(s, True) for s in self.both)
 
         link.wait_until(down, LAND_TIMEOUT_S, "both disarmed")
@@ -453,107 +448,6 @@ class Mission:
                 f"the object was not seen set down (it is {link.object.state}: "
                 f"{link.object.why or 'no share measured'})"
             )
-
-    def _abort(self) -> None:
-        """Bring the pair down together, and wait until both are heard disarmed; best effort.
-
-        Before the take-off nothing is armed, and nothing is sent. Taking off (arming
-        included), both land at once. In flight, both hold in BRAKE for
-        ABORT_HOLD_S, then land. Drone 2 unheard (the radio link) is landed by its relay's
-        failsafe ``radio_lost_land_s`` after it last heard the master: the own drone holds
-        (in BRAKE in flight; in a take-off, climbing on to drone 2's height) until then, or
-        until drone 2 is heard again, and lands with it. A mode change is commanded and
-        acknowledged like any command, and sent all the same to a drone 2 that cannot be
-        heard.
-        """
-        link, slave = self.link, self.link.slave_sysid
-        if self.phase == "ground":
-            self._say("abort", "abort: before the take-off; both stay on the ground")
-            return
-        try:
-            land_at_s = link.time_s
-            if self.phase == "flight":
-                self._mode_both(Mode.BRAKE)
-                land_at_s += ABORT_HOLD_S
-            unheard = slave in link.stale()
-            if unheard:
-                since_s = link.last_seen_s.get(slave, link.time_s)
-                land_at_s = max(link.time_s, since_s + self.config.mission.radio_lost_land_s)
-                self._say(
-                    "abort",
-                    f"abort: drone {slave} unheard since t = {since_s:.1f} s: holding until "
-                    f"t = {land_at_s:.1f} s, when its relay lands it",
-                )
-            link.wait_until(
-                lambda: link.time_s >= land_at_s or (unheard and slave not in link.stale()),
-                land_at_s - link.time_s,
-                "the time to land",
-            )
-            self._mode_both(Mode.LAND)
-            self._say("abort", "abort: both drones told to land")
-            link.wait_until(self._both_down, LAND_TIMEOUT_S, "both disarmed")
-        except MissionError as exc:
-            self._say("abort", f"abort: could not finish the landing ({exc})")
-            return
-        if slave in link.stale():
-            self._say(
-                "abort",
-                f"abort: drone {link.master_sysid} landed and disarmed, drone {slave} "
-                "unheard (its relay lands it)",
-            )
-        else:
-            self._say("abort", "abort: both landed and disarmed")
-
-    def _follow_down(self, fault: PairFaultError) -> None:
-        """The other drone follows the faulted one down beside it (pair_failsafe.Follower),
-        lands once it is low or landed, and both are waited for disarmed; best effort."""
-        link, cfg = self.link, self.config.pair_failsafe
-        leader = fault.sysid
-        other = link.slave_sysid if leader == link.master_sysid else link.master_sysid
-        follower = Follower(link, cfg, other, leader)
-        self._say("pair failsafe", f"drone {other} follows drone {leader} down beside it")
-        resend_s = 1.0 / self.config.actions.resend_hz
-        next_send_s, give_up_s = link.time_s, link.time_s + cfg.follow_timeout_s
-        try:
-            while not follower.leader_down():
-                if leader in link.stale() or link.time_s > give_up_s:
-                    why = "unheard" if leader in link.stale() else "not down in time"
-                    self._say("pair failsafe", f"drone {leader} {why}: landing drone {other} here")
-                    break
-                if link.time_s >= next_send_s:
-                    ms = round(link.time_s * 1000)
-                    link.send(other, velocity_setpoint(other, follower.velocity_ned_mps(), 0.0, ms))
-                    next_send_s = link.time_s + resend_s
-                link.poll()
-            self._say("pair failsafe", f"drone {leader} down: landing drone {other} beside it")
-            link.command((other,), mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.LAND))
-            link.wait_until(self._both_down, LAND_TIMEOUT_S, "both disarmed")
-        except MissionError as exc:
-            self._say("pair failsafe", f"pair failsafe: could not finish the landing ({exc})")
-            return
-        self._say("pair failsafe", "pair failsafe: both landed and disarmed")
-
-    def _mode_both(self, mode: Mode) -> None:
-        """Both drones into ``mode`` at once: acknowledged by each that is heard, and sent
-        anyway to a drone 2 unheard. A refusal or silence is reported, and the abort goes on."""
-        link, slave = self.link, self.link.slave_sysid
-        heard = tuple(s for s in self.both if s not in link.stale())
-        if slave not in heard:
-            link.send(slave, set_mode(slave, mode))
-        try:
-            link.command(heard, mavlink.MAV_CMD_DO_SET_MODE, *mode_params(mode))
-        except MissionError as exc:
-            self._say("abort", f"abort: {exc}")
-
-    def _both_down(self) -> bool:
-        """The own drone disarmed, and drone 2 disarmed or unheard; drone 2 unheard is told
-        to land again every second meanwhile, in case the link works its way."""
-        link, slave = self.link, self.link.slave_sysid
-        if slave in link.stale() and link.time_s >= self._next_land_s:
-            link.send(slave, set_mode(slave, Mode.LAND))
-            self._next_land_s = link.time_s + 1.0
-        own_down = not link.armed.get(link.master_sysid, True)
-        return own_down and (slave in link.stale() or not link.armed.get(slave, True))
 
     # --- helpers ----------------------------------------------------------------------------
 
@@ -587,125 +481,3 @@ class Mission:
 
     def _estimators(self) -> list[DroneEstimator]:
         return [self.link.estimators[s] for s in self.both]
-
-    def _check_links(self) -> None:
-        """The own autopilot unheard ends the mission; drone 2 unheard (the radio link) is
-        ridden out; drone 2 heard holding in BRAKE (its relay's failsafe, after frames lost
-        in a row) is put back in GUIDED; an estimate lost ends the mission."""
-        link = self.link
-        self._require_own_link()
-        if link.stale():
-            self._ride_out_radio_outage()
-        elif link.modes.get(link.slave_sysid) == Mode.BRAKE:
-            self._say("radio back", f"drone {link.slave_sysid} holding in BRAKE: GUIDED again")
-            link.command(
-                (link.slave_sysid,), mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED)
-            )
-            link.modes.pop(link.slave_sysid)  # until its next heartbeat says
-        self._require_estimates()
-        self._watch_geometry()
-        self._watch_object(landing=False)
-        fault = self._watch.check()
-        if fault is not None:
-            raise fault
-
-    def _watch_geometry(self) -> None:
-        """Each GPS glitch the pair's geometry finds, and each fix that fits again, said; the
-        estimates further apart than the tethers let the drones be: MissionError."""
-        geometry, cfg = self.link.geometry, self.config.pair_geometry
-        for event in geometry.events[self._gps_events_seen :]:
-            other = next(s for s in self.both if s != event.sysid)
-            if event.glitch:
-                text = (
-                    f"drone {event.sysid}'s GPS glitch at t = {event.t_s:.1f} s: its fix is "
-                    f"{event.off_m:.1f} m from where its IMU puts it ({cfg.glitch_fixes} fixes "
-                    f"rejected, drone {other}'s fitting): flying on, its fixes less the glitch"
-                )
-            else:
-                text = f"drone {event.sysid}'s GPS fits again at t = {event.t_s:.1f} s"
-            self._say("gps glitch" if event.glitch else "gps back", text)
-            self.log.gps_events.append(
-                {
-                    "drone": event.sysid,
-                    "glitch": event.glitch,
-                    "t_s": event.t_s,
-                    "off_m": event.off_m,
-                }
-            )
-        self._gps_events_seen = len(geometry.events)
-        apart_m = geometry.separation_m()
-        if apart_m > cfg.max_separation_m:
-            raise MissionError(
-                f"the drones' estimates are {apart_m:.1f} m apart, beyond the "
-                f"{cfg.max_separation_m:g} m the tethers allow (pair_geometry.max_separation_m): "
-                "a position fault on a drone the geometry cannot name"
-            )
-
-    def _watch_object(self, landing: bool) -> None:
-        """The object as the drones' shares tell it, said as it changes, each share into the
-        own tlog at ``load.report_hz``; a drop in flight: DropError."""
-        link = self.link
-        if link.time_s >= self._next_load_report_s:
-            self._next_load_report_s = link.time_s + 1.0 / self.config.load.report_hz
-            ms = round(link.time_s * 1000)
-            for sysid, name in zip(self.both, LOAD_NAMES, strict=True):
-                value = link.loads[sysid].load_n
-                link.send(link.master_sysid, named_value(ms, name, value))
-        changed = link.object.update(link.time_s, landing)
-        if changed is None:
-            return
-        self._say("object", f"the object {changed} at t = {link.time_s:.1f} s ({link.object.why})")
-        if changed == "dropped":
-            raise DropError(f"the object dropped at t = {link.time_s:.1f} s ({link.object.why})")
-
-    def _require_estimates(self) -> None:
-        """Each drone's estimate must be fed by its IMU (none for MAX_IMU_GAP_S of the drone's
-        own clock: lost) and within ``lost_pos_sigma_m`` (coasting without GPS grows it)."""
-        link, limit_m = self.link, self.config.mission.lost_pos_sigma_m
-        for sysid in self.both:
-            estimator = link.estimators[sysid]
-            last_imu_s = estimator.last_imu_s
-            if last_imu_s is None or link.clocks_s[sysid] - last_imu_s > MAX_IMU_GAP_S:
-                raise MissionError(
-                    f"the estimate of drone {sysid} is lost: no {estimator.imu_type} since "
-                    f"t = {last_imu_s or 0.0:.1f} s of its clock"
-                )
-            if estimator.pos_sigma_m > limit_m:
-                raise MissionError(
-                    f"the estimate of drone {sysid} is lost: its position's 1-sigma is "
-                    f"{estimator.pos_sigma_m:.1f} m, over mission.lost_pos_sigma_m ({limit_m:g} m)"
-                )
-
-    def _require_own_link(self) -> None:
-        if self.link.master_sysid in self.link.stale():
-            raise MissionError(f"telemetry from drone {self.link.master_sysid} is stale")
-
-    def _ride_out_radio_outage(self) -> None:
-        """Hold both (the own drone surely, drone 2 if a setpoint gets through; otherwise its
-        relay holds it after FS_TIMEOUT) until drone 2 is heard and estimated again; then put
-        it back in GUIDED and carry on. Unheard past ``radio_lost_land_s``: MissionError."""
-        link, cfg = self.link, self.config
-        slave = link.slave_sysid
-        since_s = link.last_seen_s.get(slave, link.time_s)
-        give_up_s = cfg.mission.radio_lost_land_s
-        self._say("radio lost", f"drone {slave} unheard since t = {since_s:.1f} s: holding both")
-        resend_s = 1.0 / cfg.actions.resend_hz
-        next_send_s = link.time_s
-        while slave in link.stale() or not link.estimators[slave].initialised:
-            if link.time_s - since_s > give_up_s:
-                raise MissionError(
-                    f"radio link to drone {slave} lost: unheard for more than {give_up_s:g} s "
-                    f"(an outage from t = {since_s:.1f} s)"
-                )
-            self._require_own_link()
-            if link.time_s >= next_send_s:
-                self._send(HOLD)
-                next_send_s = link.time_s + resend_s
-            link.poll()
-        # Its relay may have put it in BRAKE meanwhile, and its heartbeat saying so may not be
-        # in yet: GUIDED again, whatever it is in (the command is harmless in GUIDED).
-        link.command((slave,), mavlink.MAV_CMD_DO_SET_MODE, *mode_params(Mode.GUIDED))
-        self._say(
-            "radio back",
-            f"drone {slave} heard again after {link.time_s - since_s:.1f} s: GUIDED, carrying on",
-        )

@@ -448,8 +448,11 @@ def test_a_sitl_behind_the_wall_clock_still_sends_every_frame_whole_and_in_order
         sock.close()
         proc.stop()
     assert parser.total_receive_errors == 0
-    for seqs, stamps in datagrams:
+    for seqs, _ in datagrams:
         assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False)), seqs
+    # The first few may hold ATTITUDEs made at the rate asked before (SimLink's default), when
+    # a busy link process sent them after this test bound its socket.
+    for _, stamps in datagrams[10:]:
         assert all(9 <= b - a <= 11 for a, b in zip(stamps, stamps[1:], strict=False)), stamps
     firsts = [stamps[0] for _, stamps in datagrams if stamps]
     assert firsts == sorted(firsts)

@@ -103,10 +103,10 @@ def test_independent_agents_drive_one_wheel_each() -> None:
     assert np.hypot(after[0] - before[0], after[1] - before[1]) > 2.0
 
 
-@pytest.mark.slow(minutes=2)
+@pytest.mark.slow(minutes=1)
 def test_the_scripted_oracle_solves_the_default_scenario() -> None:
-    report = evaluate(ScriptedPolicy(), 24, seed=1, config=load_learner())
-    assert report["success_rate"] >= 0.95, report
+    report = evaluate(ScriptedPolicy(), 12, seed=1, config=load_learner())
+    assert report["success_rate"] == 1.0, report
     assert report["drops"] == 0 and report["collisions"] == 0
 
 

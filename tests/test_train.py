@@ -171,7 +171,7 @@ def _wait_for_progress(proc: subprocess.Popen, episodes: int, done: int) -> None
 def test_a_run_killed_and_resumed_ends_where_an_uninterrupted_one_does(
     tiny_config, tmp_path
 ) -> None:
-    episodes = 12  # long enough that the kill lands well before the end, however busy
+    episodes = 8  # the kill comes on the run's own progress, at episode 3
     whole = tmp_path / "whole"
     _train(tiny_config, whole, episodes)
     killed = tmp_path / "killed"

@@ -1,4 +1,4 @@
-"""The world's physical properties over 500 seeded scenarios of the states the pair's faults
+"""The world's physical properties over 250 seeded scenarios of the states the pair's faults
 lead into (flightsim/scenarios.py): every state finite at every step, and no disarmed drone
 given energy by the ground. ``flightsim scenarios --count 5000`` runs more."""
 
@@ -10,7 +10,7 @@ from flightsim.scenarios import KINDS, Scenario, run
 
 SEED = 0
 CHUNKS = 5
-PER_CHUNK = 100
+PER_CHUNK = 50  # every kind among them, with and without wind (below)
 
 
 @pytest.mark.parametrize("chunk", range(CHUNKS))

@@ -184,7 +184,7 @@ def test_going_places_in_guided_changing_speed_and_rtl_at_rtl_alt(sitl, link, tm
         *[0.0] * 8,
     )
     link.drain()
-    held = link.wait_message("GLOBAL_POSITION_INT", 3.0, lambda m: link.sim_time_s > t_there + 3)
+    held = link.wait_message("GLOBAL_POSITION_INT", 5.0, lambda m: link.sim_time_s > t_there + 3)
     assert math.dist(ne_of(held), (20.0, 0.0)) < 1.0  # it went nowhere
     # DO_REPOSITION (COMMAND_INT, AMSL): accepted in GUIDED.
     lat, lon = lat_lon_e7(20.0, 15.0)

@@ -17,6 +17,7 @@ from processes import PORTS, READY_S, make_key, master_fly, sitl, slave
 from pymavlink import mavutil
 from truth import came_down_together, rows
 
+from flightsim.sitl import POLL_EVERY_S
 from mav_master.stack.children import Child
 
 ML = mavutil.mavlink
@@ -81,7 +82,9 @@ def test_a_take_off_refused_by_drone_1_brings_the_climbing_drone_2_back_down(sta
     2, first, has begun (armed; how far it climbs before the master's abort reaches it is the
     machine's timing): both land at once, and the object is never dropped."""
     workdir, key, sim = stack
-    _set_param(1, "DISARM_DELAY", 0.01)
+    # Under one poll of the SITL: drone 1 disarms before anything sent after its arming's
+    # acknowledgement can reach it, however soon the master sends it.
+    _set_param(1, "DISARM_DELAY", POLL_EVERY_S / 2)
     master = master_fly(workdir, key, "--goal", GOAL)
     _aborted(master, 'MAV_CMD_NAV_TAKEOFF refused (drone 1: MAV_RESULT_FAILED "Takeoff needs the')
     rows = _truth_once_both_disarmed(workdir, sim)

@@ -520,12 +520,14 @@ def test_the_world_keeps_the_pace_of_a_client_that_answers_timesync(sitl) -> Non
     start_s = free.wait_message("ATTITUDE", 5.0).time_boot_ms / 1000.0
     free.wait_message("ATTITUDE", 10.0, lambda m: m.time_boot_ms / 1000.0 > start_s + 5.0)
     paced = SimLink(1)
-    answered = paced.wait_message("TIMESYNC", 5.0, lambda m: m.tc1 == 0)  # answered as read
+    paced.wait_message("TIMESYNC", 5.0, lambda m: m.tc1 == 0)  # answered as read
+    # The world waits for a client only from the SITL's reading of its first answer: until
+    # then it runs on, however old the request answered.
+    assert "the world keeps pace with it" in sitl.wait_for("vehicle 1: client", READY_S)
+    answered = paced.wait_message("TIMESYNC", 5.0, lambda m: m.tc1 == 0)  # sent since
     paced.pace = False  # from here on it answers nothing
-    line = sitl.next_line(READY_S)
-    while line is not None and "stopped answering TIMESYNC" not in line:
-        line = sitl.next_line(READY_S)
-    assert line is not None and line.startswith("vehicle 1: client"), sitl.text
+    line = sitl.wait_for("vehicle 1: client", READY_S)
+    assert "stopped answering TIMESYNC" in line, sitl.text
     let_go_s = float(re.search(r"at t = ([0-9.]+) s", line).group(1))
     # Held LAG_S past its last answer (this request's, or the next one's if it was already
     # on its way), and let go at a poll after.

@@ -185,6 +185,7 @@ class LoadConfig:
     pwm_min: float
     pwm_max: float
     measurement_noise_n: float
+    median_samples: int
     process_noise_n2ps: float
     lifted_n: float
     dropped_fraction: float
@@ -195,6 +196,7 @@ class LoadConfig:
         require(self.drone_mass_kg > 0.0, "load.drone_mass_kg must be > 0")
         require(self.pwm_max > self.pwm_min, "load.pwm_max must be above load.pwm_min")
         require(self.measurement_noise_n > 0.0, "load.measurement_noise_n must be > 0")
+        require(self.median_samples >= 1, "load.median_samples must be 1 or more")
         require(self.process_noise_n2ps > 0.0, "load.process_noise_n2ps must be > 0")
         require(self.lifted_n > 0.0, "load.lifted_n must be > 0")
         require(0.0 < self.dropped_fraction < 1.0, "load.dropped_fraction is between 0 and 1")

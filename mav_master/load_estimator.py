@@ -9,8 +9,11 @@ The messages are ArduCopter's own, so the estimate is the same on the real firmw
 - ATTITUDE: to turn the force the thrust does not explain into NED.
 
 The outside force in body axes is the mass times the specific force, less the thrust (along
--z); its down component is what the tether pulls (air drag is mostly level). A filterpy
-Kalman filter smooths it, one random-walk state per drone, at each SERVO_OUTPUT_RAW.
+-z); its down component is what the tether pulls (air drag is mostly level). The median of
+the last ``median_samples`` such pulls goes into a filterpy Kalman filter, one random-walk
+state per drone, at each SERVO_OUTPUT_RAW. The median is there because the three streams are
+sampled apart: over the radio, each drone 2 stream at 10 Hz, an output is paired with an IMU
+sample 60 ms older, and a motor output's momentary dip then reads as a pull of minus 4 N.
 
 ``ObjectWatch`` reads both shares: *attached* on the ground, *lifted* once both carry more
 than ``lifted_n``, then *dropped* (in flight: either share) or *set down* (landing: both)
@@ -21,6 +24,8 @@ once they stay below ``dropped_fraction`` of an even share of what the pair carr
 from __future__ import annotations
 
 import math
+import statistics
+from collections import deque
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -47,6 +52,7 @@ class LoadEstimator:
         self.time_s: float | None = None  # the drone's clock at the last measurement
         self._attitude: tuple[float, float, float] | None = None
         self._force_frd_mps2: tuple[float, float, float] | None = None
+        self._pulls_n: deque[float] = deque(maxlen=config.median_samples)
 
     @property
     def load_n(self) -> float:
@@ -87,6 +93,8 @@ class LoadEstimator:
         )
 
     def _measure(self, t_s: float, pull_n: float) -> None:
+        self._pulls_n.append(pull_n)
+        pull_n = statistics.median(self._pulls_n)
         if not self.initialised:
             self.kf.x[0, 0] = pull_n
             self.kf.P[0, 0] = self.config.measurement_noise_n**2

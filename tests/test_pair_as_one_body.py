@@ -125,6 +125,23 @@ def test_the_shares_tell_lifted_then_dropped_in_flight_and_set_down_landing() ->
     assert [s for _, s in seen] == ["lifted", "set down"]
 
 
+def test_a_momentary_dip_in_the_motor_outputs_leaves_the_share_where_it_was() -> None:
+    """Over the radio each stream comes at 10 Hz, sampled apart: a motor output's momentary
+    dip, paired with an IMU sample from before it, reads as a pull of about -4 N. One such
+    sample in a steady 2 N share moves the estimate by under 0.1 N."""
+    cfg = load_master().load
+    estimator = LoadEstimator(cfg)
+    t_s = 0.0
+    for _ in range(50):
+        _hover_messages(estimator, 2.0, t_s)
+        t_s += 0.1
+    # The dip: the outputs of a drone 6 N lighter, its IMU still at 1 g.
+    for share in (-4.0, 2.0, 2.0):
+        _hover_messages(estimator, share, t_s)
+        t_s += 0.1
+        assert abs(estimator.load_n - 2.0) < 0.1
+
+
 def test_a_glitch_on_one_drone_is_named_and_its_estimate_stays_with_it() -> None:
     """In process: drone 2's GPS jumps 15 m in flight; the master names it within a second
     and its estimate of drone 2 stays within 1.5 m of the truth, flying on."""

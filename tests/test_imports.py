@@ -14,11 +14,11 @@ import sys
 from pathlib import Path
 
 from blocking import blocker
+from shared_tlogs import GUIDED, needs_shared_tlogs
 
 import mav_master
 
 SIMULATOR_AND_LEARNING = ("jsbsim", "torch", "gymnasium", "matplotlib")
-GUIDED_TLOG = "arducopter-sitl-guided.tlog"  # a real ArduCopter SITL's, in shared/data
 
 
 def _run(code: str, blocked: tuple[str, ...] = ()) -> tuple[int, set[str], str]:
@@ -134,11 +134,11 @@ def test_no_companion_module_imports_the_simulator() -> None:
         assert not simulator, (str(path), simulator)
 
 
+@needs_shared_tlogs
 def test_replay_runs_without_the_simulator(tmp_path) -> None:
     """``replay`` of a real tlog, with flightsim and jsbsim unimportable, writes its states
     and its picture."""
-    tlog = Path(__file__).resolve().parents[2] / "shared" / "data" / "tlogs" / GUIDED_TLOG
-    argv = ["replay", str(tlog), "--out", str(tmp_path / "out")]
+    argv = ["replay", str(GUIDED), "--out", str(tmp_path / "out")]
     code = f"import mav_master.cli\nrc = mav_master.cli.main({json.dumps(argv)})\n"
     rc, modules, err = _run(code, blocked=("flightsim", "jsbsim", "torch", "gymnasium"))
     assert rc == 0, err

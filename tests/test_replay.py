@@ -6,17 +6,12 @@ import csv
 from pathlib import Path
 
 import pytest
+from shared_tlogs import GUIDED, NOFIX, needs_shared_tlogs
 
 from mav_master.cli import main
 from mav_master.replay import STATE_COLUMNS
 
-TLOGS = Path(__file__).resolve().parents[2] / "shared" / "data" / "tlogs"
-GUIDED = TLOGS / "arducopter-sitl-guided.tlog"
-NOFIX = TLOGS / "arducopter-ground-nofix.tlog"
-
-pytestmark = pytest.mark.skipif(
-    not GUIDED.exists(), reason="shared/data/tlogs is not beside the repo"
-)
+pytestmark = needs_shared_tlogs
 
 
 def _states(out: Path) -> list[dict[str, str]]:

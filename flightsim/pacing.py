@@ -8,6 +8,10 @@ ahead of the last answer of every such client, so that on a loaded machine the f
 down instead of running away from its companions: at a speed-up of 20, a tenth of a second
 of wall time is two seconds of their timeouts. A client that has gone, or that has not
 answered for STALL_WALL_S of wall time, is no longer waited for.
+
+An answer counts if it echoes a request sent within STALL_WALL_S of wall time. At a speed-up
+no machine keeps, a client reading its backlog answers requests thousands old, and the world
+then waits until it has caught up.
 """
 
 from __future__ import annotations
@@ -18,7 +22,6 @@ from dataclasses import dataclass
 REQUEST_EVERY_S = 0.05  # simulated time between TIMESYNC requests
 LAG_S = 0.1  # simulated time the world may run ahead of a pacing client's last answer
 STALL_WALL_S = 2.0  # wall time without an answer after which a client is not waited for
-_REQUESTS_KEPT = 64  # the stamps of the latest requests, which an answer must echo
 
 
 @dataclass
@@ -32,23 +35,27 @@ class Pacing:
 
     def __init__(self) -> None:
         self._clients: dict[tuple[int, int], _Client] = {}
-        self._requests_ns: deque[int] = deque(maxlen=_REQUESTS_KEPT)
+        self._requests: deque[tuple[int, float]] = deque()  # (ts1 in ns, wall time sent)
+        self._requested_ns: set[int] = set()  # the ts1 of each request still kept
         self._next_request_s = 0.0
         self.held_wall_s = 0.0  # wall time the world has waited for its clients
 
-    def request(self, now_s: float) -> int | None:
+    def request(self, now_s: float, wall_s: float) -> int | None:
         """The ts1 (ns) of a TIMESYNC request to send at ``now_s``, if one is due."""
         if now_s + 1e-9 < self._next_request_s:
             return None
         self._next_request_s = now_s + REQUEST_EVERY_S
         ts1_ns = round(now_s * 1e9)
-        self._requests_ns.append(ts1_ns)
+        self._requests.append((ts1_ns, wall_s))
+        self._requested_ns.add(ts1_ns)
+        while wall_s - self._requests[0][1] > STALL_WALL_S:
+            self._requested_ns.discard(self._requests.popleft()[0])
         return ts1_ns
 
     def answered(self, client: tuple[int, int], ts1_ns: int, wall_s: float) -> bool:
         """Note an answer from ``client``; True for its first (it is waited for from now
         on). An answer to no request of ours is ignored."""
-        if ts1_ns not in self._requests_ns:
+        if ts1_ns not in self._requested_ns:
             return False
         first = client not in self._clients
         known = self._clients.get(client)

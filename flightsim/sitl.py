@@ -128,13 +128,12 @@ class Sitl:
     def _keep_pace(self) -> None:
         """Wait while a client that keeps pace is more than pacing.LAG_S behind the world;
         the wall time waited is slipped, not caught up afterwards."""
-        pacing, now = self.pacing, self.world.time_s
-        ts1_ns = pacing.request(now)
+        pacing, now, wall = self.pacing, self.world.time_s, time.monotonic()
+        ts1_ns = pacing.request(now, wall)
         if ts1_ns is not None:
             for i, face in enumerate(self.faces):
                 request = face.mav.timesync_encode(0, ts1_ns)
                 self._outgoing.append((now, i, ALL_CLIENTS, *spec_of(request)))
-        wall = time.monotonic()
         for vehicle, client_id in pacing.stalled(wall):
             self.report(
                 f"vehicle {vehicle + 1}: client {client_id} stopped answering TIMESYNC: "

@@ -9,11 +9,14 @@ from flightsim.pacing import LAG_S, REQUEST_EVERY_S, STALL_WALL_S, Pacing
 CLIENT, OTHER = (0, 1), (1, 2)
 
 
-def _requests(pacing: Pacing, until_s: float, step_s: float = 0.01) -> list[int]:
-    """The requests a world stepping ``step_s`` at a time to ``until_s`` sends, as ts1 (ns)."""
+def _requests(
+    pacing: Pacing, until_s: float, step_s: float = 0.01, speedup: float = 1e9
+) -> list[int]:
+    """The requests a world stepping ``step_s`` at a time to ``until_s`` sends, as ts1 (ns),
+    its wall clock running ``speedup`` times slower than its own."""
     sent = []
     for step in range(round(until_s / step_s) + 1):
-        if (ts1 := pacing.request(step * step_s)) is not None:
+        if (ts1 := pacing.request(step * step_s, step * step_s / speedup)) is not None:
             sent.append(ts1)
     return sent
 
@@ -48,6 +51,22 @@ def test_an_answer_to_no_request_of_ours_is_ignored() -> None:
     _requests(pacing, 1.0)
     assert not pacing.answered(CLIENT, 123_456_789, wall_s=0.0)
     assert pacing.waiting_for(100.0, wall_s=0.0) is None
+
+
+def test_a_client_reading_a_backlog_holds_the_world_until_it_has_caught_up() -> None:
+    """At 1000x, a client answering its backlog echoes a request 2,000 requests old: the world
+    waits for it. A request sent more than STALL_WALL_S of wall time ago is forgotten."""
+    pacing = Pacing()
+    sent = _requests(pacing, 100.0, speedup=1000.0)  # 100 s of the world in 0.1 s of wall
+    assert len(sent) > 2000
+    assert pacing.answered(CLIENT, sent[0], wall_s=0.1)
+    assert pacing.waiting_for(100.0, wall_s=0.1) == CLIENT
+    pacing.answered(CLIENT, sent[-1], wall_s=0.2)
+    assert pacing.waiting_for(100.0, wall_s=0.2) is None
+    later = Pacing()
+    sent = _requests(later, 3000.0, speedup=1000.0)  # 3 s of wall
+    assert not later.answered(OTHER, sent[0], wall_s=3.0)
+    assert later.answered(OTHER, sent[len(sent) // 2], wall_s=3.0)  # sent 1.5 s ago
 
 
 def test_a_client_silent_past_stall_wall_s_is_let_go_until_it_answers_again() -> None:

@@ -428,6 +428,10 @@ def test_a_sitl_behind_the_wall_clock_still_sends_every_frame_whole_and_in_order
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         link = SimLink(2)
+        link.wait_message("TIMESYNC", 5.0, lambda m: m.tc1 == 0)  # answered as read
+        # Until the SITL has read that answer, the world runs free: 5 s of its time is a few
+        # milliseconds of a busy machine's, and a command's answer would be late by its clock.
+        assert "the world keeps pace with it" in proc.wait_for("vehicle 2: client", READY_S)
         assert link.command(ML.MAV_CMD_SET_MESSAGE_INTERVAL, ML.MAVLINK_MSG_ID_ATTITUDE, 1e4) == (
             ACCEPTED
         )
@@ -450,10 +454,17 @@ def test_a_sitl_behind_the_wall_clock_still_sends_every_frame_whole_and_in_order
     assert parser.total_receive_errors == 0
     for seqs, _ in datagrams:
         assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False)), seqs
-    # The first few may hold ATTITUDEs made at the rate asked before (SimLink's default), when
-    # a busy link process sent them after this test bound its socket.
-    for _, stamps in datagrams[10:]:
-        assert all(9 <= b - a <= 11 for a, b in zip(stamps, stamps[1:], strict=False)), stamps
+    # The first datagrams may hold ATTITUDEs made at the rate asked before (SimLink's default),
+    # as many as a busy link process had queued when this test bound its socket. From the first
+    # two ATTITUDEs a poll apart, the new rate is in effect, and each poll has its own.
+    in_effect, polls_checked = False, 0
+    for _, stamps in datagrams:
+        for a, b in zip(stamps, stamps[1:], strict=False):
+            if in_effect:
+                assert 9 <= b - a <= 11, stamps
+                polls_checked += 1
+            in_effect = in_effect or 9 <= b - a <= 11
+    assert polls_checked >= 100
     firsts = [stamps[0] for _, stamps in datagrams if stamps]
     assert firsts == sorted(firsts)
     assert max(len(stamps) for _, stamps in datagrams) >= 3

@@ -105,7 +105,7 @@ class FlightWatch:
             for sysid, name in zip(self.both, LOAD_NAMES, strict=True):
                 value = link.loads[sysid].load_n
                 link.send(link.master_sysid, named_value(ms, name, value))
-        changed = link.object.update(link.time_s, landing)
+        changed = link.object.update(link.time_s, landing, link.heights_m)
         if changed is None:
             return
         self.say("object", f"the object {changed} at t = {link.time_s:.1f} s ({link.object.why})")

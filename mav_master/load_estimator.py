@@ -18,7 +18,9 @@ sample 60 ms older, and a motor output's momentary dip then reads as a pull of m
 ``ObjectWatch`` reads both shares: *attached* on the ground, *lifted* once both carry more
 than ``lifted_n``, then *dropped* (in flight: either share) or *set down* (landing: both)
 once they stay below ``dropped_fraction`` of an even share of what the pair carried, for
-``confirm_s``. Set down, it stays so for the rest of the landing.
+``confirm_s``. Set down, it stays so for the rest of the landing. In flight, a drone riding
+``lower_m`` below the other carries less of the object by the tethers' geometry, as in a
+take-off's climb when the other is ahead: its low share is not a drop.
 """
 
 from __future__ import annotations
@@ -121,9 +123,9 @@ class ObjectWatch:
         self._crossing_since_s: float | None = None  # the shares crossing toward a change
         self.why = ""  # the shares that made the last change
 
-    def update(self, t_s: float, landing: bool) -> str | None:
+    def update(self, t_s: float, landing: bool, heights_m: dict[int, float]) -> str | None:
         """The new state, if it changed now; ``landing``: the pair is coming down, so the
-        shares falling is the object set down, not dropped."""
+        shares falling is the object set down, not dropped. ``heights_m``: each drone's."""
         if not all(e.initialised for e in self.estimators.values()):
             return None
         cfg = self.config
@@ -137,6 +139,9 @@ class ObjectWatch:
             return None
         even_n = self.carried_n / len(loads)
         low = [s for s, load in loads.items() if load < cfg.dropped_fraction * even_n]
+        if not landing:
+            top_m = max(heights_m.values(), default=0.0)
+            low = [s for s in low if heights_m.get(s, top_m) > top_m - cfg.lower_m]
         if not low:
             self._follow(t_s, sum(loads.values()))
         if not self._held(t_s, bool(low)):

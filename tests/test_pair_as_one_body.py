@@ -99,11 +99,17 @@ def test_the_shares_tell_lifted_then_dropped_in_flight_and_set_down_landing() ->
     watch = ObjectWatch(cfg, loads)
     seen: list[tuple[float, str]] = []
 
-    def fly(shares: tuple[float, float], seconds: float, t_s: float, landing: bool) -> float:
+    def fly(
+        shares: tuple[float, float],
+        seconds: float,
+        t_s: float,
+        landing: bool,
+        heights_m: tuple[float, float] = (5.0, 5.0),
+    ) -> float:
         for _ in range(round(seconds * 10)):  # SERVO_OUTPUT_RAW at 10 Hz
             for sysid, share in zip(loads, shares, strict=True):
                 _hover_messages(loads[sysid], share, t_s)
-            changed = watch.update(t_s, landing)
+            changed = watch.update(t_s, landing, dict(zip(loads, heights_m, strict=True)))
             if changed:
                 seen.append((t_s, changed))
             t_s += 0.1
@@ -113,6 +119,11 @@ def test_the_shares_tell_lifted_then_dropped_in_flight_and_set_down_landing() ->
     assert seen == [] and watch.state == "attached"
     t_s = fly((2.0, 2.0), 5.0, t_s, False)
     assert [s for _, s in seen] == ["lifted"] and abs(loads[1].load_n - 2.0) < 0.1
+    # Drone 1 riding 0.5 m lower, as in a climb with drone 2 ahead: it carries little, and
+    # that is the tethers' geometry, not a drop.
+    t_s = fly((0.3, 3.7), 3.0, t_s, False, heights_m=(4.5, 5.0))
+    assert [s for _, s in seen] == ["lifted"]
+    t_s = fly((2.0, 2.0), 2.0, t_s, False)
     cut_s = t_s
     t_s = fly((0.0, 4.0), 3.0, t_s, False)  # drone 1's tether cut: drone 2 takes it all
     assert [s for _, s in seen] == ["lifted", "dropped"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 from mav_common.cli import OBJECT_HELP, WIND_HELP, goal_ne_alt, number, whole, wind_ne
@@ -20,6 +21,7 @@ from mav_master.lab.learner_config import (
     SCENARIO_NAMES,
     LearnerConfig,
 )
+from mav_master.lab.study_plan import DEFAULT_PLAN, load_plan
 from mav_master.lab.variants import VARIANTS
 from mav_master.policy_choice import DEFAULT, load_policy
 
@@ -155,6 +157,38 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--episodes", type=whole(1), default=None, help="per run (default: the config's)"
     )
 
+    st = sub.add_parser(
+        "study",
+        help="the convergence study: every run of its plan, resumable, then its report",
+        description="Train each run of the study's plan (params/study.toml) whose file is not "
+        "yet in --dir, --workers at once under --nice, writing each run's curves and held-out "
+        "evaluation there as it finishes; then decide each contrast by the plan's rule. Run "
+        "again to go on where it stopped: a finished run is never trained twice. "
+        "--report-only makes the report from the files alone.",
+    )
+    st.add_argument("--plan", type=Path, default=DEFAULT_PLAN, help="study TOML file")
+    st.add_argument("--config", type=Path, default=DEFAULT_LEARNER, help="learner TOML file")
+    st.add_argument(
+        "--dir", type=Path, default=Path("docs/results/study"), help="the finished runs' files"
+    )
+    st.add_argument(
+        "--work", type=Path, default=Path("runs/study"), help="runs in training (checkpoints)"
+    )
+    st.add_argument(
+        "--out",
+        type=Path,
+        default=Path("docs/results"),
+        help="the report: study.json, study-table.md, study-curves.png",
+    )
+    st.add_argument("--workers", type=whole(1, 64), default=2, help="runs at once")
+    st.add_argument(
+        "--nice",
+        type=whole(0, 19),
+        default=19,
+        help="the niceness the study trains at (default 19: other work keeps the cores)",
+    )
+    st.add_argument("--report-only", action="store_true", help="train nothing; report")
+
     exp = sub.add_parser(
         "export", help="write a trained policy's flight form (.npz, no torch) from its .pt"
     )
@@ -165,6 +199,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         ("train", _train),
         ("eval", _eval),
         ("compare", _compare),
+        ("study", _study),
         ("export", _export),
     ):
         sub.choices[name].set_defaults(run=run)
@@ -321,6 +356,28 @@ def _compare(args: argparse.Namespace, config: MasterConfig) -> int:
         )
     print(f"  wall time {summary['wall_s'] / 60:.1f} min")
     print(f"wrote {args.out / 'summary.json'} and {args.out / 'learning_curves.png'}")
+    return 0
+
+
+def _study(args: argparse.Namespace, config: MasterConfig) -> int:
+    from mav_master.lab.learner_config import load_learner
+    from mav_master.lab.study import report, run_study
+
+    plan = load_plan(args.plan)
+    learner_config = load_learner(args.config)
+    if not args.report_only:
+        os.nice(args.nice - os.nice(0))
+        for _ in run_study(plan, learner_config, args.dir, args.work, args.workers):
+            report(plan, learner_config, args.dir, args.out)
+    summary = report(plan, learner_config, args.dir, args.out)
+    print(f"study: {summary['runs']} of {summary['of']} runs in {args.dir}")
+    for c in summary["contrasts"]:
+        for key, row in c["measures"].items():
+            print(f"  {c['first']} - {c['second']}: {key}: {row['decision']}")
+    print(
+        f"wrote {args.out / 'study.json'}, {args.out / 'study-table.md'} and "
+        f"{args.out / 'study-curves.png'}"
+    )
     return 0
 
 

@@ -41,7 +41,7 @@ class Job:
         return EVAL_SEED_BASE + self.seed
 
 
-def _run(job_and_config: tuple[Job, LearnerConfig]) -> dict[str, object]:
+def run_one(job_and_config: tuple[Job, LearnerConfig]) -> dict[str, object]:
     """Train and evaluate one run. A run that finished before is read back, and evaluated
     again only if it was evaluated on other episodes."""
     job, base = job_and_config
@@ -157,7 +157,7 @@ def run_jobs(
     tasks = [(job, config) for job in jobs]
     if ray_address is None:
         with multiprocessing.get_context("spawn").Pool(workers) as pool:
-            return pool.map(_run, tasks, chunksize=1)
+            return pool.map(run_one, tasks, chunksize=1)
     import ray
 
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
@@ -172,7 +172,7 @@ def run_jobs(
     except (ConnectionError, ValueError, RuntimeError) as exc:
         raise UserError(f"cannot reach a Ray cluster at {ray_address}: {exc}") from None
     try:
-        remote = ray.remote(num_cpus=1, max_retries=0)(_run)
+        remote = ray.remote(num_cpus=1, max_retries=0)(run_one)
         return ray.get([remote.remote(task) for task in tasks])
     finally:
         ray.shutdown()

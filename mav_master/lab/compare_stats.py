@@ -137,7 +137,12 @@ def contrast_of(
     }
 
 
-def plot_curves(runs: list[dict[str, object]], variants: list[str], out_png: Path) -> None:
+def plot_curves(
+    runs: list[dict[str, object]],
+    variants: list[str],
+    out_png: Path,
+    title: str = "Learners and ablations: mean and 95 % CI over seeds",
+) -> None:
     from mav_common.plot import pyplot
 
     plt = pyplot()
@@ -162,7 +167,7 @@ def plot_curves(runs: list[dict[str, object]], variants: list[str], out_png: Pat
         ax.set_xlabel("training episode")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small")
-    fig.suptitle("Learners and ablations: mean and 95 % CI over seeds")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
     plt.close(fig)

@@ -116,7 +116,7 @@ def _read_json(path: Path) -> dict:
     return value
 
 
-def _settings(config: dict) -> dict[str, object]:
+def settings(config: dict) -> dict[str, object]:
     """A configuration's settings by ``section.key`` (a section that is not a table, by its
     own name)."""
     return {
@@ -142,7 +142,7 @@ def _check_learner(job: Job, config: LearnerConfig) -> None:
         return
     theirs = _read_json(path)
     if theirs != mine:
-        a, b = _settings(mine), _settings(theirs)
+        a, b = settings(mine), settings(theirs)
         differ = sorted(name for name in a.keys() | b.keys() if a.get(name) != b.get(name))
         raise UserError(
             f"{job.out_dir} was trained with another learner configuration "

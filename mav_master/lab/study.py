@@ -1,8 +1,8 @@
 """``mav-master study``: the convergence study, run by run, resumable across machines.
 
 Each finished run is one small JSON file in the study's folder (``docs/results/study/``):
-its learning curves, its held-out evaluation and what it was made with (the learner
-configuration's digest, the commit, the machine, the wall time). A run whose file is there is
+its learning curves, its held-out evaluation and what it was made with (the learner's
+settings, the commit, the machine, the wall time). A run whose file is there is
 never trained again; a run killed before its file was written starts again from its
 checkpoint in the work folder, if that folder survived, or from its first episode. The
 report (``study.json``, ``study-table.md``, ``study-curves.png``) is made from the files
@@ -12,7 +12,6 @@ alone, so a fresh clone reproduces it without training.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import multiprocessing
 import os
@@ -24,24 +23,24 @@ from pathlib import Path
 
 from mav_common.atomic import replace_text
 from mav_common.errors import UserError
-from mav_master.lab.compare_runs import Job, run_one
+from mav_master.lab.compare_runs import Job, run_one, settings
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.lab.study_plan import StudyConfig
 from mav_master.lab.variants import VARIANTS
 
 # A run file's keys that say which run of which plan it is: a file whose values differ from
-# the plan's is another study's, and the study refuses to mix it in.
-IDENTITY = ("variant", "seed", "episodes", "eval_seed", "eval_episodes", "learner_sha256")
+# the plan's is another study's, and the study refuses to mix it in. So is one whose learner
+# settings differ from today's in any setting it records (a setting added since is not in it).
+IDENTITY = ("variant", "seed", "episodes", "eval_seed", "eval_episodes")
 
 
 def run_file(study_dir: Path, variant: str, seed: int) -> Path:
     return study_dir / f"{variant}-seed{seed:02d}.json"
 
 
-def learner_digest(config: LearnerConfig) -> str:
-    """The SHA-256 of a configured learner's settings, as canonical JSON."""
-    text = json.dumps(dataclasses.asdict(config), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
+def learner_settings(config: LearnerConfig) -> dict[str, object]:
+    """A configured learner's settings by ``section.key``, as JSON gives them back."""
+    return settings(json.loads(json.dumps(dataclasses.asdict(config))))
 
 
 def _commit() -> str | None:
@@ -60,7 +59,8 @@ def _commit() -> str | None:
 
 
 def planned(plan: StudyConfig, config: LearnerConfig, study_dir: Path, work_dir: Path):
-    """Each run of the plan as (job, its configured learner's digest, its file)."""
+    """Each run of the plan as (job, the learner it starts from, its configured learner's
+    settings, its file)."""
     base = dataclasses.replace(
         config, train=dataclasses.replace(config.train, episodes=plan.episodes)
     )
@@ -69,46 +69,47 @@ def planned(plan: StudyConfig, config: LearnerConfig, study_dir: Path, work_dir:
             job = Job(
                 name, seed, work_dir / f"{name}-seed{seed:02d}", plan.episodes, plan.eval_episodes
             )
-            digest = learner_digest(VARIANTS[name].configure(base))
-            yield job, base, digest, run_file(study_dir, name, seed)
+            learner = learner_settings(VARIANTS[name].configure(base))
+            yield job, base, learner, run_file(study_dir, name, seed)
 
 
-def read_run(path: Path, identity: dict[str, object] | None = None) -> dict[str, object]:
+def read_run(path: Path, identity: dict[str, object]) -> dict[str, object]:
     """A finished run's file, checked against the plan's ``identity`` for it."""
     try:
         run = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise UserError(f"{path} cannot be read ({exc}): move it aside to train it again") from None
-    if not isinstance(run, dict) or not all(k in run for k in IDENTITY):
+    if not isinstance(run, dict) or not all(k in run for k in (*IDENTITY, "learner")):
         raise UserError(f"{path} is not a study run's file: move it aside to train it again")
-    if identity is not None:
-        differ = [k for k in IDENTITY if run[k] != identity[k]]
-        if differ:
-            raise UserError(
-                f"{path} is a run of another plan or learner configuration ({', '.join(differ)} "
-                "differ): use another study folder, or move it aside to train it again"
-            )
+    differ = [k for k in IDENTITY if run[k] != identity[k]]
+    mine = identity["learner"]
+    differ += [k for k, v in run["learner"].items() if mine.get(k, v) != v or k not in mine]
+    if differ:
+        raise UserError(
+            f"{path} is a run of another plan or learner configuration ({', '.join(differ)} "
+            "differ): use another study folder, or move it aside to train it again"
+        )
     return run
 
 
-def _identity(job: Job, digest: str) -> dict[str, object]:
+def _identity(job: Job, learner: dict[str, object]) -> dict[str, object]:
     return {
         "variant": job.variant,
         "seed": job.seed,
         "episodes": job.episodes,
         "eval_seed": job.eval_seed,
         "eval_episodes": job.eval_episodes,
-        "learner_sha256": digest,
+        "learner": learner,
     }
 
 
 def _train_one(task: tuple[Job, LearnerConfig, str, Path]) -> dict[str, object]:
     """One run trained (or resumed) and evaluated in a worker, and its file written whole."""
-    job, config, digest, path = task
+    job, config, learner, path = task
     started = time.time()
     run = run_one((job, config))
     record = {
-        **_identity(job, digest),
+        **_identity(job, learner),
         "resumed": run["resumed"],
         "train_wall_s": round(float(run["train_wall_s"]), 1),
         "wall_s": round(time.time() - started, 1),
@@ -128,8 +129,8 @@ def finished_runs(
 ) -> list[dict[str, object]]:
     """Every run of the plan whose file is in ``study_dir``, checked against the plan."""
     return [
-        read_run(path, _identity(job, digest))
-        for job, _, digest, path in planned(plan, config, study_dir, Path("."))
+        read_run(path, _identity(job, learner))
+        for job, _, learner, path in planned(plan, config, study_dir, Path("."))
         if path.exists()
     ]
 
@@ -146,12 +147,12 @@ def run_study(
     run's record as its file lands."""
     tasks = []
     total = 0
-    for job, base, digest, path in planned(plan, config, study_dir, work_dir):
+    for job, base, learner, path in planned(plan, config, study_dir, work_dir):
         total += 1
         if path.exists():
-            read_run(path, _identity(job, digest))  # a foreign file stops the study up front
+            read_run(path, _identity(job, learner))  # a foreign file stops the study up front
         else:
-            tasks.append((job, base, digest, path))
+            tasks.append((job, base, learner, path))
     study_dir.mkdir(parents=True, exist_ok=True)
     say(
         f"study: {total - len(tasks)} of {total} runs finished in {study_dir}; training "

@@ -16,7 +16,7 @@ $(VENV)/.installed-%: pyproject.toml | $(PYTHON)
 
 # The kernel again, in place, once its source is newer than its last build.
 KERNEL := flightsim/kernel.json
-$(KERNEL): setup.py $(wildcard flightsim/*.py flightsim/*.pxd)
+$(KERNEL): setup.py $(wildcard flightsim/*.py flightsim/*/*.py flightsim/*/*.pxd)
 	$(PYTHON) setup.py --quiet build_ext --inplace
 
 kernel: | $(PYTHON)
@@ -41,4 +41,4 @@ lint: $(VENV)/.installed-dev
 	$(VENV)/bin/ruff check .
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache build flightsim/*.c flightsim/*.so flightsim/kernel.json
+	rm -rf $(VENV) runs .pytest_cache build flightsim/*/*.c flightsim/*/*.so flightsim/kernel.json

@@ -2,6 +2,8 @@
 ``.pxd`` beside it, compiled by Cython from its Python source. Each extension is
 optional, so that without a C compiler the install still succeeds and runs the Python source.
 The build records the digest of what it compiled in ``flightsim/kernel.json``.
+Each extension's name is its module's (``flightsim.physics.airframe``), found by
+``kernel.module_names``, so a module moved to another folder takes its ``.pxd`` along.
 """
 
 import importlib.util
@@ -41,7 +43,8 @@ class BuildKernel(build_ext):
             if ext.name not in self.failed and Path(self.get_ext_fullpath(ext.name)).is_file()
         }
         if built:
-            folder = Path(self.get_ext_fullpath(self.extensions[0].name)).parent
+            first = self.extensions[0].name  # flightsim.world.world: the package is two up
+            folder = Path(self.get_ext_fullpath(first)).parents[first.count(".") - 1]
             folder.mkdir(parents=True, exist_ok=True)
             record = {"cython": Cython.__version__, "modules": built}
             (folder / kernel.RECORD.name).write_text(json.dumps(record, indent=1) + "\n")
@@ -57,7 +60,7 @@ class BuildKernel(build_ext):
 
 
 extensions = [
-    Extension(name, [f"flightsim/{name.rpartition('.')[2]}.py"], optional=True)
+    Extension(name, [str(kernel.module_path(name, ".py").relative_to(HERE))], optional=True)
     for name in kernel.module_names()
 ]
 setup(

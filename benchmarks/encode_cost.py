@@ -18,12 +18,12 @@ import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.copter_params import load_parm
-from flightsim.mavlink_vehicle import MavlinkVehicle
-from flightsim.message_spec import message_of
-from flightsim.telemetry import DEFAULT_INTERVALS_S
-from flightsim.world import World
-from flightsim.world_config import load_world
+from flightsim.config.copter_params import load_parm
+from flightsim.config.world_config import load_world
+from flightsim.mavlink.mavlink_vehicle import MavlinkVehicle
+from flightsim.mavlink.message_spec import message_of
+from flightsim.mavlink.telemetry import DEFAULT_INTERVALS_S
+from flightsim.world.world import World
 from mav_common.protocol import pack_frame
 
 

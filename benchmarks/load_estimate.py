@@ -24,9 +24,9 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from flightsim.plot import read_truth
+from flightsim.world.truth_log import read_truth
 from mav_common.plot import pyplot
-from mav_master.mission_record import LOAD_NAMES
+from mav_master.mission.mission_record import LOAD_NAMES
 
 ATTACH_BELOW_CG_M = 0.08  # world.toml's airframe.attach_below_cg_m
 SETTLED_AFTER_S = 3.0

@@ -20,7 +20,7 @@ import math
 import sys
 from pathlib import Path
 
-from flightsim.plot import read_truth
+from flightsim.world.truth_log import read_truth
 
 
 def off_course_m(t: dict[str, list], goal_ne_m: tuple[float, float]) -> float:

@@ -25,11 +25,11 @@ import numpy as np
 import torch
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from mav_common.radio import signed_forward
-from mav_master.actions import setpoints, wheel_speeds
+from mav_common.signed_link import signed_forward
 from mav_master.config import load_master
 from mav_master.lab.ddqn import QNetwork, RunningNorm, greedy_action
 from mav_master.lab.learner_config import load_learner
+from mav_master.policy.actions import setpoints, wheel_speeds
 from mav_slave.config import load_slave
 from mav_slave.relay import check
 

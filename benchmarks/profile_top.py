@@ -40,7 +40,7 @@ def bench(sim_seconds: float) -> Callable[[], object]:
 
 def episode(seed: int) -> Callable[[], object]:
     from mav_master.lab.env import MasterSlaveCarryEnv
-    from mav_master.policies import ScriptedPolicy
+    from mav_master.policy.policies import ScriptedPolicy
 
     env = MasterSlaveCarryEnv()
 
@@ -58,7 +58,7 @@ def episode(seed: int) -> Callable[[], object]:
 
 def split(steps: int) -> None:
     from flightsim.cli import _build_world, _parser
-    from flightsim.pattern import take_off
+    from flightsim.world.scripted_flights import take_off
 
     def hovering():
         world = _build_world(_parser().parse_args(["bench"]))
@@ -95,10 +95,10 @@ def live(sim_seconds: float) -> None:
 
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-    from flightsim.copter_params import load_parm
-    from flightsim.sitl import Sitl
-    from flightsim.world import World
-    from flightsim.world_config import load_world
+    from flightsim.config.copter_params import load_parm
+    from flightsim.config.world_config import load_world
+    from flightsim.sitl.sitl import Sitl
+    from flightsim.world.world import World
     from mav_common.protocol import command_long
 
     totals_s = dict.fromkeys(("specs", "hand over"), 0.0)

@@ -22,7 +22,7 @@ import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.link import PORT_STRIDE, TCP_BASE_PORT
+from flightsim.sitl.link import PORT_STRIDE, TCP_BASE_PORT
 
 TAIL_BYTES = 4096  # enough for several ATTITUDE frames between the other streams
 MASTER_STREAMS = (mavlink.MAVLINK_MSG_ID_SCALED_IMU, mavlink.MAVLINK_MSG_ID_ATTITUDE)

@@ -13,22 +13,23 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from flightsim import kernel, pattern, scenarios
-from flightsim.ardupilot_json import JSON_PORT, JsonPhysics
-from flightsim.contacts import Event
-from flightsim.copter_params import DEFAULT_PARM, load_parm
-from flightsim.link import tcp_port, udp_port
-from flightsim.radio import Faults, Outage, RadioChannel
-from flightsim.sim_params import add_sitl_faults
-from flightsim.sitl import Sitl
-from flightsim.world import BrokenStateError, World
-from flightsim.world_config import (
+from flightsim import kernel
+from flightsim.config.copter_params import DEFAULT_PARM, load_parm
+from flightsim.config.sim_params import add_sitl_faults
+from flightsim.config.world_config import (
     DEFAULT_WORLD,
     HomeConfig,
     WorldConfig,
     load_world,
     with_overrides,
 )
+from flightsim.physics.contacts import Event
+from flightsim.radio_channel import Faults, Outage, RadioChannel
+from flightsim.sitl.ardupilot_json import JSON_PORT, JsonPhysics
+from flightsim.sitl.link import tcp_port, udp_port
+from flightsim.sitl.sitl import Sitl
+from flightsim.world import scenarios, scripted_flights
+from flightsim.world.world import BrokenStateError, World
 from mav_common.cli import (
     OBJECT_HELP,
     WIND_HELP,
@@ -326,16 +327,16 @@ def _demo(args: argparse.Namespace) -> int:
     world = _build_world(args, truth)
     try:
         print(f"taking off to {DEMO_ALT_M:g} m with the object ...")
-        pattern.take_off(world, DEMO_ALT_M)
+        scripted_flights.take_off(world, DEMO_ALT_M)
         print("flying a 12 m box at 2 m/s ...")
-        pattern.fly_legs(world, pattern.BOX)
+        scripted_flights.fly_legs(world, scripted_flights.BOX)
         hover_throttle = [round(v.autopilot.throttle, 3) for v in world.vehicles]
         attached = world.payload is not None and world.payload.attached
         print("landing ...")
-        pattern.land(world)
+        scripted_flights.land(world)
     finally:
         world.close()
-    from flightsim.plot import truth_tracks
+    from flightsim.world.truth_log import truth_tracks
     from mav_common.plot import plot_tracks
 
     png = args.out / "track.png"
@@ -353,9 +354,9 @@ def _bench(args: argparse.Namespace) -> int:
     world = _build_world(args)
     start_wall = time.perf_counter()
     start_cpu = time.process_time()
-    pattern.take_off(world, DEMO_ALT_M)
+    scripted_flights.take_off(world, DEMO_ALT_M)
     while world.time_s < args.sim_seconds:
-        pattern.fly_legs(world, pattern.BOX)
+        scripted_flights.fly_legs(world, scripted_flights.BOX)
     wall_s = time.perf_counter() - start_wall
     cpu_s = time.process_time() - start_cpu
     result = {

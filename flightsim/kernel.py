@@ -1,11 +1,12 @@
 """The compiled kernel: the modules of the physics step, compiled by Cython from the same
 Python source that runs without it.
 
-Each module with a ``.pxd`` beside it (``world``, ``airframe``, ``payload``, ``autopilot``,
-``control``, ``sensors``, ``contacts``) is compiled when the package is installed with a C
-compiler at hand; its ``.pxd`` only declares C types. The build records a digest of each
-compiled source in ``kernel.json``. The compiled modules are used together or not at all
-(they share C types):
+Each module with a ``.pxd`` beside it, in any of flightsim's folders (``world.world``,
+``physics.airframe``, ``physics.payload``, ``physics.contacts``, ``physics.sensors``,
+``autopilot.autopilot``, ``autopilot.control``, ``autopilot.land_detector``), is compiled
+when the package is installed with a C compiler at hand; its ``.pxd`` only declares C
+types. The build records a digest of each compiled source in ``kernel.json``. The compiled
+modules are used together or not at all (they share C types):
 
 - all of them, when each is compiled from the source beside it;
 - the Python source of every one, when ``FLIGHTSIM_PURE_PYTHON=1`` is set, when none is
@@ -33,23 +34,32 @@ PURE_PYTHON_ENV = "FLIGHTSIM_PURE_PYTHON"
 
 
 def module_names() -> list[str]:
-    """The kernel's modules: those with C types declared beside them."""
-    return sorted(f"flightsim.{p.stem}" for p in PACKAGE_DIR.glob("*.pxd"))
+    """The kernel's modules, dotted (``flightsim.world.world``): those with C types declared
+    beside them, in any of flightsim's folders."""
+    return sorted(
+        ".".join(("flightsim", *p.relative_to(PACKAGE_DIR).with_suffix("").parts))
+        for p in PACKAGE_DIR.rglob("*.pxd")
+    )
+
+
+def module_path(name: str, suffix: str) -> Path:
+    """A kernel module's file with the given suffix: ``flightsim.world.world``, ``.py`` is
+    ``flightsim/world/world.py``."""
+    *folders, stem = name.split(".")[1:]
+    return PACKAGE_DIR.joinpath(*folders, f"{stem}{suffix}")
 
 
 def source_digest(name: str) -> str:
     """The digest the build records for a module: its source and its C types together."""
-    stem = name.rpartition(".")[2]
     digest = hashlib.sha256()
     for suffix in (".py", ".pxd"):
-        digest.update((PACKAGE_DIR / f"{stem}{suffix}").read_bytes())
+        digest.update(module_path(name, suffix).read_bytes())
     return digest.hexdigest()
 
 
 def _compiled_file(name: str) -> Path | None:
-    stem = name.rpartition(".")[2]
     for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-        path = PACKAGE_DIR / f"{stem}{suffix}"
+        path = module_path(name, suffix)
         if path.is_file():
             return path
     return None
@@ -75,8 +85,7 @@ class _PythonSource(importlib.abc.MetaPathFinder):
     ) -> importlib.machinery.ModuleSpec | None:
         if fullname not in self._names:
             return None
-        source = PACKAGE_DIR / f"{fullname.rpartition('.')[2]}.py"
-        return importlib.util.spec_from_file_location(fullname, source)
+        return importlib.util.spec_from_file_location(fullname, module_path(fullname, ".py"))
 
 
 def choose() -> None:
@@ -90,7 +99,7 @@ def choose() -> None:
     if not stale:
         return
     if len(stale) < len(names) or RECORD.is_file():
-        changed = ", ".join(n.rpartition(".")[2] + ".py" for n in stale)
+        changed = ", ".join(str(module_path(n, ".py").relative_to(PACKAGE_DIR)) for n in stale)
         warnings.warn(
             f"flightsim's compiled kernel is out of date or incomplete ({changed}): running "
             "it as Python, slower, until it is rebuilt by `make` or `pip install -e .`",
@@ -102,9 +111,9 @@ def choose() -> None:
 
 def compiled() -> bool:
     """Whether the kernel's modules, as imported, are the compiled ones."""
-    import flightsim.world
+    import flightsim.world.world
 
-    return not flightsim.world.__file__.endswith(".py")
+    return not flightsim.world.world.__file__.endswith(".py")
 
 
 def name() -> str:

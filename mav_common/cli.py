@@ -107,7 +107,7 @@ def outage(text: str) -> tuple[float, float]:
 RADIO_FAULTS = ("loss", "latency_ms", "jitter_ms", "outage", "baud", "air_kbps", "seed")
 
 
-# The ``--fault`` kinds the SITL makes by its SIM_ parameters (flightsim/sim_params.py), and
+# The ``--fault`` kinds the SITL makes by its SIM_ parameters (flightsim/config/sim_params.py), and
 # the value each takes when none is given.
 SITL_FAULT_DEFAULTS = {
     "gps-off": None,

@@ -89,7 +89,7 @@ def command_long(
 def timesync_answer(msg: mavlink.MAVLink_message) -> mavlink.MAVLink_timesync_message | None:
     """A companion's answer to its autopilot's TIMESYNC request (tc1 = 0): tc1 its own clock
     in ns, ts1 echoed. Answering tells the autopilot that everything it sent before the
-    request has been read; a SITL waits for the clients that answer (flightsim/pacing.py).
+    request has been read; a SITL waits for the clients that answer (flightsim/sitl/pacing.py).
     None for anything else."""
     if msg.get_type() != "TIMESYNC" or msg.tc1 != 0:
         return None

@@ -18,11 +18,10 @@ from pathlib import Path
 
 from mav_common.cli import ArgumentParser, goal_ne_alt, number, run_command
 from mav_common.errors import UserError
-from mav_master.actions import Action
 from mav_master.config import DEFAULT_MASTER, MasterConfig, load_master
-from mav_master.policy_choice import DEFAULT, load_policy
-
-EXIT_DROPPED = 4  # ``fly``'s exit code when the object dropped (3: any other abort)
+from mav_master.mission.outcome import ExitCode
+from mav_master.policy.actions import Action
+from mav_master.policy.policy_choice import DEFAULT, load_policy
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -45,7 +44,8 @@ def _parser() -> argparse.ArgumentParser:
         "fly",
         help="fly the mission: take off, carry the object, land",
         description="Fly the mission: take off, carry the object, land. Exit code 0: "
-        f"delivered; {EXIT_DROPPED}: the object dropped (both landed); 3: aborted otherwise.",
+        f"delivered; {ExitCode.DROPPED}: the object dropped (both landed); {ExitCode.ABORTED}: "
+        "aborted otherwise.",
     )
     fly.add_argument(
         "--policy",
@@ -101,7 +101,7 @@ def _map(args: argparse.Namespace, config: MasterConfig) -> int:
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     from mav_common.protocol import pack_frame
-    from mav_master.actions import setpoints, wheel_speeds
+    from mav_master.policy.actions import setpoints, wheel_speeds
 
     action = Action[args.action.upper()]
     encoder = mavlink.MAVLink(None, srcSystem=config.link.sysid, srcComponent=config.link.compid)
@@ -129,11 +129,11 @@ def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
     import numpy as np
 
     from mav_common.cpu import CpuAccount
-    from mav_common.radio import load_key, open_link
+    from mav_common.signed_link import load_key, open_link
     from mav_common.tlog import companion_tlogs
-    from mav_master.fly import Mission, Progress
-    from mav_master.pair_link import PairLink
-    from mav_master.socket_transport import SocketTransport
+    from mav_master.link.pair_link import PairLink
+    from mav_master.link.socket_transport import SocketTransport
+    from mav_master.mission.mission import Mission, Progress
 
     goal_ned = np.array(config.mission.goal_ned_m(args.goal))
     key = load_key(args.key_file)
@@ -168,8 +168,8 @@ def _fly(args: argparse.Namespace, config: MasterConfig) -> int:
     else:
         print(f"mav-master: {json.dumps(brief)}", flush=True)
     if log.delivered:
-        return 0
-    return EXIT_DROPPED if link.object.state == "dropped" else 3
+        return ExitCode.DELIVERED
+    return ExitCode.DROPPED if link.pair.object.state == "dropped" else ExitCode.ABORTED
 
 
 def _replay(args: argparse.Namespace, config: MasterConfig) -> int:

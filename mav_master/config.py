@@ -126,7 +126,7 @@ class StateConfig:
 @dataclass(frozen=True)
 class PairFailsafeConfig:
     """When either drone leaves the master's control, how the other comes down with it
-    (mav_master/pair_failsafe.py)."""
+    (mav_master/mission/pair_failsafe.py)."""
 
     motor_imbalance_pwm: float
     motor_window_s: float
@@ -149,7 +149,7 @@ class PairFailsafeConfig:
 
 @dataclass(frozen=True)
 class FormationConfig:
-    """How the pair keeps its shape (mav_master/formation.py)."""
+    """How the pair keeps its shape (mav_master/mission/formation.py)."""
 
     deadband_m: float
     gain_per_s: float
@@ -163,7 +163,7 @@ class FormationConfig:
 
 @dataclass(frozen=True)
 class GeometryConfig:
-    """The pair as one body (mav_master/pair_geometry.py)."""
+    """The pair as one body (mav_master/estimation/pair_geometry.py)."""
 
     max_separation_m: float
     glitch_fixes: int
@@ -177,7 +177,8 @@ class GeometryConfig:
 
 @dataclass(frozen=True)
 class LoadConfig:
-    """Each drone's share of the object, and what it tells (mav_master/load_estimator.py)."""
+    """Each drone's share of the object, and what it tells
+    (mav_master/estimation/load_estimator.py)."""
 
     drone_mass_kg: float
     thrust_lin_n: float

@@ -29,11 +29,11 @@ from mav_common.gcs_failsafe import gcs_failsafe_params
 from mav_common.geo import GeoOrigin
 from mav_common.plot import Track, plot_tracks
 from mav_common.protocol import AUTOPILOT_COMPID, GPS_FIX_3D, home_of
-from mav_master.actions import Action, PeriodGrid
 from mav_master.config import MasterConfig
-from mav_master.estimator import DroneEstimator, PairObservation, PaperState
-from mav_master.mission_record import LOAD_NAMES, is_record_text, read_record
-from mav_master.policies import Policy, Situation
+from mav_master.estimation.estimator import DroneEstimator, PairObservation, PaperState
+from mav_master.mission.mission_record import LOAD_NAMES, is_record_text, read_record
+from mav_master.policy.actions import Action, PeriodGrid
+from mav_master.policy.policies import Policy, Situation
 from mav_master.tlog_reader import read_tlog
 
 STATE_COLUMNS = ["t_s", "sysid", "d_m", "x_m", "y_m", "z_m", "droll_rad", "dpitch_rad", "dyaw_rad"]
@@ -81,7 +81,7 @@ def recorded_action(
 ) -> Action | None:
     """The action a recorded setpoint of the left (master's) drone stands for; None if it
     holds (its velocity then only the pair's shape's correction, under half ``forward_mps``:
-    formation.py)."""
+    mission/formation.py)."""
     if abs(msg.yaw_rate) > 1e-3:
         return Action.RIGHT if msg.yaw_rate > 0 else Action.LEFT
     along = msg.vx * math.cos(heading_rad) + msg.vy * math.sin(heading_rad)

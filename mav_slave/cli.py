@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mav_common.cli import ArgumentParser, run_command
-from mav_common.radio import load_key, open_link
+from mav_common.signed_link import load_key, open_link
 from mav_common.tlog import companion_tlogs
 from mav_slave.config import DEFAULT_SLAVE, load_slave
 from mav_slave.relay import Relay

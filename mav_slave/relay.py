@@ -8,7 +8,7 @@ relay holds its drone in BRAKE, and lands it after ``land_after_s`` more.
 
 At start-up the relay asks its autopilot for its firmware's release and for the clock it
 runs its failsafe on (ArduCopter sends nothing unasked but its heartbeat), then sets its GCS
-failsafe, with itself as the GCS (gcs_failsafe.py), by the release's parameter names, and
+failsafe, with itself as the GCS (mav_common/gcs_failsafe.py), by the release's parameter names, and
 keeps it fed with a heartbeat a second: if this companion dies, the autopilot lands the drone
 after the same silence as the relay's own failsafe would.
 
@@ -43,8 +43,8 @@ from mav_common.protocol import (
     set_mode,
     timesync_answer,
 )
-from mav_common.radio import refusal, signed_forward
-from mav_common.requests import AutopilotRequests
+from mav_common.signed_link import refusal, signed_forward
+from mav_common.stream_requests import AutopilotRequests
 from mav_common.tlog import TlogWriter
 from mav_slave.config import LimitsConfig, SlaveConfig
 

@@ -8,10 +8,10 @@ import pytest
 from mav_client import SimLink
 from toml_edit import write_toml
 
-from flightsim import pattern
-from flightsim.copter_params import CopterParams, load_parm
-from flightsim.world import World
-from flightsim.world_config import WorldConfig, load_world
+from flightsim.config.copter_params import CopterParams, load_parm
+from flightsim.config.world_config import WorldConfig, load_world
+from flightsim.world import scripted_flights
+from flightsim.world.world import World
 from mav_master.lab.learner_config import DEFAULT_LEARNER
 
 HOVER_ALT_M = 5.0
@@ -55,7 +55,7 @@ def pair(world_config: WorldConfig, copter_params: CopterParams) -> World:
 @pytest.fixture
 def airborne_pair(pair: World) -> World:
     """Both drones hovering at HOVER_ALT_M, carrying the object."""
-    pattern.take_off(pair, HOVER_ALT_M)
+    scripted_flights.take_off(pair, HOVER_ALT_M)
     pair.run(5.0)
     return pair
 

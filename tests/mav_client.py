@@ -15,8 +15,8 @@ import time
 from processes import INSTANCE
 from pymavlink import mavutil
 
-from flightsim.link import tcp_port
-from flightsim.telemetry import DEFAULT_INTERVALS_S
+from flightsim.mavlink.telemetry import DEFAULT_INTERVALS_S
+from flightsim.sitl.link import tcp_port
 from mav_common.protocol import timesync_answer
 
 WALL_BACKSTOP_S = 60.0

@@ -17,7 +17,7 @@ from processes import PORTS, READY_S, make_key, master_fly, sitl, slave
 from pymavlink import mavutil
 from truth import came_down_together, rows
 
-from flightsim.sitl import POLL_EVERY_S
+from flightsim.sitl.sitl import POLL_EVERY_S
 from mav_master.stack.children import Child
 
 ML = mavutil.mavlink

@@ -9,9 +9,9 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
-from mav_master.actions import Action, setpoints, wheel_speeds
 from mav_master.cli import main
 from mav_master.config import load_master
+from mav_master.policy.actions import Action, setpoints, wheel_speeds
 
 CONFIG = load_master().actions
 

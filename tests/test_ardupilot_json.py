@@ -12,7 +12,7 @@ import threading
 import pytest
 from processes import INSTANCE
 
-from flightsim.ardupilot_json import (
+from flightsim.sitl.ardupilot_json import (
     JSON_PORT,
     SERVO_16,
     SERVO_32,
@@ -20,7 +20,7 @@ from flightsim.ardupilot_json import (
     ServoPacketError,
     parse_servo,
 )
-from flightsim.world import World
+from flightsim.world.world import World
 
 BRIDGE_INSTANCE = 40 + INSTANCE  # this worker's own, clear of every SITL the suite runs
 WALL_S = 10.0  # a bridge that stopped answering, not a slow one

@@ -11,11 +11,11 @@ from processes import INSTANCE
 from processes import sitl as start_sitl
 from pymavlink import mavutil
 
-from flightsim.autopilot import EKF_SETTLE_S
-from flightsim.link import tcp_port
-from flightsim.world_config import load_world
+from flightsim.autopilot.ekf3_gps import EKF_SETTLE_S
+from flightsim.config.world_config import load_world
+from flightsim.sitl.link import tcp_port
 from mav_common.firmware import Firmware
-from mav_common.radio import open_link
+from mav_common.signed_link import open_link
 
 ML = mavutil.mavlink
 WALL_BACKSTOP_S = 60.0  # a stalled process, not a slow one: every wait counts heartbeats

@@ -16,7 +16,7 @@ from flightsim.cli import main as flightsim_main
 from mav_master.cli import main as master_main
 from mav_master.config import DEFAULT_MASTER
 from mav_master.lab.learner_config import DEFAULT_LEARNER
-from mav_master.policy_choice import SHIPPED_POLICY
+from mav_master.policy.policy_choice import SHIPPED_POLICY
 from mav_slave.cli import main as slave_main
 
 FILES: dict[str, bytes] = {

@@ -1,10 +1,10 @@
-"""The flight pack's LiPo curve (flightsim/battery.py)."""
+"""The flight pack's LiPo curve (flightsim/physics/battery.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from flightsim.battery import _CELL_V, _CHARGE, _cell_v
+from flightsim.physics.battery import _CELL_V, _CHARGE, _cell_v
 
 
 def test_the_cell_voltage_is_numpy_interp_bit_for_bit() -> None:

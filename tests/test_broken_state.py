@@ -16,7 +16,8 @@ BREAK_AT_S = 4.0
 # object rests on the ground, so the force's magnitude is 0: 0 times NaN is NaN).
 BREAKER = """
 import sys
-from flightsim import cli, sitl
+from flightsim import cli
+from flightsim.sitl import sitl
 
 hand_over = sitl.Sitl._hand_over
 

@@ -8,8 +8,8 @@ import json
 import pytest
 
 from flightsim.cli import main
-from flightsim.clock import RealTime
-from flightsim.truth_log import truth_columns
+from flightsim.world.clock import RealTime
+from flightsim.world.truth_log import truth_columns
 
 
 def test_bench_prints_the_real_time_factor_as_json(capsys) -> None:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from flightsim.airframe import ModelError
 from flightsim.cli import main
-from flightsim.copter_params import DEFAULT_PARM, load_parm, parse_parm
-from flightsim.world import World
-from flightsim.world_config import DEFAULT_WORLD, load_world
+from flightsim.config.copter_params import DEFAULT_PARM, load_parm, parse_parm
+from flightsim.config.world_config import DEFAULT_WORLD, load_world
+from flightsim.physics.airframe import ModelError
+from flightsim.world.world import World
 from mav_common.errors import ConfigError
 
 

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from flightsim.world_config import load_world
-from mav_master.actions import MIRRORED, Action
+from flightsim.config.world_config import load_world
 from mav_master.config import load_master
-from mav_master.estimator import PairObservation
+from mav_master.estimation.estimator import PairObservation
 from mav_master.lab.env import ENV_ID, MasterSlaveCarryEnv
 from mav_master.lab.evaluate import evaluate
 from mav_master.lab.learner_config import load_learner
-from mav_master.policies import ScriptedPolicy
-from mav_master.policy_choice import SHIPPED_POLICY, load_policy
+from mav_master.policy.actions import MIRRORED, Action
+from mav_master.policy.policies import ScriptedPolicy
+from mav_master.policy.policy_choice import SHIPPED_POLICY, load_policy
 
 
 def test_the_env_passes_gymnasiums_checker() -> None:
@@ -159,7 +159,7 @@ def test_training_hears_each_stream_at_the_rate_the_master_asks(imu_rate_hz: flo
 
     env.link.transport.receive = counted
     env.step(int(Action.FORWARD))
-    # The own drone's at the asked rate, drone 2's at the radio's (mav_master/streams.py).
+    # The own drone's at the asked rate, drone 2's at the radio's (mav_master/link/stream_rates.py).
     for sysid, rate_hz in ((1, imu_rate_hz), (2, master.estimator.radio_imu_rate_hz)):
         stamps = stamps_ms[sysid]
         assert set(np.diff(stamps)) == {round(1000 / rate_hz)}

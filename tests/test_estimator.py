@@ -8,18 +8,18 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim import pattern
-from flightsim.autopilot import EKF_SETTLE_S
-from flightsim.copter_params import load_parm
-from flightsim.mavlink_vehicle import MavlinkVehicle
-from flightsim.sensors import ImuSample
-from flightsim.world import World
-from flightsim.world_config import load_world
+from flightsim.autopilot.ekf3_gps import EKF_SETTLE_S
+from flightsim.config.copter_params import load_parm
+from flightsim.config.world_config import load_world
+from flightsim.mavlink.mavlink_vehicle import MavlinkVehicle
+from flightsim.physics.sensors import ImuSample
+from flightsim.world import scripted_flights
+from flightsim.world.world import World
 from mav_common.protocol import Mode, pack_frame
 from mav_master.config import load_master
-from mav_master.estimator import DroneEstimator, PaperState, frame_position
+from mav_master.estimation.estimator import DroneEstimator, PaperState, frame_position
 from mav_master.lab.sim_bus import SimBus
-from mav_master.streams import stream_intervals_s
+from mav_master.link.stream_rates import stream_intervals_s
 
 OWN_STREAMS = stream_intervals_s(50.0, "wire")  # what the master asks of its own autopilot
 
@@ -83,7 +83,7 @@ def flight(pair: World) -> Flight:
 
 
 def test_ekf_error_is_at_most_half_the_raw_gps_error(flight: Flight) -> None:
-    for leg in pattern.BOX:
+    for leg in scripted_flights.BOX:
         for v in flight.world.vehicles:
             v.autopilot.set_velocity_target(leg.vel_ned_mps, leg.yaw_rate_rps)
         for _ in range(int(leg.duration_s / 0.5)):

@@ -11,7 +11,7 @@ import pytest
 from mav_master.cli import main
 from mav_master.lab.evaluate import EpisodeResult, evaluate, sector_of, time_vs_oracle
 from mav_master.lab.learner_config import load_learner
-from mav_master.policies import ScriptedPolicy
+from mav_master.policy.policies import ScriptedPolicy
 
 
 def _airborne() -> object:

@@ -11,10 +11,10 @@ import pytest
 from conftest import HOVER_ALT_M
 from waits import height_m, wait_disarmed, wait_event, wait_groundspeed
 
-from flightsim import pattern
-from flightsim.autopilot import EKF_SETTLE_S
+from flightsim.autopilot.ekf3_gps import EKF_SETTLE_S
 from flightsim.cli import main as flightsim_main
-from flightsim.world import World
+from flightsim.world import scripted_flights
+from flightsim.world.world import World
 from mav_common.geo import wrap_pi
 from mav_common.protocol import Mode
 
@@ -96,7 +96,7 @@ def test_take_off_lifts_the_object_and_land_disarms(pair: World) -> None:
     """GUIDED take-off lifts the object off the ground; LAND brings both down and disarms."""
     world = pair
     assert not world.payload.lifted
-    pattern.take_off(world, HOVER_ALT_M)
+    scripted_flights.take_off(world, HOVER_ALT_M)
     wait_event(world, "payload_lifted", 10.0)
     for v in world.vehicles:
         assert v.autopilot.set_mode(Mode.LAND) is None
@@ -152,7 +152,7 @@ def test_object_drops_when_a_tether_is_overloaded(world_config, copter_params) -
         world_config, payload=dataclasses.replace(world_config.payload, tension_limit_n=1.5)
     )
     world = World(config, copter_params)
-    pattern.take_off(world, HOVER_ALT_M)
+    scripted_flights.take_off(world, HOVER_ALT_M)
     world.run(3.0)
     drops = [e for e in world.events if e.kind == "payload_dropped"]
     assert [e.detail for e in drops] == ["tension"]
@@ -251,8 +251,8 @@ def test_same_seed_same_flight(tmp_path, world_config, copter_params, seed: int)
     def fly(seed: int, name: str) -> tuple[bytes, list[float]]:
         log = tmp_path / name
         world = World(world_config, copter_params, seed=seed, truth_log=log)
-        pattern.take_off(world, 3.0)
-        pattern.fly_legs(world, pattern.BOX[:2])
+        scripted_flights.take_off(world, 3.0)
+        scripted_flights.fly_legs(world, scripted_flights.BOX[:2])
         gps = [world.vehicles[0].gps_sample.lat_deg, world.vehicles[1].imu_sample.accel_frd_mps2[0]]
         world.close()
         return log.read_bytes(), gps
@@ -324,8 +324,8 @@ def test_a_landed_drone_stays_where_it_touched_down(
             world_config, payload=dataclasses.replace(world_config.payload, tension_limit_n=1.5)
         )
     world = World(config, copter_params, seed=seed, heading_deg=30.0 * seed)
-    pattern.take_off(world, HOVER_ALT_M)
-    pattern.fly_legs(world, pattern.BOX[:4])
+    scripted_flights.take_off(world, HOVER_ALT_M)
+    scripted_flights.fly_legs(world, scripted_flights.BOX[:4])
     for v in world.vehicles:
         assert v.autopilot.set_mode(Mode.LAND) is None
     touched: dict[int, tuple[float, float, float]] = {}
@@ -361,7 +361,7 @@ def test_a_steady_wind_leans_the_hovering_pair_into_it_and_pushes_the_object_dow
 
     def hover(config) -> tuple[float, float, float]:
         world = World(config, copter_params, seed=2)
-        pattern.take_off(world, HOVER_ALT_M)
+        scripted_flights.take_off(world, HOVER_ALT_M)
         world.run(15.0)
         start = [world.world_position_ned_m(i) for i in range(2)]
         world.run(10.0)
@@ -381,7 +381,7 @@ def test_turbulence_is_seeded_like_everything_else(world_config, copter_params) 
 
     def fly(seed: int) -> list[float]:
         world = World(_windy(world_config, 0.0, 5.0, severity=3), copter_params, seed=seed)
-        pattern.take_off(world, HOVER_ALT_M)
+        scripted_flights.take_off(world, HOVER_ALT_M)
         track = []
         for _ in range(100):
             world.run(0.1)

@@ -34,13 +34,14 @@ def test_the_install_compiled_the_kernel() -> None:
     if os.environ.get(kernel.PURE_PYTHON_ENV):
         pytest.skip(f"{kernel.PURE_PYTHON_ENV} is set: the tests fly the Python source")
     assert kernel.module_names() == [
-        "flightsim.airframe",
-        "flightsim.autopilot",
-        "flightsim.contacts",
-        "flightsim.control",
-        "flightsim.payload",
-        "flightsim.sensors",
-        "flightsim.world",
+        "flightsim.autopilot.autopilot",
+        "flightsim.autopilot.control",
+        "flightsim.autopilot.land_detector",
+        "flightsim.physics.airframe",
+        "flightsim.physics.contacts",
+        "flightsim.physics.payload",
+        "flightsim.physics.sensors",
+        "flightsim.world.world",
     ]
     assert kernel.compiled(), "the kernel is not compiled: is a C compiler installed?"
 
@@ -69,16 +70,16 @@ def test_a_kernel_whose_source_changed_runs_as_python_with_a_warning(tmp_path) -
     module runs from its source, and the import says why."""
     shutil.copytree(Path(flightsim.__file__).parent, tmp_path / "flightsim")
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
-    code = "import flightsim.world as w; print(w.__file__)"
+    code = "import flightsim.world.world as w; print(w.__file__)"
 
     as_built = _python(code, env, tmp_path)
     assert as_built.returncode == 0, as_built.stderr
     assert as_built.stdout.startswith(str(tmp_path)) and ".so" in as_built.stdout
     assert "kernel" not in as_built.stderr
 
-    with open(tmp_path / "flightsim" / "payload.py", "a") as fh:
+    with open(tmp_path / "flightsim" / "physics" / "payload.py", "a") as fh:
         fh.write("\n# edited\n")
     edited = _python(code, env, tmp_path)
     assert edited.returncode == 0, edited.stderr
-    assert edited.stdout.strip() == str(tmp_path / "flightsim" / "world.py")
-    assert "out of date or incomplete (payload.py)" in edited.stderr
+    assert edited.stdout.strip() == str(tmp_path / "flightsim" / "world" / "world.py")
+    assert "out of date or incomplete (physics/payload.py)" in edited.stderr

@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mav_common.errors import ConfigError
 from mav_common.protocol import READ_ROUNDS, read_in_turn
-from mav_common.radio import load_key, rejection_reason
+from mav_common.signed_link import load_key, rejection_reason
 
 HEX = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff"
 

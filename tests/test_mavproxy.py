@@ -19,8 +19,8 @@ from processes import PORTS
 from processes import sitl as start_sitl
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.copter_params import load_parm
-from flightsim.sim_params import SimParams
+from flightsim.config.copter_params import load_parm
+from flightsim.config.sim_params import SimParams
 
 DEFAULT_MODULES = "cmdlong,param,mode,arm"
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(__file__).parents[1] / ".venv/bin/mavproxy.py")

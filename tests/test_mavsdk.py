@@ -20,7 +20,7 @@ from mavsdk.plugins.failure.failure import Failure, FailureType, FailureUnit  # 
 from mavsdk.plugins.mission.mission import Mission, MissionItem, MissionPlan  # noqa: E402
 from mavsdk.plugins.telemetry.telemetry import Telemetry  # noqa: E402
 
-from flightsim.link import tcp_port  # noqa: E402
+from flightsim.sitl.link import tcp_port  # noqa: E402
 
 ALT_M = 10.0
 GOTO_NE_M = (20.0, 0.0)

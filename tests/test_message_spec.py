@@ -7,12 +7,12 @@ import marshal
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.copter_params import load_parm
-from flightsim.mavlink_vehicle import MavlinkVehicle
-from flightsim.message_spec import message_of, spec_of
-from flightsim.telemetry import BUILT
-from flightsim.world import World
-from flightsim.world_config import load_world
+from flightsim.config.copter_params import load_parm
+from flightsim.config.world_config import load_world
+from flightsim.mavlink.mavlink_vehicle import MavlinkVehicle
+from flightsim.mavlink.message_spec import message_of, spec_of
+from flightsim.mavlink.telemetry import BUILT
+from flightsim.world.world import World
 
 
 @pytest.fixture(scope="module")

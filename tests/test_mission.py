@@ -23,7 +23,7 @@ from pymavlink import mavutil
 
 from mav_common.geo import GeoOrigin
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
-from mav_common.radio import load_key, open_link
+from mav_common.signed_link import load_key, open_link
 from mav_master.cli import main as master_main
 from mav_master.config import load_master
 

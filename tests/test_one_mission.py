@@ -9,12 +9,12 @@ import math
 import pytest
 from processes import make_key, master_fly, sitl, slave
 
-from flightsim.plot import read_truth
-from flightsim.world_config import load_world
+from flightsim.config.world_config import load_world
+from flightsim.world.truth_log import read_truth
 from mav_master.config import load_master
-from mav_master.fly import Outcome
 from mav_master.lab.env import MasterSlaveCarryEnv
-from mav_master.policies import ScriptedPolicy
+from mav_master.mission.outcome import Outcome
+from mav_master.policy.policies import ScriptedPolicy
 
 GOAL_NE_M = (12.0, -6.0)
 TURN_DECISIONS = 5  # the first decisions, turning toward the goal and setting off

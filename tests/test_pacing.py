@@ -1,10 +1,10 @@
-"""flightsim/pacing.py on a synthetic clock: whom the world waits for, and for how long."""
+"""flightsim/sitl/pacing.py on a synthetic clock: whom the world waits for, and for how long."""
 
 from __future__ import annotations
 
 import pytest
 
-from flightsim.pacing import LAG_S, REQUEST_EVERY_S, STALL_WALL_S, Pacing
+from flightsim.sitl.pacing import LAG_S, REQUEST_EVERY_S, STALL_WALL_S, Pacing
 
 CLIENT, OTHER = (0, 1), (1, 2)
 

@@ -15,12 +15,12 @@ from processes import INSTANCE
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from truth import NEAR_M, rows
 
-from flightsim.ekf3_gps import CLEARED_TEXT, GLITCH_TEXT, GPS_RETRY_TIME_S, GpsFusion
-from flightsim.sim_params import M_PER_DEG_LAT
+from flightsim.autopilot.ekf3_gps import CLEARED_TEXT, GLITCH_TEXT, GPS_RETRY_TIME_S, GpsFusion
+from flightsim.config.sim_params import M_PER_DEG_LAT
 from mav_master.config import load_master
+from mav_master.estimation.load_estimator import G_MPS2, LoadEstimator, ObjectWatch
 from mav_master.lab.env import MasterSlaveCarryEnv
-from mav_master.load_estimator import G_MPS2, LoadEstimator, ObjectWatch
-from mav_master.policies import ScriptedPolicy
+from mav_master.policy.policies import ScriptedPolicy
 
 GLITCH_M = 15.0
 DOWN_WITHIN_S = 60.0
@@ -169,12 +169,12 @@ def test_a_glitch_on_one_drone_is_named_and_its_estimate_stays_with_it() -> None
         action = policy.act(env.mission.observation(), env.mission.situation())
         _, _, terminated, truncated, _ = env.step(action)
         truth = env.world.world_position_ned_m(1)
-        estimate = env.link.estimators[env.link.slave_sysid].pos_ned_m
+        estimate = env.link.pair.estimators[env.link.slave_sysid].pos_ned_m
         if made:
             worst_m = max(worst_m, math.dist(truth[:2], estimate[:2]))
         if terminated or truncated:
             break
-    events = env.link.geometry.events
+    events = env.link.pair.geometry.events
     assert made and events and events[0].sysid == env.link.slave_sysid and events[0].glitch
     assert events[0].t_s - made_s < 1.0
     assert worst_m < 1.5

@@ -12,7 +12,7 @@ import pytest
 from processes import INSTANCE
 from truth import came_down_together
 
-from flightsim.world_config import load_world
+from flightsim.config.world_config import load_world
 
 FAULT_AT_S = 20.0  # simulated: into the carry (the take-off is done by about 12 s)
 DOWN_WITHIN_S = 60.0

@@ -14,8 +14,8 @@ from mav_common.errors import UserError
 from mav_master.lab.export import export_policy, load_torch_policy
 from mav_master.lab.learner_config import load_learner
 from mav_master.lab.train import train
-from mav_master.policy_choice import SHIPPED_POLICY
-from mav_master.policy_file import LearnedPolicy
+from mav_master.policy.policy_choice import SHIPPED_POLICY
+from mav_master.policy.policy_file import LearnedPolicy
 
 FRAME = load_learner().scenario.frame
 Q_TOLERANCE = 1e-5

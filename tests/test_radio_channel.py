@@ -14,7 +14,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.radio import SIK_BUFFER_BYTES, Faults, Outage, RadioChannel, SikLink
+from flightsim.radio_channel import SIK_BUFFER_BYTES, Faults, Outage, RadioChannel, SikLink
 
 
 class Ends:

@@ -23,7 +23,7 @@ from processes import INSTANCE, make_key
 from pymavlink import mavutil
 
 from mav_common.config import PARAMS_DIR
-from mav_common.radio import open_link
+from mav_common.signed_link import open_link
 from mav_master.cli import main as master_main
 from mav_master.stack.children import Child
 from mav_master.stack.ports import FIRMWARE_DEFAULTS

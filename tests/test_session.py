@@ -16,10 +16,10 @@ import torch
 from processes import INSTANCE, still_running
 from truth import ESTIMATE_ERROR_M, came_down_together, rows
 
-from flightsim.link import tcp_port
+from flightsim.sitl.link import tcp_port
 from mav_master.config import load_master
 from mav_master.lab.export import load_torch_policy
-from mav_master.policy_choice import SHIPPED_POLICY, load_policy
+from mav_master.policy.policy_choice import SHIPPED_POLICY, load_policy
 from mav_master.replay import replay
 from mav_master.stack.children import Child
 

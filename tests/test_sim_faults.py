@@ -9,9 +9,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.mavlink_vehicle import MavlinkVehicle
-from flightsim.message_spec import message_of
-from flightsim.world import World
+from flightsim.mavlink.mavlink_vehicle import MavlinkVehicle
+from flightsim.mavlink.message_spec import message_of
+from flightsim.world.world import World
 from mav_common.protocol import FAILSAFE_LAND_PAUSE_S, Mode
 
 HOVER_M = 5.0

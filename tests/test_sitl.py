@@ -20,13 +20,13 @@ from processes import sitl as start_sitl
 from pymavlink import mavutil
 from toml_edit import write_toml
 
-from flightsim.copter_params import load_parm
-from flightsim.link import MAX_READ_BYTES, UDP_DATAGRAM_BYTES, Link, tcp_port
-from flightsim.link_records import Records
-from flightsim.pacing import LAG_S, REQUEST_EVERY_S
-from flightsim.sim_params import SimParams
-from flightsim.sitl import POLL_EVERY_S
-from flightsim.world_config import DEFAULT_WORLD
+from flightsim.config.copter_params import load_parm
+from flightsim.config.sim_params import SimParams
+from flightsim.config.world_config import DEFAULT_WORLD
+from flightsim.sitl.link import MAX_READ_BYTES, UDP_DATAGRAM_BYTES, Link, tcp_port
+from flightsim.sitl.link_records import Records
+from flightsim.sitl.pacing import LAG_S, REQUEST_EVERY_S
+from flightsim.sitl.sitl import POLL_EVERY_S
 from mav_common.protocol import VELOCITY_YAW_RATE_MASK
 from mav_master.stack.children import Child
 

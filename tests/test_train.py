@@ -18,13 +18,13 @@ import pytest
 import torch
 from toml_edit import write_toml
 
-from mav_master.actions import MIRRORED, Action
 from mav_master.cli import main
-from mav_master.estimator import PairObservation
+from mav_master.estimation.estimator import PairObservation
 from mav_master.lab.evaluate import evaluation_seeds, run_episodes, summarise
 from mav_master.lab.learner_config import load_learner
 from mav_master.lab.train import CHECKPOINT, train
-from mav_master.policy_file import LearnedPolicy
+from mav_master.policy.actions import MIRRORED, Action
+from mav_master.policy.policy_file import LearnedPolicy
 
 # The short run: goals within 15 m at any bearing, 40 actions at most (random actions reach
 # none of them), 60 episodes, exploration decaying over the first 30.

@@ -1,12 +1,12 @@
 """The world's physical properties over 250 seeded scenarios of the states the pair's faults
-lead into (flightsim/scenarios.py): every state finite at every step, and no disarmed drone
+lead into (flightsim/world/scenarios.py): every state finite at every step, and no disarmed drone
 given energy by the ground. ``flightsim scenarios --count 5000`` runs more."""
 
 from __future__ import annotations
 
 import pytest
 
-from flightsim.scenarios import KINDS, Scenario, run
+from flightsim.world.scenarios import KINDS, Scenario, run
 
 SEED = 0
 CHUNKS = 5

@@ -9,13 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from flightsim.world_config import load_world
+from flightsim.config.world_config import load_world
 from mav_master.cli import main
 from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.lab.evaluate import evaluate
 from mav_master.lab.learner_config import load_learner
 from mav_master.lab.worlds import WorldDraw, draw, mass_band, wind_band, wind_relative
-from mav_master.policies import ScriptedPolicy
+from mav_master.policy.policies import ScriptedPolicy
 
 
 def _randomized(start: str = "airborne") -> object:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from flightsim.pattern import run_until
-from flightsim.world import World
+from flightsim.world.scripted_flights import run_until
+from flightsim.world.world import World
 
 
 def height_m(world: World, vehicle: int) -> float:

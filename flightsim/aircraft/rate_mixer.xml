@@ -1,16 +1,16 @@
 <?xml version="1.0"?>
 <!--
   ArduCopter-style body-rate loop and X-quad mixer for the F450, run by JSBSim
-  at the physics rate. The autopilot (flightsim/autopilot.py) writes the rate
+  at the physics rate. The autopilot (flightsim/autopilot/autopilot.py) writes the rate
   targets, the collective throttle, the armed flag and the ATC_RAT_* gains into
   the ap/ properties; the outputs feed the F450's own ESC actuators
   (fcs/cmdEsc*_nd, see the package's Effectors.xml). Mixer signs follow the
   F450's own FlightControl.xml. Motor N's output, ap/motor-N-out (0..1, what
   SERVO_OUTPUT_RAW reports), scaled by sim/motor-N-mul (SIM_ENGINE_FAIL and
-  SIM_ENGINE_MUL, flightsim/sim_params.py), is its ESC's command; N in ArduCopter's
+  SIM_ENGINE_MUL, flightsim/config/sim_params.py), is its ESC's command; N in ArduCopter's
   quad-X order: 1 front right, 2 aft left, 3 front left, 4 aft right. An autopilot
   outside (a real ArduCopter over ArduPilot's JSON physics interface,
-  flightsim/ardupilot_json.py) drives the ESCs by ap/ext-motor-N (0..1) instead, with
+  flightsim/sitl/ardupilot_json.py) drives the ESCs by ap/ext-motor-N (0..1) instead, with
   this one disarmed: its outputs are then 0.
 -->
 <system name="ardu-rate-mixer">

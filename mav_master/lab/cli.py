@@ -23,7 +23,7 @@ from mav_master.lab.learner_config import (
 )
 from mav_master.lab.study_plan import DEFAULT_PLAN, load_plan
 from mav_master.lab.variants import VARIANTS
-from mav_master.policy_choice import DEFAULT, load_policy
+from mav_master.policy.policy_choice import DEFAULT, load_policy
 
 
 def _variants(text: str) -> list[str]:
@@ -240,7 +240,7 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
             args.plot.touch()
         except OSError as exc:
             raise UserError(f"cannot write the plot {args.plot}: {exc.strerror}") from None
-    from flightsim.world_config import load_world, with_overrides
+    from flightsim.config.world_config import load_world, with_overrides
 
     world = load_world(*([args.world] if args.world else []))
     world = with_overrides(world, args.wind, args.object_kg)

@@ -19,7 +19,7 @@ from mav_common.atomic import replace_text
 from mav_common.errors import UserError
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.lab.variants import VARIANTS, Variant
-from mav_master.policies import Policy
+from mav_master.policy.policies import Policy
 
 # Run seed s is evaluated on evaluation seed 1000 + s: seeds that no training, tuning or
 # other evaluation in docs/results.md has used.
@@ -101,7 +101,7 @@ def _policy(job: Job, variant: Variant, config: LearnerConfig) -> Policy:
 
         return Sb3Policy(job.out_dir, config)
     from mav_master.lab.train import POLICY
-    from mav_master.policy_file import LearnedPolicy
+    from mav_master.policy.policy_file import LearnedPolicy
 
     return LearnedPolicy(job.out_dir / POLICY, config.scenario.frame)
 

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from mav_master.lab.learner_config import DdqnConfig
-from mav_master.policy_file import whiten
+from mav_master.policy.policy_file import whiten
 
 VARIANCE_FLOOR = 1e-6  # whitening: no direction is scaled up beyond 1e3 of the largest one
 

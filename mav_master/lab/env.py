@@ -19,18 +19,19 @@ import gymnasium
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.copter_params import CopterParams, load_parm
-from flightsim.world import World
-from flightsim.world_config import WorldConfig, load_world
-from mav_master.actions import Action, WheelSpeeds, wheel_speeds
+from flightsim.config.copter_params import CopterParams, load_parm
+from flightsim.config.world_config import WorldConfig, load_world
+from flightsim.world.world import World
 from mav_master.config import MasterConfig, StateConfig, load_master
-from mav_master.fly import Mission, Outcome
 from mav_master.lab import worlds
 from mav_master.lab.learner_config import LearnerConfig, load_learner
 from mav_master.lab.reward import distance_reward, shaping
 from mav_master.lab.sim_bus import SimBus
-from mav_master.pair_link import PairLink
-from mav_master.policies import Situation
+from mav_master.link.pair_link import PairLink
+from mav_master.mission.mission import Mission
+from mav_master.mission.outcome import Outcome
+from mav_master.policy.actions import Action, WheelSpeeds, wheel_speeds
+from mav_master.policy.policies import Situation
 
 ENV_ID = "MasterSlaveCarry-v0"
 # Streams neither the estimator nor the episode reads: switched off, for speed.

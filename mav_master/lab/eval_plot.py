@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mav_master.fly import Outcome
 from mav_master.lab.evaluate import SECTOR_DEG, sector_of
+from mav_master.mission.outcome import Outcome
 
 ARC_STEPS = 12
 

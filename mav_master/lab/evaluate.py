@@ -16,14 +16,14 @@ from dataclasses import asdict, dataclass
 
 from tqdm import tqdm
 
-from flightsim.world_config import WorldConfig
+from flightsim.config.world_config import WorldConfig
 from mav_common.geo import wrap_pi
-from mav_master.fly import Outcome
 from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.lab.worlds import WorldDraw, mass_band, wind_band, wind_relative
-from mav_master.policies import Policy, ScriptedPolicy
-from mav_master.policy_choice import SCRIPTED
+from mav_master.mission.outcome import Outcome
+from mav_master.policy.policies import Policy, ScriptedPolicy
+from mav_master.policy.policy_choice import SCRIPTED
 
 EVAL_SEED_STRIDE = 7919  # evaluation episodes are seeded apart from training ones
 SECTOR_DEG = 45.0  # sectors of the goal's bearing from the start heading, centred on ahead

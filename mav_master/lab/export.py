@@ -1,6 +1,6 @@
 """A trained ``.pt`` policy (torch's form) read back, and its flight form written from it.
 
-The flight form (policy_file.py) holds what the torch form holds for flying: each agent's
+The flight form (policy/policy_file.py) holds what the torch form holds for flying: each agent's
 online network and its normaliser, whose whitening matrix is computed here once.
 """
 
@@ -15,7 +15,7 @@ from mav_common.atomic import replace_whole
 from mav_common.errors import UserError
 from mav_master.lab.ddqn import QNetwork, RunningNorm
 from mav_master.lab.learners import LEARNERS
-from mav_master.policy_file import SUFFIX, flight_arrays
+from mav_master.policy.policy_file import SUFFIX, flight_arrays
 
 
 def load_torch_policy(path: Path) -> tuple[dict, list[tuple[QNetwork, RunningNorm]]]:

@@ -4,7 +4,7 @@ The master sees the 14-D state and picks one of three actions for the pair. Each
 agent picks forward or backward for its own drone only, seeing either its own drone's 7-D
 state (``independent``) or the whole 14-D state (``independent-shared``, which separates the
 architecture from the information); all get the same team reward and the same budget.
-Who sees what is the layout's (agents.py, which flight reads too); a learner adds its agents,
+Who sees what is the layout's (policy/agents.py, which flight reads too); a learner adds its agents,
 each agent's share of a demonstrated action, and the mirror image of a transition.
 """
 
@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from mav_master.actions import MIRRORED, Action
-from mav_master.agents import IndependentLayout, IndependentSharedLayout, MasterLayout
-from mav_master.estimator import PairObservation, mirror_state
+from mav_master.estimation.estimator import PairObservation, mirror_state
 from mav_master.lab.ddqn import DdqnAgent
 from mav_master.lab.learner_config import DdqnConfig
+from mav_master.policy.actions import MIRRORED, Action
+from mav_master.policy.agents import IndependentLayout, IndependentSharedLayout, MasterLayout
 
 # Each drone's forward (0) or backward (1) in a pair action (for demonstrations).
 _WHEELS = {Action.FORWARD: (0, 0), Action.RIGHT: (0, 1), Action.LEFT: (1, 0)}

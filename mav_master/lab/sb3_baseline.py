@@ -23,12 +23,12 @@ import torch
 
 from mav_common.atomic import replace_whole
 from mav_common.errors import UserError
-from mav_master.actions import Action
-from mav_master.fly import Outcome
 from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.lab.train import TrainResult, episode_seed
-from mav_master.policies import Situation
+from mav_master.mission.outcome import Outcome
+from mav_master.policy.actions import Action
+from mav_master.policy.policies import Situation
 
 LEARNER = "sb3-dqn"
 MODEL, BUFFER, NORMALISER, HISTORY = "sb3_model.zip", "sb3_buffer.pkl", "sb3_norm.pkl", "sb3.json"

@@ -13,14 +13,15 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from flightsim.mavlink_vehicle import STREAM_CHECK_S, MavlinkVehicle
-from flightsim.message_spec import message_of
-from flightsim.world import World
+from flightsim.mavlink.mavlink_vehicle import STREAM_CHECK_S, MavlinkVehicle
+from flightsim.mavlink.message_spec import message_of
+from flightsim.world.world import World
 from mav_common.protocol import pack_frame
 
 
 class SimBus:
-    """A ``Transport`` (see pair_link.py) to every vehicle of ``world``; vehicle i is sysid i+1."""
+    """A ``Transport`` (see link/pair_link.py) to every vehicle of ``world``; vehicle i is
+    sysid i+1."""
 
     def __init__(
         self,

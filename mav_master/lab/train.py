@@ -29,13 +29,13 @@ from tqdm import tqdm
 
 from mav_common.atomic import replace_whole
 from mav_common.errors import UserError
-from mav_master.fly import Outcome
 from mav_master.lab.env import MasterSlaveCarryEnv
 from mav_master.lab.export import export_policy
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.lab.learners import LEARNERS, Learner
 from mav_master.lab.worlds import WorldDraw
-from mav_master.policies import ScriptedPolicy
+from mav_master.mission.outcome import Outcome
+from mav_master.policy.policies import ScriptedPolicy
 
 LOG_COLUMNS = [
     "episode",

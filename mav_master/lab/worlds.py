@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightsim.world_config import WorldConfig
+from flightsim.config.world_config import WorldConfig
 from mav_master.lab.learner_config import RandomizeConfig
 
 MASS_BANDS_KG = (0.2, 0.4, 0.6, 0.8)  # the tables' object-mass bands: 0.2-0.4, 0.4-0.6, 0.6-0.8

@@ -21,9 +21,9 @@ from mav_common.cli import (
     wind_ne,
 )
 from mav_common.errors import UserError
-from mav_master.cli import EXIT_DROPPED
 from mav_master.config import MasterConfig
-from mav_master.policy_choice import DEFAULT, load_policy
+from mav_master.mission.outcome import ExitCode
+from mav_master.policy.policy_choice import DEFAULT, load_policy
 from mav_master.stack.session_faults import KINDS as SESSION_FAULTS
 
 
@@ -55,7 +55,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "master-dies, slave-dies (the companion killed), gcs-rtl (a ground station sets RTL), "
         "low-battery (a ground station raises BATT_LOW_VOLT, with BATT_FS_LOW_ACT RTL). "
         "Repeatable; the "
-        f"exit code is then 3, or {EXIT_DROPPED} if the object dropped",
+        f"exit code is then {ExitCode.ABORTED}, or {ExitCode.DROPPED} if the object dropped",
     )
     ses.add_argument(
         "--ardupilot",
@@ -86,7 +86,7 @@ def _cpu_line(account: dict[str, object]) -> str:
 
 
 def _session(args: argparse.Namespace, config: MasterConfig) -> int:
-    from flightsim.world_config import load_world, with_overrides
+    from flightsim.config.world_config import load_world, with_overrides
     from mav_master.stack.ports import Ports
     from mav_master.stack.session import SessionSpec, run_session
 
@@ -126,10 +126,10 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
         print(f"  {key:28s} {value:.3f}" if isinstance(value, float) else f"  {key:28s} {value}")
     print(f"run folder: {out} (summary.json, tracks.png, truth.csv, tlogs/)")
     if summary["outcome"] == "dropped":
-        return EXIT_DROPPED
+        return ExitCode.DROPPED
     if args.fault:
-        return 3
-    return 0 if summary["success"] else 1
+        return ExitCode.ABORTED
+    return ExitCode.DELIVERED if summary["success"] else ExitCode.MISSED
 
 
 def _interrupt(signum: int, frame: object) -> None:

@@ -6,7 +6,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from flightsim.sim_params import fault_settings
+from flightsim.config.sim_params import fault_settings
 from mav_common.cli import SITL_FAULT_DEFAULTS, FaultSpec
 from mav_master.stack import session_faults
 from mav_master.stack.children import Child

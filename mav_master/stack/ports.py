@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from flightsim.link import tcp_port, udp_port
+from flightsim.sitl.link import tcp_port, udp_port
 from mav_common.config import PARAMS_DIR
 
 RADIO_PORT = 14700  # the slave listens for the master here (mav-slave --listen)

@@ -15,11 +15,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from flightsim.plot import truth_tracks
+from flightsim.world.truth_log import truth_tracks
 from mav_common.cli import SITL_FAULT_DEFAULTS, FaultSpec
 from mav_common.errors import UserError
 from mav_common.plot import plot_tracks
-from mav_master.cli import EXIT_DROPPED
+from mav_master.mission.outcome import ExitCode
 from mav_master.stack import session_faults
 from mav_master.stack.children import Child
 from mav_master.stack.fault_plan import FaultPlan
@@ -196,7 +196,7 @@ def _follow(
             if master.finished:
                 if plan is not None:
                     plan.settle(report, others[0])
-                codes = {0: "delivered", EXIT_DROPPED: "dropped"}
+                codes = {ExitCode.DELIVERED: "delivered", ExitCode.DROPPED: "dropped"}
                 return codes.get(master.proc.returncode, "aborted")
             continue
         try:

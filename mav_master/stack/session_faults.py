@@ -26,7 +26,7 @@ from mav_common.cli import FaultSpec
 from mav_common.errors import UserError
 from mav_common.gcs_failsafe import ParamSetter
 from mav_common.protocol import AUTOPILOT_COMPID, Mode, read_in_turn, set_mode, timesync_answer
-from mav_common.requests import AutopilotRequests
+from mav_common.stream_requests import AutopilotRequests
 
 KINDS = ("master-dies", "slave-dies", "gcs-rtl", "low-battery")
 GCS_SYSID = 255  # a ground station's, as MAVProxy's and Mission Planner's
@@ -42,7 +42,7 @@ class Clock:
     """Each drone's simulated time and armed state, from its UDP telemetry stream, as a ground
     station hears it. While the session has a fault still to make, it also keeps a TCP
     connection to each of ``autopilots`` and answers their TIMESYNC requests there, so that
-    the world waits for the session as for the companions (flightsim/pacing.py): the fault is
+    the world waits for the session as for the companions (flightsim/sitl/pacing.py): the fault is
     made at its simulated time, however late a busy machine lets the session look."""
 
     ports: list[int]

@@ -6,7 +6,7 @@ import json
 import math
 from pathlib import Path
 
-from flightsim.plot import read_truth
+from flightsim.world.truth_log import read_truth
 
 
 def sitl_faults_made(out_dir: Path) -> list[str]:
@@ -80,10 +80,11 @@ def summarise(
     summary["sitl_links"] = [
         line for line in sitl_log if line.startswith("vehicle ") and "dropped" in line
     ]
-    # The pace the SITL kept, and how long it waited for the companions (flightsim/pacing.py).
+    # The pace the SITL kept, and how long it waited for the companions (flightsim/sitl/pacing.py).
     summary["sitl_pace"] = next((line for line in sitl_log if line.startswith("pace: ")), None)
     summary["resends"] = master.get("resends") if master else None
-    # A drone the master saw leave its control (mav_master/pair_failsafe.py): which, what, when.
+    # A drone the master saw leave its control (mav_master/mission/pair_failsafe.py): which,
+    # what, when.
     summary["pair_fault"] = master.get("fault") if master else None
     summary["firmware"] = master.get("firmware") if master else None  # ArduCopter's release
     return summary

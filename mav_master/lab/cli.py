@@ -185,7 +185,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--nice",
         type=whole(0, 19),
         default=19,
-        help="the niceness the study trains at (default 19: other work keeps the cores)",
+        help="the niceness the study trains at, if higher than its own (default 19: other "
+        "work keeps the cores)",
     )
     st.add_argument("--report-only", action="store_true", help="train nothing; report")
 
@@ -366,7 +367,7 @@ def _study(args: argparse.Namespace, config: MasterConfig) -> int:
     plan = load_plan(args.plan)
     learner_config = load_learner(args.config)
     if not args.report_only:
-        os.nice(args.nice - os.nice(0))
+        os.nice(max(0, args.nice - os.nice(0)))  # higher only: lowering it needs root
         for _ in run_study(plan, learner_config, args.dir, args.work, args.workers):
             report(plan, learner_config, args.dir, args.out)
     summary = report(plan, learner_config, args.dir, args.out)

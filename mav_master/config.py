@@ -110,9 +110,13 @@ class EstimatorConfig:
     gps_pos_noise_m: float
     gps_alt_noise_m: float
     gps_vel_noise_mps: float
+    noise_memory_fixes: float
     gate_sigma: float
     imu_rate_hz: float
     radio_imu_rate_hz: float
+
+    def __post_init__(self) -> None:
+        require(self.noise_memory_fixes >= 1.0, "estimator.noise_memory_fixes must be >= 1")
 
 
 @dataclass(frozen=True)
@@ -168,11 +172,15 @@ class GeometryConfig:
     max_separation_m: float
     glitch_fixes: int
     glitch_min_m: float
+    shape_tolerance_m: float
+    witness_fixes: int
 
     def __post_init__(self) -> None:
         require(self.max_separation_m > 0.0, "pair_geometry.max_separation_m must be > 0")
         require(self.glitch_fixes >= 1, "pair_geometry.glitch_fixes must be at least 1")
         require(self.glitch_min_m >= 0.0, "pair_geometry.glitch_min_m must not be negative")
+        require(self.shape_tolerance_m > 0.0, "pair_geometry.shape_tolerance_m must be > 0")
+        require(self.witness_fixes >= 1, "pair_geometry.witness_fixes must be at least 1")
 
 
 @dataclass(frozen=True)

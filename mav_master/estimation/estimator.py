@@ -63,11 +63,14 @@ class DroneEstimator:
         self.origin = origin
         self.ekf = ExtendedKalmanFilter(dim_x=6, dim_z=5)
         self.ekf.P = np.diag([100.0] * 3 + [25.0] * 3)
-        self.ekf.R = np.diag(
+        self._base_r = np.diag(
             [config.gps_pos_noise_m**2] * 2
             + [config.gps_alt_noise_m**2]
             + [config.gps_vel_noise_mps**2] * 2
         )
+        self.ekf.R = self._base_r.copy()
+        # The accepted fixes' horizontal innovation, per axis, squared: its running mean.
+        self._innovation_m2 = config.gps_pos_noise_m**2
         self.initialised = False
         self.imu_type = imu_type
         self.last_imu_s: float | None = None
@@ -78,6 +81,7 @@ class DroneEstimator:
         self.resets = 0
         self.rejections_in_row = 0  # fixes the gate has rejected since it last accepted one
         self.fix_off_m = 0.0  # the last fix's horizontal distance from the estimate
+        self._fix = np.zeros(5)  # the last fix (position NED, velocity NE), as it came
         # A glitch of the GPS held (NED, m; pair_geometry.py), or None.
         self.glitch_ned_m: np.ndarray | None = None
         # Each fix's position less the estimate's: those rejected since the last that fitted,
@@ -86,6 +90,7 @@ class DroneEstimator:
         self._glitch_offs: list[np.ndarray] = []
         self._glitch_since_s = 0.0
         self._accepted_s = 0.0  # IMU time of the last accepted fix (or of the start)
+        self._fused_us = 0  # the GPS time of the last fix fused, whole or its velocity
 
     # --- inputs -----------------------------------------------------------------------------
 
@@ -146,11 +151,10 @@ class DroneEstimator:
         if not self.initialised:
             self._start_from(z)
             return
+        self._fix = z
         self.fix_off_m = math.hypot(z[0] - self.ekf.x[0], z[1] - self.ekf.x[1])
         if self.glitch_ned_m is not None:
-            if self._passes(z, _H, self.ekf.R):
-                self.glitch_ned_m = None  # the fix as it comes fits again: the glitch is over
-            elif self.time_s - self._glitch_since_s < GLITCH_MEASURED_S:
+            if self.time_s - self._glitch_since_s < GLITCH_MEASURED_S:
                 self._glitch_offs.append(z[:3] - self.ekf.x[:3])
                 self.glitch_ned_m = self._measured_glitch()
                 self._fuse_velocity(z[3:])
@@ -162,19 +166,40 @@ class DroneEstimator:
             self.rejections_in_row += 1
             earlier = self._rejected_offs if self.rejections_in_row > 1 else []
             self._rejected_offs = [*earlier, z[:3] - self.ekf.x[:3]]
-            if self.glitch_ned_m is not None:
-                self._fuse_velocity(z[3:])
-            elif (
+            if self.glitch_ned_m is None and (
                 self.rejections_in_row >= REJECTIONS_BEFORE_RESET
                 and self.time_s - self._accepted_s >= RESTART_AFTER_S
             ):
                 self.resets += 1
                 self._start_from(z)  # not an outlier any more: the estimate was wrong
+            elif msg.time_usec > self._fused_us:  # one fix a GPS epoch, never a copy's
+                self._fused_us = msg.time_usec
+                self._fuse_velocity(z[3:])  # a glitch moves the fix, not its velocity
             return
+        if self.glitch_ned_m is None:
+            self._measure_noise(z)
         self.ekf.update(z, _h_jacobian, _hx)
+        self._fused_us = msg.time_usec
         self.gps_accepted += 1
         self.rejections_in_row = 0
         self._accepted_s = self.time_s
+
+    def _measure_noise(self, z: np.ndarray) -> None:
+        """The receiver's noise, from the accepted fixes' innovations: their mean square, less
+        what the estimate's own uncertainty puts in them, over the noise assumed is the
+        factor (never below 1) its whole R is scaled by. Turbulence, which the IMU's
+        prediction misses, widens the gate in the same way."""
+        ekf, memory = self.ekf, self.config.noise_memory_fixes
+        innovation = z[:2] - ekf.x[:2]
+        self._innovation_m2 += (float(innovation @ innovation) / 2.0 - self._innovation_m2) / memory
+        own_m2 = (ekf.P[0, 0] + ekf.P[1, 1]) / 2.0
+        scale = max(1.0, (self._innovation_m2 - own_m2) / self._base_r[0, 0])
+        ekf.R = self._base_r * scale
+
+    @property
+    def noise_scale(self) -> float:
+        """The receiver's noise over the noise assumed (1 or more), as measured."""
+        return math.sqrt(self.ekf.R[0, 0] / self._base_r[0, 0])
 
     @property
     def rejected_off_m(self) -> float:
@@ -187,8 +212,8 @@ class DroneEstimator:
 
     def hold_glitch(self) -> None:
         """Take the fixes rejected since one last fitted as a glitch of the GPS, held from now
-        on until a fix fits as it comes, and none resetting the estimate (the IMU and the
-        other drone's fixes say the estimate is right). For GLITCH_MEASURED_S the estimate
+        on until ``release_glitch``, and none resetting the estimate (the IMU and the other
+        drone's fixes say the estimate is right). For GLITCH_MEASURED_S the estimate
         coasts on the IMU and the fixes' velocity, and the glitch is their mean distance from
         it; then each fix less the glitch is fused."""
         held = np.zeros(3) if self.glitch_ned_m is None else self.glitch_ned_m  # grown: anew
@@ -197,12 +222,33 @@ class DroneEstimator:
         self._glitch_since_s = self.time_s
         self.rejections_in_row = 0
 
+    def release_glitch(self) -> None:
+        """No glitch after all, or no more (the other drone says, pair_geometry.py): the
+        estimate, made of the fixes less it, starts again from the last fix."""
+        self.glitch_ned_m = None
+        self.resets += 1
+        self._start_from(self._fix)
+
+    def measure_glitch(self, glitch_ne_m: np.ndarray) -> None:
+        """The held glitch is ``glitch_ne_m`` across (as the other drone measures it): the
+        estimate starts again from the last fix less it."""
+        held = self.glitch_ned_m
+        self.glitch_ned_m = np.array([*glitch_ne_m, 0.0 if held is None else held[2]])
+        self._glitch_since_s = -math.inf  # measured: each fix less it is fused from now on
+        self.resets += 1
+        self._start_from(np.concatenate([self._fix[:3] - self.glitch_ned_m, self._fix[3:]]))
+
+    @property
+    def fix_ned_m(self) -> np.ndarray:
+        """The last fix's position, as it came."""
+        return self._fix[:3].copy()
+
     def _measured_glitch(self) -> np.ndarray:
         """The fixes' mean distance from the estimate, on each axis where it is beyond
-        GLITCH_AXIS_SIGMA of the fixes' noise (elsewhere 0: the estimate's own drift, on the
+        GLITCH_AXIS_SIGMA of the mean's noise (elsewhere 0: the estimate's own drift, on the
         IMU, would pass for a glitch)."""
         mean = np.mean(self._glitch_offs, axis=0)
-        noise = np.sqrt(np.diag(self.ekf.R)[:3])
+        noise = np.sqrt(np.diag(self.ekf.R)[:3] / len(self._glitch_offs))  # the mean's
         return np.where(np.abs(mean) > GLITCH_AXIS_SIGMA * noise, mean, 0.0)
 
     def _passes(self, z: np.ndarray, h: np.ndarray, r: np.ndarray) -> bool:

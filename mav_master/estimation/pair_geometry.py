@@ -1,13 +1,25 @@
 """The pair as one body: two drones on one object cannot part further than its tethers let
 them, nor jump while their IMUs say they did not.
 
-Each drone's estimator gates its own GPS fixes (the Mahalanobis test of estimator.py). A run
-of ``glitch_fixes`` rejected fixes on one drone, ``glitch_min_m`` or more from its estimate on
-average, while the other's fixes fit, is that drone's GPS glitch: the healthy drone vouches
-for the master's clock, attitude and its own fixes, and the faulty drone's IMU says it did
-not move as its GPS says. The master flies on: the glitch, the rejected fixes' mean distance
-from the IMU's prediction, is held, and each fix less it is fused
-(``DroneEstimator.hold_glitch``). Once a fix fits as it comes, the glitch is over.
+Each drone's estimator gates its own GPS fixes (the Mahalanobis test of estimator.py). A GPS
+glitch on one drone is named on evidence that does not hang on that drone's estimate alone:
+
+- its IMU and its own GPS velocity: a run of ``glitch_fixes`` rejected fixes, ``glitch_min_m``
+  or more from the estimate on average, while the estimate, fed the fixes' velocity, coasts;
+- the other drone: its fixes fit, and it puts this drone's estimate, not its fixes, where the
+  tethers hold it: within ``shape_tolerance_m`` of the other's estimate across the pair's
+  shape (side by side, ``actions.separation_m`` apart across the heading).
+
+Rough air and a lift-off's snatch move the estimate itself off the fixes; the other drone
+then finds the estimate, not the fixes, out of the shape, and no glitch is named (the
+estimator gives the estimate up for the fixes, estimator.py). The master flies on through a
+glitch: the rejected fixes' mean distance from the estimate is held, and each fix less it
+is fused (``DroneEstimator.hold_glitch``). Held, it is tested against the other drone on
+every fix, on the mean of the last ``witness_fixes``: once the fixes as they come are back in
+the shape, there is no glitch (it is over, or there never was one), and the estimate starts
+again from the fix. Once the estimate has left the shape while the fixes are still out of it,
+the glitch held is the wrong size: it becomes the fixes' mean offset from the shape, as the
+other drone measures it, and the estimate starts again from the fix less it.
 
 Estimates further apart than ``max_separation_m`` (the tethers' reach, and the estimates'
 error) are a position fault that names no drone (a drift no single fix betrays, or both GPS
@@ -16,12 +28,13 @@ at fault): the mission lands both.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mav_master.config import GeometryConfig
-from mav_master.estimation.estimator import DroneEstimator
+from mav_master.estimation.estimator import DroneEstimator, formation_heading
 
 
 @dataclass(frozen=True)
@@ -36,32 +49,77 @@ class GpsEvent:
 
 
 class PairGeometry:
-    def __init__(self, config: GeometryConfig, estimators: dict[int, DroneEstimator]) -> None:
+    """The geometry of drones ``estimators`` (master, the left one, first)."""
+
+    def __init__(
+        self,
+        config: GeometryConfig,
+        estimators: dict[int, DroneEstimator],
+        width_m: float,
+    ) -> None:
         self.config = config
         self.estimators = estimators
+        self.width_m = width_m  # the pair's shape: side by side, this far apart
         self.events: list[GpsEvent] = []
+        # While a glitch is held: each fix's horizontal offset from where the shape puts it.
+        self._witness: dict[int, list[np.ndarray]] = {sysid: [] for sysid in estimators}
 
     def after_fix(self, sysid: int, t_s: float) -> None:
         """Drone ``sysid``'s estimator has just been given a GPS fix."""
         estimator = self.estimators[sysid]
-        other = next(e for s, e in self.estimators.items() if s != sysid)
-        glitching = self._glitching(sysid)
-        if glitching and estimator.glitch_ned_m is None:
-            self.events.append(GpsEvent(sysid, False, t_s, estimator.fix_off_m))
+        if not self._vouches(self._other(sysid)):
+            return
+        if estimator.glitch_ned_m is not None:
+            self._test_held(sysid, t_s)
         elif (
             estimator.rejections_in_row >= self.config.glitch_fixes
             and estimator.rejected_off_m >= self.config.glitch_min_m
-            and other.rejections_in_row == 0
-            and other.glitch_ned_m is None
-            and other.initialised
+            and self.shape_off_m(sysid, estimator.pos_ned_m) <= self.config.shape_tolerance_m
         ):
             estimator.hold_glitch()
+            self._witness[sysid] = []
             self.events.append(GpsEvent(sysid, True, t_s, estimator.fix_off_m))
 
-    def _glitching(self, sysid: int) -> bool:
-        """As the events so far say."""
-        said = [e.glitch for e in self.events if e.sysid == sysid]
-        return bool(said) and said[-1]
+    def _test_held(self, sysid: int, t_s: float) -> None:
+        """The held glitch against the other drone (see the module)."""
+        estimator, cfg = self.estimators[sysid], self.config
+        witness = self._witness[sysid]
+        witness.append(self._off_shape(sysid, estimator.fix_ned_m))
+        del witness[: -cfg.witness_fixes]
+        if len(witness) < cfg.witness_fixes:
+            return
+        fixes_off_ne_m = np.mean(witness, axis=0)
+        if float(np.linalg.norm(fixes_off_ne_m)) <= cfg.shape_tolerance_m:
+            estimator.release_glitch()
+            witness.clear()
+            self.events.append(GpsEvent(sysid, False, t_s, estimator.fix_off_m))
+        elif self.shape_off_m(sysid, estimator.pos_ned_m) > cfg.shape_tolerance_m:
+            estimator.measure_glitch(fixes_off_ne_m)
+            witness.clear()
+
+    def shape_off_m(self, sysid: int, pos_ned_m: np.ndarray) -> float:
+        """How far, horizontally, ``pos_ned_m`` lies from where the other drone's estimate and
+        the pair's shape put drone ``sysid``."""
+        return float(np.linalg.norm(self._off_shape(sysid, pos_ned_m)))
+
+    def _off_shape(self, sysid: int, pos_ned_m: np.ndarray) -> np.ndarray:
+        heading = formation_heading(list(self.estimators.values()))
+        across = np.array([-math.sin(heading), math.cos(heading)])  # to the right
+        side = -1.0 if sysid == next(iter(self.estimators)) else 1.0  # the master on the left
+        where = self._other(sysid).pos_ned_m[:2] + side * self.width_m * across
+        return pos_ned_m[:2] - where
+
+    def _vouches(self, other: DroneEstimator) -> bool:
+        """The other drone can vouch for the shape: its fixes fit, and both headings known."""
+        return (
+            other.initialised
+            and other.rejections_in_row == 0
+            and other.glitch_ned_m is None
+            and all(e.attitude_rad is not None for e in self.estimators.values())
+        )
+
+    def _other(self, sysid: int) -> DroneEstimator:
+        return next(e for s, e in self.estimators.items() if s != sysid)
 
     def separation_m(self) -> float:
         a, b = (e.pos_ned_m for e in self.estimators.values())

@@ -34,7 +34,10 @@ class PairState:
         imu = mavlink.mavlink_map[FAST_STREAMS[0]].msgname
         for sysid in self.sysids:
             self.estimators[sysid] = DroneEstimator(self.config.estimator, self.origin, imu)
-        self.geometry = PairGeometry(self.config.pair_geometry, self.estimators)
+        config = self.config
+        self.geometry = PairGeometry(
+            config.pair_geometry, self.estimators, config.actions.separation_m
+        )
 
     def feed(
         self,

@@ -103,6 +103,15 @@ def value_refusal(name: str, value: float) -> str | None:
 M_PER_DEG_LAT = 111_320.0  # a degree of latitude, near enough for a glitch's size
 
 
+def gps_glitch_settings(
+    north_m: float, east_m: float = 0.0, lat_deg: float = 0.0
+) -> dict[str, float]:
+    """SIM_GPS1_GLTCH_X and _Y (degrees) for a glitch ``north_m``, ``east_m`` off, at
+    latitude ``lat_deg``."""
+    east_deg = east_m / (M_PER_DEG_LAT * math.cos(math.radians(lat_deg)))
+    return {"SIM_GPS1_GLTCH_X": north_m / M_PER_DEG_LAT, "SIM_GPS1_GLTCH_Y": east_deg}
+
+
 def fault_settings(kind: str, value: float | None) -> dict[str, float]:
     """The SIM_ parameters, and their values, that make a ``--fault`` of ``kind``: metres
     north for a glitch, the multiplier of motor 1, the pack's resting voltage."""
@@ -110,7 +119,7 @@ def fault_settings(kind: str, value: float | None) -> dict[str, float]:
     if kind == "gps-off":
         return {"SIM_GPS1_ENABLE": 0.0}
     if kind == "gps-glitch":
-        return {"SIM_GPS1_GLTCH_X": level / M_PER_DEG_LAT}
+        return gps_glitch_settings(level)
     if kind == "motor":
         return {"SIM_ENGINE_FAIL": 1.0, "SIM_ENGINE_MUL": level}
     if kind == "tether-cut":

@@ -271,6 +271,7 @@ def _eval(args: argparse.Namespace, config: MasterConfig) -> int:
         "drops",
         "collisions",
         "outcomes",
+        "false_alarms",
         "oracle_success_rate",
         "oracle_mean_time_to_goal_s",
         "time_vs_oracle",

@@ -20,6 +20,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flightsim.config.copter_params import CopterParams, load_parm
+from flightsim.config.sim_params import gps_glitch_settings
 from flightsim.config.world_config import WorldConfig, load_world
 from flightsim.world.world import World
 from mav_master.config import MasterConfig, StateConfig, load_master
@@ -27,7 +28,8 @@ from mav_master.lab import worlds
 from mav_master.lab.learner_config import LearnerConfig, load_learner
 from mav_master.lab.reward import distance_reward, shaping
 from mav_master.lab.sim_bus import SimBus
-from mav_master.link.pair_link import PairLink
+from mav_master.link.pair_link import MissionError, PairLink
+from mav_master.mission.flight_watch import outcome_of
 from mav_master.mission.mission import Mission
 from mav_master.mission.outcome import Outcome
 from mav_master.policy.actions import Action, WheelSpeeds, wheel_speeds
@@ -43,6 +45,20 @@ UNREAD_STREAMS = (
     mavlink.MAVLINK_MSG_ID_SIMSTATE,
 )
 FAILURE_EVENTS = ("drone_collision", "payload_touch", "payload_dropped", "drone_ground")
+# The outcomes of an episode the master aborted: a live mission's faults, each a failure.
+ABORTS = (Outcome.POSITION_FAULT, Outcome.PAIR_FAULT, Outcome.DROPPED, Outcome.ABORTED)
+
+
+@dataclasses.dataclass(frozen=True)
+class GpsGlitch:
+    """A glitch the env makes on drone ``sysid``'s GPS, ``after_s`` into the flight (from the
+    end of the take-off), and holds to the episode's end: its fixes ``north_m``, ``east_m``
+    off (SIM_GPS1_GLTCH_X, _Y)."""
+
+    sysid: int
+    after_s: float
+    north_m: float
+    east_m: float
 
 
 class MasterSlaveCarryEnv(gymnasium.Env):
@@ -86,7 +102,9 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         ``[randomize]``) its wind, object and GPS, drawn from ``seed`` (``options`` may fix any
         of the first three: ``goal_ned_m``, ``heading_deg``, ``world_seed``;
         ``goal_distance_max_m`` draws the goal nearer than the scenario's farthest, for a
-        curriculum), the pair on the ground, then the mission's readiness and take-off."""
+        curriculum; ``gps_glitch``, a ``GpsGlitch`` to make), the pair on the ground, then the
+        mission's readiness and take-off. A fault the master finds on the way is the
+        episode's outcome, at its first step."""
         super().reset(seed=seed)
         sc, mission = self.learner.scenario, self.master.mission
         options = options or {}
@@ -121,9 +139,17 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         self.mission = Mission(self.master, self.link, self.goal_ned_m)
         for msg_id in UNREAD_STREAMS:
             self.link.command(self.mission.both, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1)
-        self.mission.prepare()
-        if self.start == "ground":
-            self.mission.take_off()
+        self.glitch: GpsGlitch | None = options.get("gps_glitch")
+        self._glitch_made_s: float | None = None
+        self.fault: str | None = None  # the mission error that ended the episode
+        self._fault_outcome: Outcome | None = None
+        try:
+            self.mission.prepare()
+            if self.start == "ground":
+                self.mission.take_off()
+        except MissionError as error:
+            self._fault_outcome = self._fault(error)
+        self._flight_s = self.link.time_s
         self.steps = 0
         # From the world's start: a drop in the take-off ends the episode at its first step.
         self._events_seen = 0
@@ -132,19 +158,26 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         self._last_mid = self._start_mid
         self._path_m = 0.0
         self._swing_m = 0.0
+        self._off_course_m = 0.0
         self._started_s = self.world.time_s
         return self.mission.observation(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """One decision period of the mission, flown with ``action``."""
-        outcome = self.mission.fly_period(self._speeds(action), self._watch)
+        """One decision period of the mission, flown with ``action``; a fault the master
+        finds ends the episode with it as the outcome (``ABORTS``)."""
+        outcome = self._fault_outcome
+        if outcome is None:
+            try:
+                outcome = self.mission.fly_period(self._speeds(action), self._watch)
+            except MissionError as error:
+                outcome = self._fault(error)
         self.steps += 1
         d = self._distance_m()
         self._d_history.append(d)
         rc = self.learner.reward
         if outcome is Outcome.GOAL:
             reward = rc.goal_reward
-        elif outcome is Outcome.FAILURE:
+        elif outcome is Outcome.FAILURE or outcome in ABORTS:
             reward = rc.collision
         else:
             radius = self.master.mission.goal_radius_m
@@ -157,13 +190,23 @@ class MasterSlaveCarryEnv(gymnasium.Env):
 
     # --- the loop's parts -------------------------------------------------------------------
 
+    def _fault(self, error: MissionError) -> Outcome:
+        self.fault = str(error)
+        self._fault_outcome = outcome_of(error)
+        return self._fault_outcome
+
     def _watch(self) -> Outcome | None:
-        """After every read of the links: the truth's path and swing, and the episode's ends
-        that only the world knows (a collision, touch or drop; out of the area)."""
+        """After every read of the links: the glitch made when due, the truth's path, swing
+        and distance off course, and the episode's ends that only the world knows (a
+        collision, touch or drop; out of the area)."""
+        glitch = self.glitch
+        if glitch and self._glitch_made_s is None and self._flown_s() >= glitch.after_s:
+            self._make_glitch(glitch)
         mid = self._truth_midpoint()
         self._path_m += math.dist(self._last_mid, mid)
         self._last_mid = mid
         self._swing_m = max(self._swing_m, self._swing())
+        self._off_course_m = max(self._off_course_m, self._off_course(mid))
         for event in self.world.events[self._events_seen :]:
             if event.kind in FAILURE_EVENTS:
                 return Outcome.FAILURE
@@ -171,6 +214,17 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         if math.hypot(*self.situation().midpoint_ne_m) > self.learner.scenario.area_radius_m:
             return Outcome.OUT_OF_AREA
         return None
+
+    def _flown_s(self) -> float:
+        """Since the take-off ended."""
+        return self.link.time_s - self._flight_s
+
+    def _make_glitch(self, glitch: GpsGlitch) -> None:
+        index = self.mission.both.index(glitch.sysid)
+        lat_deg = self.world_config.home.lat_deg
+        for name, value in gps_glitch_settings(glitch.north_m, glitch.east_m, lat_deg).items():
+            self.world.set_param(index, name, value)
+        self._glitch_made_s = self.link.time_s
 
     def _speeds(self, action: Any) -> WheelSpeeds:
         cfg = self.master.actions
@@ -198,6 +252,13 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         a, b = self.world.world_position_ned_m(0), self.world.world_position_ned_m(1)
         return (a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0
 
+    def _off_course(self, mid: tuple[float, float]) -> float:
+        """The true midpoint's distance from the straight line from its start to the goal."""
+        start = np.array(self._start_mid)
+        line = self.goal_ned_m[:2] - start
+        along = float(np.clip(np.dot(np.array(mid) - start, line) / max(line @ line, 1e-9), 0, 1))
+        return float(np.linalg.norm(np.array(mid) - (start + along * line)))
+
     def _swing(self) -> float:
         """The object's horizontal offset from the pair's midpoint (m)."""
         n, e = self._truth_midpoint()
@@ -219,7 +280,31 @@ class MasterSlaveCarryEnv(gymnasium.Env):
             "path_m": self._path_m,
             "straight_m": straight,
             "peak_swing_m": self._swing_m,
+            "off_course_m": self._off_course_m,
+            "fault": self.fault,
+            **self._alarms(),
             "world": None if self.world_draw is None else dataclasses.asdict(self.world_draw),
+        }
+
+    def _alarms(self) -> dict[str, Any]:
+        """What the master named against what the env made: each GPS glitch named (drone,
+        time, metres off), those named where none was made, and whether a drop it named
+        left the object on its tethers."""
+        geometry = self.link.pair.geometry
+        named = [] if geometry is None else [e for e in geometry.events if e.glitch]
+        made, made_s = self.glitch, self._glitch_made_s
+        false = [
+            e
+            for e in named
+            if made is None or made_s is None or e.sysid != made.sysid or e.t_s < made_s
+        ]
+        return {
+            "gps_glitch_made_s": None if made_s is None else made_s - self._flight_s,
+            "gps_glitches_named": [(e.sysid, e.t_s - self._flight_s, e.off_m) for e in named],
+            "false_gps_glitches": len(false),
+            "false_drop": self._fault_outcome is Outcome.DROPPED
+            and self.world.payload.state != "dropped",
+            "false_pair_fault": self._fault_outcome is Outcome.PAIR_FAULT,
         }
 
 

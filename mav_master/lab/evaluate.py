@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from flightsim.config.world_config import WorldConfig
 from mav_common.geo import wrap_pi
-from mav_master.lab.env import MasterSlaveCarryEnv
+from mav_master.lab.env import GpsGlitch, MasterSlaveCarryEnv
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.lab.worlds import WorldDraw, mass_band, wind_band, wind_relative
 from mav_master.mission.outcome import Outcome
@@ -43,6 +43,13 @@ class EpisodeResult:
     collided: bool
     goal_from_north_deg: float = 0.0  # the goal's bearing from home, clockwise from north
     world: dict[str, float] | None = None  # the drawn world (worlds.WorldDraw), if drawn
+    fault: str | None = None  # the mission error the master aborted on, if any
+    off_course_m: float = 0.0  # the true midpoint's farthest from the line, start to goal
+    gps_glitch_made: dict[str, float] | None = None  # the env's GpsGlitch, if one was made
+    gps_glitches_named: tuple[tuple[int, float, float], ...] = ()  # drone, s into flight, m
+    false_gps_glitches: int = 0  # named where none was made
+    false_drop: bool = False  # a drop named with the object still on its tethers
+    false_pair_fault: bool = False  # a drone's own fault named, none made
 
     @property
     def success(self) -> bool:
@@ -56,13 +63,18 @@ def run_episodes(
     goal_ned_m: tuple[float, float, float] | None = None,
     progress: bool = False,
     world: WorldConfig | None = None,
+    glitches: dict[int, GpsGlitch] | None = None,
 ) -> list[EpisodeResult]:
     """``policy`` flown once from each of ``seeds`` (over one fixed goal, if given) in
-    ``world`` (default: params/world.toml)."""
-    options = {"goal_ned_m": goal_ned_m} if goal_ned_m is not None else None
+    ``world`` (default: params/world.toml), with the GPS glitch ``glitches`` gives a seed
+    made in its episode."""
+    base = {"goal_ned_m": goal_ned_m} if goal_ned_m is not None else {}
+    glitches = glitches or {}
     env = MasterSlaveCarryEnv(config, world=world, action_mode=policy.action_mode)
     results = []
     for seed in tqdm(seeds, disable=not progress, unit="ep", desc=policy.name):
+        glitch = glitches.get(seed)
+        options = {**base, "gps_glitch": glitch} if glitch else base
         obs, info = env.reset(seed=seed, options=options)
         done = False
         while not done:
@@ -85,6 +97,13 @@ def run_episodes(
                 any(k in kinds for k in ("drone_collision", "payload_touch", "drone_ground")),
                 math.degrees(goal_from_north_rad) % 360.0,
                 info["world"],
+                info["fault"],
+                info["off_course_m"],
+                asdict(glitch) if glitch and info["gps_glitch_made_s"] is not None else None,
+                tuple(info["gps_glitches_named"]),
+                info["false_gps_glitches"],
+                info["false_drop"],
+                info["false_pair_fault"],
             )
         )
     return results
@@ -111,6 +130,18 @@ def summarise(episodes: list[EpisodeResult]) -> dict[str, object]:
         "drops": sum(e.dropped for e in episodes),
         "collisions": sum(e.collided for e in episodes),
         "outcomes": {o: outcomes.count(o) for o in sorted(set(outcomes))},
+        "false_alarms": false_alarms(episodes),
+    }
+
+
+def false_alarms(episodes: list[EpisodeResult]) -> dict[str, int]:
+    """What the master named that the env did not make: GPS glitches, drops with the object
+    on its tethers, pair faults; and the position faults, which no episode makes."""
+    return {
+        "gps_glitches": sum(e.false_gps_glitches for e in episodes),
+        "drops": sum(e.false_drop for e in episodes),
+        "position_faults": sum(e.outcome == Outcome.POSITION_FAULT for e in episodes),
+        "pair_faults": sum(e.false_pair_fault for e in episodes),
     }
 
 

@@ -12,17 +12,34 @@ from mav_master.config import MasterConfig
 from mav_master.estimation.estimator import MAX_IMU_GAP_S
 from mav_master.link.pair_link import MissionError, PairLink
 from mav_master.mission.mission_record import LOAD_NAMES, named_value
-from mav_master.mission.pair_failsafe import ControlWatch
+from mav_master.mission.outcome import Outcome
+from mav_master.mission.pair_failsafe import ControlWatch, PairFaultError
 
 
 class DropError(MissionError):
     """The object no longer hangs between the two drones."""
 
 
+class PositionFaultError(MissionError):
+    """The master no longer knows where a drone is: its estimate is lost, or the two are
+    further apart than the tethers let the drones be."""
+
+
+def outcome_of(error: MissionError) -> Outcome:
+    """The outcome of a flight that ``error`` ended."""
+    if isinstance(error, DropError):
+        return Outcome.DROPPED
+    if isinstance(error, PositionFaultError):
+        return Outcome.POSITION_FAULT
+    if isinstance(error, PairFaultError):
+        return Outcome.PAIR_FAULT
+    return Outcome.ABORTED
+
+
 class FlightWatch:
-    """Raises MissionError (or DropError, PairFaultError) when the flight cannot go on;
-    ``hold()`` sends the pair's hold while drone 2 is unheard; ``gps_events`` collects what
-    the geometry found, for the flight log."""
+    """Raises MissionError (DropError, PositionFaultError, PairFaultError) when the flight
+    cannot go on; ``hold()`` sends the pair's hold while drone 2 is unheard; ``gps_events``
+    collects what the geometry found, for the flight log."""
 
     def __init__(
         self,
@@ -89,7 +106,7 @@ class FlightWatch:
         self._gps_events_seen = len(geometry.events)
         apart_m = geometry.separation_m()
         if apart_m > cfg.max_separation_m:
-            raise MissionError(
+            raise PositionFaultError(
                 f"the drones' estimates are {apart_m:.1f} m apart, beyond the "
                 f"{cfg.max_separation_m:g} m the tethers allow (pair_geometry.max_separation_m): "
                 "a position fault on a drone the geometry cannot name"
@@ -124,12 +141,12 @@ class FlightWatch:
             estimator = link.pair.estimators[sysid]
             last_imu_s = estimator.last_imu_s
             if last_imu_s is None or link.clocks_s[sysid] - last_imu_s > MAX_IMU_GAP_S:
-                raise MissionError(
+                raise PositionFaultError(
                     f"the estimate of drone {sysid} is lost: no {estimator.imu_type} since "
                     f"t = {last_imu_s or 0.0:.1f} s of its clock"
                 )
             if estimator.pos_sigma_m > limit_m:
-                raise MissionError(
+                raise PositionFaultError(
                     f"the estimate of drone {sysid} is lost: its position's 1-sigma is "
                     f"{estimator.pos_sigma_m:.1f} m, over mission.lost_pos_sigma_m ({limit_m:g} m)"
                 )

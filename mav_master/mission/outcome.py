@@ -14,6 +14,11 @@ class Outcome(enum.StrEnum):
     FAILURE = "failure"  # a collision, a touch or a drop, which only a simulated world knows
     OUT_OF_AREA = "out of area"  # the pair left the training area
     TIMEOUT = "timeout"  # an episode's decisions ran out first
+    # An episode the master aborted, as a live mission would, both landing together:
+    POSITION_FAULT = "position_fault"  # the estimates lost, or further apart than the tethers
+    PAIR_FAULT = "pair_fault"  # a drone left the master's control (pair_failsafe.py)
+    DROPPED = "dropped"  # the drones' shares say the object dropped (load_estimator.py)
+    ABORTED = "aborted"  # any other mission error: a take-off not made, a command refused
 
 
 class ExitCode(enum.IntEnum):

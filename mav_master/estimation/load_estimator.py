@@ -18,7 +18,10 @@ sample 60 ms older, and a motor output's momentary dip then reads as a pull of m
 ``ObjectWatch`` reads both shares: *attached* on the ground, *lifted* once both carry more
 than ``lifted_n``, then *dropped* (in flight: either share) or *set down* (landing: both)
 once they stay below ``dropped_fraction`` of an even share of what the pair carried, for
-``confirm_s``. Set down, it stays so for the rest of the landing. In flight, a drone riding
+``confirm_s``. What the pair carries follows the shares' sum, but never beyond what it
+weighed once the lift-off's snatch had faded (``WEIGHED_AFTER_S``): the object does not grow,
+and a share that gusts drive up must not make the other's look like a drop.
+Set down, it stays so for the rest of the landing. In flight, a drone riding
 ``lower_m`` below the other carries less of the object by the tethers' geometry, as in a
 take-off's climb when the other is ahead: its low share is not a drop.
 """
@@ -38,6 +41,7 @@ from mav_master.config import LoadConfig
 G_MPS2 = 9.80665
 CARRIED_TAU_S = 2.0  # what the pair carries follows the shares' sum this slowly (a lift-off's
 # snatch, in the first second, fades from it)
+WEIGHED_AFTER_S = 2.0 * CARRIED_TAU_S  # the object is weighed this long after the lift-off
 
 
 class LoadEstimator:
@@ -121,6 +125,8 @@ class ObjectWatch:
         # mission/formation.py).
         self.carried_n = 0.0
         self._carried_at_s = 0.0
+        self._lifted_s = 0.0
+        self.weighed_n = math.inf  # what the pair carried WEIGHED_AFTER_S into the lift
         self._crossing_since_s: float | None = None  # the shares crossing toward a change
         self.why = ""  # the shares that made the last change
 
@@ -135,10 +141,11 @@ class ObjectWatch:
             if not self._held(t_s, all(load > cfg.lifted_n for load in loads.values())):
                 return None
             self.carried_n, self._carried_at_s = sum(loads.values()), t_s
+            self._lifted_s, self.weighed_n = t_s, math.inf
             return self._change("lifted", loads)
         if self.state != "lifted":
             return None
-        even_n = self.carried_n / len(loads)
+        even_n = self.carried_now_n / len(loads)
         low = [s for s, load in loads.items() if load < cfg.dropped_fraction * even_n]
         if not landing:
             top_m = max(heights_m.values(), default=0.0)
@@ -150,6 +157,11 @@ class ObjectWatch:
         if landing:
             return self._change("set down", loads) if len(low) == len(loads) else None
         return self._change("dropped", loads)
+
+    @property
+    def carried_now_n(self) -> float:
+        """What the pair carries now, each share judged against an even share of it."""
+        return min(self.carried_n, self.weighed_n)
 
     def _held(self, t_s: float, crossing: bool) -> bool:
         """The shares have been ``crossing`` toward a change for ``confirm_s``."""
@@ -165,12 +177,14 @@ class ObjectWatch:
         a = min(max(t_s - self._carried_at_s, 0.0) / CARRIED_TAU_S, 1.0)
         self.carried_n += a * (total_n - self.carried_n)
         self._carried_at_s = t_s
+        if self.weighed_n == math.inf and t_s - self._lifted_s >= WEIGHED_AFTER_S:
+            self.weighed_n = self.carried_n
 
     def _change(self, state: str, loads: dict[int, float]) -> str:
         self.state, self._crossing_since_s = state, None
         self.why = ", ".join(
             f"drone {s} {load:.1f} N"
-            + (f" of {self.carried_n / len(loads):.1f} N" if state != "lifted" else "")
+            + (f" of {self.carried_now_n / len(loads):.1f} N" if state != "lifted" else "")
             for s, load in loads.items()
         )
         return state

@@ -129,7 +129,7 @@ def summarise(episodes: list[EpisodeResult]) -> dict[str, object]:
         "mean_peak_swing_m": mean([e.peak_swing_m for e in episodes]),
         "drops": sum(e.dropped for e in episodes),
         "collisions": sum(e.collided for e in episodes),
-        "outcomes": {o: outcomes.count(o) for o in sorted(set(outcomes))},
+        "outcomes": {o.value: outcomes.count(o) for o in sorted(set(outcomes))},
         "false_alarms": false_alarms(episodes),
     }
 

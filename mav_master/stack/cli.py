@@ -37,6 +37,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     ses.add_argument("--goal", type=goal_ne_alt, default=None, help="N,E metres from home")
     ses.add_argument("--policy", default=DEFAULT, help="'default', 'scripted' or a file")
+    ses.add_argument(
+        "--world",
+        type=Path,
+        default=None,
+        help="the SITL's world TOML file (default: the bundled one)",
+    )
     ses.add_argument("--wind", type=wind_ne, default=None, metavar="N,E", help=WIND_HELP)
     ses.add_argument(
         "--object-kg", type=number(0.0, 5.0, low_open=True), default=None, help=OBJECT_HELP
@@ -90,12 +96,13 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     from mav_master.stack.ports import Ports
     from mav_master.stack.session import SessionSpec, run_session
 
-    # A bad goal, policy, radio fault, wind or object stops here, before any process starts.
+    # A bad goal, policy, radio fault, world, wind or object stops here, before any process
+    # starts.
     n, e, d = config.mission.goal_ned_m(args.goal)
     goal = (n, e, -d)
     load_policy(args.policy, config.state.frame)
     faults = radio_fault_argv(args, "radio-")
-    with_overrides(load_world(), args.wind, args.object_kg)
+    with_overrides(load_world(*filter(None, [args.world])), args.wind, args.object_kg)
     ardupilot = args.ardupilot
     if ardupilot is not None and not (ardupilot.is_file() and os.access(ardupilot, os.X_OK)):
         raise UserError(
@@ -116,7 +123,7 @@ def _session(args: argparse.Namespace, config: MasterConfig) -> int:
     signal.signal(signal.SIGTERM, _interrupt)  # stop the children as on Ctrl-C
     spec = SessionSpec(
         args.speedup, goal, args.policy, ports, args.wind, args.object_kg, faults,
-        args.fault or [], ardupilot,
+        args.fault or [], ardupilot, args.world,
     )  # fmt: skip
     summary = run_session(out, spec, lambda line: print(line, flush=True))
     print("summary:")

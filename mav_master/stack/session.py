@@ -46,7 +46,8 @@ class SessionSpec:
     wind and object, if other than world.toml's; ``radio_faults`` (``flightsim radio``'s
     arguments) for a faulty channel between the companions; ``faults`` to make on the way
     (the SITL's, or the session's own: session_faults.py); with ``ardupilot``, an ArduCopter
-    SITL binary, each drone that firmware flying the world over ArduPilot's JSON physics."""
+    SITL binary, each drone that firmware flying the world over ArduPilot's JSON physics;
+    ``world``, the world TOML file the SITL reads, if not the bundled one."""
 
     speedup: float
     goal: tuple[float, ...]
@@ -57,6 +58,7 @@ class SessionSpec:
     radio_faults: list[str] = field(default_factory=list)
     faults: list[FaultSpec] = field(default_factory=list)
     ardupilot: Path | None = None
+    world: Path | None = None  # the world TOML file, if not the bundled one
 
 
 def run_session(
@@ -133,6 +135,8 @@ class _Launcher:
             args += ["--speedup", f"{spec.speedup:g}", "--tlog", str(self.out_dir / "tlogs")]
         args += ["--truth-log", str(self.out_dir / "truth.csv")]
         args += ["--instance", str(spec.ports.instance), *faults]
+        if spec.world is not None:
+            args += ["--world", str(spec.world)]
         if spec.wind_ne_mps is not None:
             args += ["--wind", ",".join(f"{w:g}" for w in spec.wind_ne_mps)]
         if spec.object_kg is not None:

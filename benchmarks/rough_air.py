@@ -60,6 +60,7 @@ def judge_glitch(episode: EpisodeResult) -> dict[str, object]:
         "seed": episode.seed,
         "glitch": glitch,
         "named_after_s": named_s[0] if named_s else None,
+        "flown_after_s": episode.time_s - glitch["after_s"],  # the flight's rest, once made
         "off_course_m": episode.off_course_m,
         "outcome": episode.outcome,
         "held": bool(named_s)

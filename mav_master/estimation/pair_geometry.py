@@ -6,20 +6,24 @@ glitch on one drone is named on evidence that does not hang on that drone's esti
 
 - its IMU and its own GPS velocity: a run of ``glitch_fixes`` rejected fixes, ``glitch_min_m``
   or more from the estimate on average, while the estimate, fed the fixes' velocity, coasts;
-- the other drone: its fixes fit, and it puts this drone's estimate, not its fixes, where the
-  tethers hold it: within ``shape_tolerance_m`` of the other's estimate across the pair's
-  shape (side by side, ``actions.separation_m`` apart across the heading).
+- the other drone: its fixes fit; the rejected fixes lie ``glitch_min_m`` or more, on average,
+  from where the other's fixes and the pair's shape (side by side, ``actions.separation_m``
+  apart across the heading) put them; and the estimate lies within ``shape_tolerance_m`` of
+  where the other's estimate and the shape put it. The tethers hold the drones in the shape.
 
-Rough air and a lift-off's snatch move the estimate itself off the fixes; the other drone
-then finds the estimate, not the fixes, out of the shape, and no glitch is named (the
-estimator gives the estimate up for the fixes, estimator.py). The master flies on through a
-glitch: the rejected fixes' mean distance from the estimate is held, and each fix less it
-is fused (``DroneEstimator.hold_glitch``). Held, it is tested against the other drone on
-every fix, on the mean of the last ``witness_fixes``: once the fixes as they come are back in
-the shape, there is no glitch (it is over, or there never was one), and the estimate starts
-again from the fix. Once the estimate has left the shape while the fixes are still out of it,
-the glitch held is the wrong size: it becomes the fixes' mean offset from the shape, as the
-other drone measures it, and the estimate starts again from the fix less it.
+Rough air and a lift-off's snatch move the estimate itself off the fixes, on one drone or on
+both alike; the other drone's fixes then put this drone's fixes in the shape, and no glitch is
+named (the estimator gives the estimate up for the fixes, estimator.py).
+
+The master flies on through a glitch: the rejected fixes' mean distance from the estimate is
+held, and each fix less it is fused (``DroneEstimator.hold_glitch``). Held, it is tested
+against the other drone on every fix, on the mean of the last ``witness_fixes``:
+
+- the fixes as they come are back in the shape: there is no glitch (it is over, or there
+  never was one), and the estimate starts again from the fix;
+- the estimate has left the shape while the fixes are still out of it: the glitch held is the
+  wrong size. It becomes the fixes' mean offset from the shape, as the other drone measures
+  it, and the estimate starts again from the fix less it.
 
 Estimates further apart than ``max_separation_m`` (the tethers' reach, and the estimates'
 error) are a position fault that names no drone (a drift no single fix betrays, or both GPS
@@ -61,20 +65,31 @@ class PairGeometry:
         self.estimators = estimators
         self.width_m = width_m  # the pair's shape: side by side, this far apart
         self.events: list[GpsEvent] = []
-        # While a glitch is held: each fix's horizontal offset from where the shape puts it.
+        # Each rejected fix's horizontal offset from where the other's fix and the shape put
+        # it, since one last fitted; while a glitch is held, each fix's from where the other's
+        # estimate and the shape put it.
+        self._rejected: dict[int, list[np.ndarray]] = {sysid: [] for sysid in estimators}
         self._witness: dict[int, list[np.ndarray]] = {sysid: [] for sysid in estimators}
 
     def after_fix(self, sysid: int, t_s: float) -> None:
         """Drone ``sysid``'s estimator has just been given a GPS fix."""
-        estimator = self.estimators[sysid]
-        if not self._vouches(self._other(sysid)):
+        estimator, other, cfg = self.estimators[sysid], self._other(sysid), self.config
+        rejected = self._rejected[sysid]
+        if estimator.rejections_in_row == 0:
+            rejected.clear()
+        if not self._vouches(other):
             return
         if estimator.glitch_ned_m is not None:
             self._test_held(sysid, t_s)
-        elif (
-            estimator.rejections_in_row >= self.config.glitch_fixes
-            and estimator.rejected_off_m >= self.config.glitch_min_m
-            and self.shape_off_m(sysid, estimator.pos_ned_m) <= self.config.shape_tolerance_m
+            return
+        if estimator.rejections_in_row:
+            rejected.append(self._off_shape(sysid, estimator.fix_ned_m, other.fix_ned_m))
+        if (
+            estimator.rejections_in_row >= cfg.glitch_fixes
+            and estimator.rejected_off_m >= cfg.glitch_min_m
+            and len(rejected) >= cfg.glitch_fixes
+            and float(np.linalg.norm(np.mean(rejected, axis=0))) >= cfg.glitch_min_m
+            and self.shape_off_m(sysid, estimator.pos_ned_m) <= cfg.shape_tolerance_m
         ):
             estimator.hold_glitch()
             self._witness[sysid] = []
@@ -102,12 +117,16 @@ class PairGeometry:
         the pair's shape put drone ``sysid``."""
         return float(np.linalg.norm(self._off_shape(sysid, pos_ned_m)))
 
-    def _off_shape(self, sysid: int, pos_ned_m: np.ndarray) -> np.ndarray:
+    def _off_shape(
+        self, sysid: int, pos_ned_m: np.ndarray, other_ned_m: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``pos_ned_m`` less where the shape puts drone ``sysid`` from the other drone at
+        ``other_ned_m`` (default: its estimate), horizontally."""
         heading = formation_heading(list(self.estimators.values()))
         across = np.array([-math.sin(heading), math.cos(heading)])  # to the right
         side = -1.0 if sysid == next(iter(self.estimators)) else 1.0  # the master on the left
-        where = self._other(sysid).pos_ned_m[:2] + side * self.width_m * across
-        return pos_ned_m[:2] - where
+        other = self._other(sysid).pos_ned_m if other_ned_m is None else other_ned_m
+        return pos_ned_m[:2] - (other[:2] + side * self.width_m * across)
 
     def _vouches(self, other: DroneEstimator) -> bool:
         """The other drone can vouch for the shape: its fixes fit, and both headings known."""

@@ -245,10 +245,10 @@ class DroneEstimator:
 
     def _measured_glitch(self) -> np.ndarray:
         """The fixes' mean distance from the estimate, on each axis where it is beyond
-        GLITCH_AXIS_SIGMA of the mean's noise (elsewhere 0: the estimate's own drift, on the
-        IMU, would pass for a glitch)."""
+        GLITCH_AXIS_SIGMA of the noise assumed of a fix (elsewhere 0: the estimate's own
+        drift, on the IMU, would pass for a glitch; a noisier receiver's is no larger)."""
         mean = np.mean(self._glitch_offs, axis=0)
-        noise = np.sqrt(np.diag(self.ekf.R)[:3] / len(self._glitch_offs))  # the mean's
+        noise = np.sqrt(np.diag(self._base_r)[:3])
         return np.where(np.abs(mean) > GLITCH_AXIS_SIGMA * noise, mean, 0.0)
 
     def _passes(self, z: np.ndarray, h: np.ndarray, r: np.ndarray) -> bool:

@@ -197,6 +197,11 @@ class DroneEstimator:
         ekf.R = self._base_r * scale
 
     @property
+    def noise_measured(self) -> bool:
+        """Enough fixes accepted for ``noise_scale`` to be the receiver's."""
+        return self.gps_accepted >= self.config.noise_memory_fixes
+
+    @property
     def noise_scale(self) -> float:
         """The receiver's noise over the noise assumed (1 or more), as measured."""
         return math.sqrt(self.ekf.R[0, 0] / self._base_r[0, 0])

@@ -5,8 +5,10 @@ Each drone's estimator gates its own GPS fixes (the Mahalanobis test of estimato
 glitch on one drone is named on evidence that does not hang on that drone's estimate alone:
 
 - its IMU and its own GPS velocity: a run of ``glitch_fixes`` rejected fixes, ``glitch_min_m``
-  or more from the estimate on average, while the estimate, fed the fixes' velocity, coasts;
-- the other drone: its fixes fit; the rejected fixes lie ``glitch_min_m`` or more, on average,
+  or more from the estimate on average (times the noisier receiver's measured noise over the
+  noise assumed, estimator.py: none is named before both are measured), while the estimate,
+  fed the fixes' velocity, coasts;
+- the other drone: its fixes fit; the rejected fixes lie as far, on average,
   from where the other's fixes and the pair's shape (side by side, ``actions.separation_m``
   apart across the heading) put them; and the estimate lies within ``shape_tolerance_m`` of
   where the other's estimate and the shape put it. The tethers hold the drones in the shape.
@@ -84,11 +86,14 @@ class PairGeometry:
             return
         if estimator.rejections_in_row:
             rejected.append(self._off_shape(sysid, estimator.fix_ned_m, other.fix_ned_m))
+        least_m = cfg.glitch_min_m * max(estimator.noise_scale, other.noise_scale)
         if (
-            estimator.rejections_in_row >= cfg.glitch_fixes
-            and estimator.rejected_off_m >= cfg.glitch_min_m
+            estimator.noise_measured
+            and other.noise_measured
+            and estimator.rejections_in_row >= cfg.glitch_fixes
+            and estimator.rejected_off_m >= least_m
             and len(rejected) >= cfg.glitch_fixes
-            and float(np.linalg.norm(np.mean(rejected, axis=0))) >= cfg.glitch_min_m
+            and float(np.linalg.norm(np.mean(rejected, axis=0))) >= least_m
             and self.shape_off_m(sysid, estimator.pos_ned_m) <= cfg.shape_tolerance_m
         ):
             estimator.hold_glitch()

@@ -1,8 +1,10 @@
 """Each drone's position and velocity from its own telemetry, with filterpy's EKF.
 
 The IMU's specific force, rotated into NED by the autopilot's attitude, drives the prediction;
-GPS position and velocity correct it, unless the Mahalanobis gate rejects them. During a GPS
-dropout the filter coasts on the IMU. The input is pymavlink messages, the same objects from a
+GPS position and velocity correct it, unless the Mahalanobis gate rejects them; a rejected
+fix's velocity, where it fits alone, still does (a glitch moves a fix, not its velocity). The
+receiver's noise is measured from the accepted fixes, and the gate widens with it. During a
+GPS dropout the filter coasts on the IMU. The input is pymavlink messages, the same objects from a
 live link as from a tlog.
 """
 

@@ -148,7 +148,7 @@ class MasterSlaveCarryEnv(gymnasium.Env):
             if self.start == "ground":
                 self.mission.take_off()
         except MissionError as error:
-            self._fault_outcome = self._fault(error)
+            self._fault(error)
         self._flight_s = self.link.time_s
         self.steps = 0
         # From the world's start: a drop in the take-off ends the episode at its first step.

@@ -21,26 +21,15 @@ import sys
 from pathlib import Path
 
 from flightsim.world.truth_log import read_truth
+from mav_common.geo import off_segment_m
 
 
 def off_course_m(t: dict[str, list], goal_ne_m: tuple[float, float]) -> float:
     """The truth midpoint's farthest from the segment home to goal."""
-    gn, ge = goal_ne_m
-    length = math.hypot(gn, ge)
-    un, ue = gn / length, ge / length
-    worst = 0.0
-    for k in range(len(t["t_s"])):
-        mn = (t["v1_n_m"][k] + t["v2_n_m"][k]) / 2.0
-        me = (t["v1_e_m"][k] + t["v2_e_m"][k]) / 2.0
-        along = mn * un + me * ue
-        if along < 0.0:
-            off = math.hypot(mn, me)
-        elif along > length:
-            off = math.hypot(mn - gn, me - ge)
-        else:
-            off = abs(-mn * ue + me * un)
-        worst = max(worst, off)
-    return worst
+    return max(
+        off_segment_m(((n1 + n2) / 2.0, (e1 + e2) / 2.0), (0.0, 0.0), goal_ne_m)
+        for n1, n2, e1, e2 in zip(t["v1_n_m"], t["v2_n_m"], t["v1_e_m"], t["v2_e_m"], strict=True)
+    )
 
 
 def summarize(run: Path) -> dict[str, object]:

@@ -22,14 +22,13 @@ from dataclasses import asdict
 from multiprocessing import Pool
 from pathlib import Path
 
+from mav_master.lab.env import ABORTS
 from mav_master.lab.evaluate import EpisodeResult, evaluation_seeds, false_alarms, summarise
 from mav_master.lab.learner_config import load_learner
 from mav_master.lab.rough_air import fly, glitch_plan, load_rough_air
-from mav_master.mission.outcome import Outcome
 from mav_master.policy.policy_choice import DEFAULT, load_policy
 
 OFF_COURSE_LIMIT_M = 5.0
-DOWN_TOGETHER = (Outcome.POSITION_FAULT, Outcome.PAIR_FAULT, Outcome.DROPPED, Outcome.ABORTED)
 
 
 def _fly(job: tuple[list[int], dict]) -> list[EpisodeResult]:
@@ -65,7 +64,7 @@ def judge_glitch(episode: EpisodeResult) -> dict[str, object]:
         "outcome": episode.outcome,
         "held": bool(named_s)
         and episode.off_course_m <= OFF_COURSE_LIMIT_M
-        and (episode.success or episode.outcome in DOWN_TOGETHER),
+        and (episode.success or episode.outcome in ABORTS),
     }
 
 

@@ -43,3 +43,15 @@ class GeoOrigin:
 def wrap_pi(angle_rad: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def off_segment_m(
+    point_ne_m: tuple[float, float], start_ne_m: tuple[float, float], end_ne_m: tuple[float, float]
+) -> float:
+    """How far ``point_ne_m`` lies from the straight segment ``start_ne_m`` to ``end_ne_m``."""
+    (pn, pe), (sn, se), (en, ee) = point_ne_m, start_ne_m, end_ne_m
+    dn, de = en - sn, ee - se
+    length2 = dn * dn + de * de
+    along = 0.0 if length2 == 0.0 else ((pn - sn) * dn + (pe - se) * de) / length2
+    along = min(max(along, 0.0), 1.0)
+    return math.hypot(pn - (sn + along * dn), pe - (se + along * de))

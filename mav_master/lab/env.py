@@ -23,6 +23,7 @@ from flightsim.config.copter_params import CopterParams, load_parm
 from flightsim.config.sim_params import gps_glitch_settings
 from flightsim.config.world_config import WorldConfig, load_world
 from flightsim.world.world import World
+from mav_common.geo import off_segment_m
 from mav_master.config import MasterConfig, StateConfig, load_master
 from mav_master.lab import worlds
 from mav_master.lab.learner_config import LearnerConfig, load_learner
@@ -206,7 +207,8 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         self._path_m += math.dist(self._last_mid, mid)
         self._last_mid = mid
         self._swing_m = max(self._swing_m, self._swing())
-        self._off_course_m = max(self._off_course_m, self._off_course(mid))
+        off_m = off_segment_m(mid, self._start_mid, tuple(self.goal_ned_m[:2]))
+        self._off_course_m = max(self._off_course_m, off_m)
         for event in self.world.events[self._events_seen :]:
             if event.kind in FAILURE_EVENTS:
                 return Outcome.FAILURE
@@ -251,13 +253,6 @@ class MasterSlaveCarryEnv(gymnasium.Env):
     def _truth_midpoint(self) -> tuple[float, float]:
         a, b = self.world.world_position_ned_m(0), self.world.world_position_ned_m(1)
         return (a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0
-
-    def _off_course(self, mid: tuple[float, float]) -> float:
-        """The true midpoint's distance from the straight line from its start to the goal."""
-        start = np.array(self._start_mid)
-        line = self.goal_ned_m[:2] - start
-        along = float(np.clip(np.dot(np.array(mid) - start, line) / max(line @ line, 1e-9), 0, 1))
-        return float(np.linalg.norm(np.array(mid) - (start + along * line)))
 
     def _swing(self) -> float:
         """The object's horizontal offset from the pair's midpoint (m)."""

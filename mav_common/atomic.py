@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -30,3 +31,20 @@ def replace_whole(path: Path, save: Callable[[Path], object]) -> None:
 
 def replace_text(path: Path, text: str) -> None:
     replace_whole(path, lambda tmp: tmp.write_text(text))
+
+
+def create_dir_whole(path: Path, fill: Callable[[Path], object]) -> None:
+    """``fill`` writes into a temporary folder beside ``path``, which is then renamed to it
+    (over an empty folder, if one is there), so that ``path`` never holds half of what
+    ``fill`` writes."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}."))
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        fill(tmp)
+        os.chmod(tmp, 0o777 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from mav_common.atomic import replace_text
+from mav_common.atomic import create_dir_whole, replace_text
 from mav_common.errors import UserError
 from mav_master.lab.learner_config import LearnerConfig
 from mav_master.lab.variants import VARIANTS, Variant
@@ -137,8 +137,8 @@ def _check_learner(job: Job, config: LearnerConfig) -> None:
                 f"{job.out_dir} holds a run that does not record the learner configuration it "
                 "was trained with: use another --work folder"
             )
-        job.out_dir.mkdir(parents=True, exist_ok=True)
-        replace_text(path, json.dumps(mine, indent=1, sort_keys=True))
+        text = json.dumps(mine, indent=1, sort_keys=True)
+        create_dir_whole(job.out_dir, lambda folder: (folder / LEARNER).write_text(text))
         return
     theirs = _read_json(path)
     if theirs != mine:

@@ -343,12 +343,9 @@ def test_a_landed_drone_stays_where_it_touched_down(
         assert drift_m < LANDED_DRIFT_LIMIT_M, f"drone {i + 1} slid {drift_m:.2f} m"
 
 
-def _windy(world_config, north_mps: float, east_mps: float, severity: int = 0):
+def _windy(world_config, north_mps: float, east_mps: float, w20_mps: float = 0.0):
     wind = dataclasses.replace(
-        world_config.wind,
-        velocity_ne_mps=(north_mps, east_mps),
-        turbulence_w20_mps=7.7 if severity else 0.0,
-        turbulence_severity=severity,
+        world_config.wind, velocity_ne_mps=(north_mps, east_mps), turbulence_w20_mps=w20_mps
     )
     return dataclasses.replace(world_config, wind=wind)
 
@@ -377,10 +374,10 @@ def test_a_steady_wind_leans_the_hovering_pair_into_it_and_pushes_the_object_dow
 
 
 def test_turbulence_is_seeded_like_everything_else(world_config, copter_params) -> None:
-    """Light turbulence (JSBSim's Milspec model) shakes the pair; one seed, one flight."""
+    """Light turbulence (W20 7.7 m/s) shakes the pair; one seed, one flight."""
 
     def fly(seed: int) -> list[float]:
-        world = World(_windy(world_config, 0.0, 5.0, severity=3), copter_params, seed=seed)
+        world = World(_windy(world_config, 0.0, 5.0, w20_mps=7.7), copter_params, seed=seed)
         scripted_flights.take_off(world, HOVER_ALT_M)
         track = []
         for _ in range(100):

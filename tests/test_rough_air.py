@@ -46,7 +46,7 @@ def test_the_false_glitch_of_wind_from_135_degrees_no_longer_feeds_itself() -> N
     named a false glitch in the take-off and ended 19.6 m apart on a position fault."""
     base = load_world()
     rough = base.wind.__class__(
-        **{**base.wind.__dict__, "turbulence_w20_mps": 15.0, "turbulence_severity": 4}
+        **{**base.wind.__dict__, "turbulence_w20_mps": 15.0}
     )
     world = with_overrides(base.__class__(**{**base.__dict__, "wind": rough}), (-5.657, 5.657))
     learner = load_learner()

@@ -38,8 +38,7 @@ def test_each_episodes_world_is_drawn_within_the_ranges_and_flown() -> None:
         flown = env.world.config  # the world the episode flies is the drawn one
         assert math.hypot(*flown.wind.velocity_ne_mps) == pytest.approx(world.wind_speed_mps)
         assert flown.payload.mass_kg == world.mass_kg
-        severity = r.turbulence_severity if world.turbulence_w20_mps > 0.0 else 0
-        assert flown.wind.turbulence_severity == severity
+        assert flown.wind.turbulence_w20_mps == world.turbulence_w20_mps
         assert flown.gps.pos_noise_m == pytest.approx(base.gps.pos_noise_m * world.gps_noise_scale)
 
 

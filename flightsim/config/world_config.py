@@ -116,8 +116,7 @@ class AhrsConfig:
 @dataclass(frozen=True)
 class WindConfig:
     velocity_ne_mps: tuple[float, float]
-    turbulence_w20_mps: float
-    turbulence_severity: int
+    turbulence_w20_mps: float  # MIL-F-8785C's W20 (flightsim/world/turbulence.py); 0: none
 
     def __post_init__(self) -> None:
         require(
@@ -125,11 +124,10 @@ class WindConfig:
             "wind.velocity_ne_mps is [north, east], at most 20 m/s",
         )
         require(0.0 <= self.turbulence_w20_mps <= 30.0, "wind.turbulence_w20_mps lies within 0..30")
-        require(0 <= self.turbulence_severity <= 7, "wind.turbulence_severity lies within 0..7")
 
     @property
     def calm(self) -> bool:
-        return self.velocity_ne_mps == (0.0, 0.0) and self.turbulence_severity == 0
+        return self.velocity_ne_mps == (0.0, 0.0) and self.turbulence_w20_mps == 0.0
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ cdef class Airframe:
     cdef object _lat, _lon, _alt, _vn, _ve, _vd, _phi, _theta, _psi, _p, _q, _r
     cdef object _nx, _ny, _nz, _wn, _we, _wd
     cdef object _set_armed, _set_throttle, _set_reset
-    cdef tuple _set_rates, _set_force
+    cdef tuple _set_rates, _set_force, _set_gust
 
     cpdef command(
         self, bint armed, double throttle, tuple rate_targets_frd_rps, bint reset_integrators,
@@ -19,6 +19,8 @@ cdef class Airframe:
 
     @cython.locals(mag=double)
     cpdef apply_force_ned(self, double fn, double fe, double fd)
+
+    cpdef set_gust(self, double gn_mps, double ge_mps, double gd_mps)
 
     cpdef tuple position_ned_m(self)
 

@@ -31,7 +31,7 @@ G_MPS2 = 9.80665
 RATE_MIXER_XML = Path(__file__).resolve().parents[1] / "aircraft" / "rate_mixer.xml"
 GROUND_REACTIONS_XML = Path(__file__).resolve().parents[1] / "aircraft" / "ground_reactions.xml"
 WRAPPER_NAME = "carry_quad"
-TURBULENCE_MILSPEC = 3  # atmosphere/turb-type: MIL-F-8785C, Dryden spectrum
+TURBULENCE_NONE = 0  # atmosphere/turb-type: JSBSim's own turbulence off (world/turbulence.py)
 
 # Files of the packaged model the wrapper includes; its FlightControl.xml is replaced by
 # rate_mixer.xml, its Gear.xml by ground_reactions.xml, and its sensor systems (absent from
@@ -74,6 +74,9 @@ _WRITE = (
     "external_reactions/tether/x",
     "external_reactions/tether/y",
     "external_reactions/tether/z",
+    "atmosphere/gust-north-fps",
+    "atmosphere/gust-east-fps",
+    "atmosphere/gust-down-fps",
 )
 
 
@@ -239,6 +242,11 @@ class Airframe:
             get["atmosphere/total-wind-east-fps"],
             get["atmosphere/total-wind-down-fps"],
         )
+        self._set_gust = (
+            put["atmosphere/gust-north-fps"],
+            put["atmosphere/gust-east-fps"],
+            put["atmosphere/gust-down-fps"],
+        )
         self._set_armed = put["ap/armed"]
         self._set_throttle = put["ap/throttle"]
         self._set_reset = put["ap/rate-i-reset"]
@@ -254,18 +262,19 @@ class Airframe:
             put["external_reactions/tether/z"],
         )
 
-    def set_wind(
-        self, velocity_ne_mps: tuple[float, float], w20_mps: float, severity: int, seed: int
-    ) -> None:
-        """JSBSim's steady wind and Milspec (Dryden) turbulence, its random numbers from
-        ``seed``."""
+    def set_wind(self, velocity_ne_mps: tuple[float, float]) -> None:
+        """JSBSim's steady wind; its own turbulence stays off (the gusts: ``set_gust``)."""
         fdm = self.fdm
-        fdm["simulation/randomseed"] = seed
         fdm["atmosphere/wind-north-fps"] = velocity_ne_mps[0] / FT_M
         fdm["atmosphere/wind-east-fps"] = velocity_ne_mps[1] / FT_M
-        fdm["atmosphere/turb-type"] = TURBULENCE_MILSPEC
-        fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20_mps / FT_M
-        fdm["atmosphere/turbulence/milspec/severity"] = severity
+        fdm["atmosphere/turb-type"] = TURBULENCE_NONE
+
+    def set_gust(self, gn_mps: float, ge_mps: float, gd_mps: float) -> None:
+        """The gust on top of the steady wind, NED, until the next call."""
+        set_n, set_e, set_d = self._set_gust
+        set_n(gn_mps / FT_M)
+        set_e(ge_mps / FT_M)
+        set_d(gd_mps / FT_M)
 
     def set_motor_multipliers(self, multipliers: list[float]) -> None:
         """Scale each ESC's command (motor 1 first, ArduCopter's quad-X order)."""

@@ -108,7 +108,6 @@ class Scenario:
                 base.wind,
                 velocity_ne_mps=self.wind_ne_mps,
                 turbulence_w20_mps=math.hypot(*self.wind_ne_mps) / 2.0,
-                turbulence_severity=3,
             )
         return dataclasses.replace(config, wind=wind)
 

@@ -12,7 +12,9 @@ from flightsim.physics.sensors cimport Ahrs, Gps, Imu
 cdef class Vehicle:
     cdef public int index
     cdef public tuple offset_ned_m
-    cdef public object origin, params, battery, sim, _wind, _wind_seed
+    cdef public object origin, params, battery, sim, _wind
+    cdef public tuple wind_ne_mps
+    cdef public double turbulence_w20_mps
     cdef public bint calm
     cdef public Airframe airframe
     cdef public Autopilot autopilot
@@ -25,16 +27,16 @@ cdef class Vehicle:
 
 
 cdef class World:
-    cdef public object config, seed, _truth_log
+    cdef public object config, seed, _truth_log, turbulence
     cdef public TouchSensor touch
     cdef public double dt_s, _ap_dt_s, _battery_dt_s, heading_rad, time_s
     cdef public int _imu_every, _gps_every, _ap_every, _contact_every, _battery_every
-    cdef public int _log_every
+    cdef public int _log_every, _gust_every
     cdef public long step_count, _logged_step
     cdef public tuple _due
     cdef public list vehicles, events, _runs, _tether_ends, _states
     cdef public Payload payload
-    cdef public bint _calm, _states_fresh
+    cdef public bint _calm, _states_fresh, _turbulent
 
     @cython.locals(v=Vehicle)
     cpdef tuple world_position_ned_m(self, int index)

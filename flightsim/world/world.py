@@ -22,6 +22,7 @@ from flightsim.physics.payload import Payload
 from flightsim.physics.sensors import Ahrs, AttitudeSample, Gps, GpsSample, Imu, ImuSample
 from flightsim.world.clock import Clock
 from flightsim.world.truth_log import TruthLog
+from flightsim.world.turbulence import GUST_RATE_HZ, Turbulence
 from mav_common.errors import UserError
 from mav_common.geo import GeoOrigin
 from mav_common.protocol import GPS_FIX_3D, GPS_FIX_NONE
@@ -29,7 +30,7 @@ from mav_common.protocol import GPS_FIX_3D, GPS_FIX_NONE
 Vec3 = tuple[float, float, float]
 STILL_AIR: Vec3 = (0.0, 0.0, 0.0)
 BATTERY_STREAM = 0xBA77  # the packs' random streams, apart from the sensors'
-LIGHT_TURBULENCE = 3  # MIL-F-8785C's probability-of-exceedance index for light turbulence
+TURBULENCE_STREAM = 0x7AB  # the gusts' random stream
 
 
 class BrokenStateError(UserError):
@@ -74,7 +75,8 @@ class Vehicle:
         self.airframe.set_gains(params)
         self.sim = SimParams(SIM_BATT_CAP_AH=world.battery.capacity_mah / 1000.0)
         self._wind = world.wind
-        self._wind_seed = (world.seed * 2 + index) % 2**31
+        self.wind_ne_mps = world.wind.velocity_ne_mps  # the steady wind
+        self.turbulence_w20_mps = world.wind.turbulence_w20_mps
         self.calm = world.wind.calm
         if not self.calm:
             self._set_wind()
@@ -121,15 +123,16 @@ class Vehicle:
 
     def _set_wind(self) -> None:
         """world.toml's wind with SIM_WIND_* on top; SIM_WIND_TURB, when set, is the
-        turbulence's intensity (at [wind]'s severity, or light)."""
+        turbulence's W20 (the world's gusts, World.step)."""
         wind, sim = self._wind, self.sim
         extra_n, extra_e = sim.wind_ne_mps()
         velocity = (wind.velocity_ne_mps[0] + extra_n, wind.velocity_ne_mps[1] + extra_e)
-        w20, severity = wind.turbulence_w20_mps, wind.turbulence_severity
-        if sim.SIM_WIND_TURB > 0.0:
-            w20, severity = sim.SIM_WIND_TURB, severity or LIGHT_TURBULENCE
-        self.calm = velocity == (0.0, 0.0) and severity == 0
-        self.airframe.set_wind(velocity, w20, severity, self._wind_seed)
+        w20 = sim.SIM_WIND_TURB if sim.SIM_WIND_TURB > 0.0 else wind.turbulence_w20_mps
+        self.wind_ne_mps, self.turbulence_w20_mps = velocity, w20
+        self.calm = velocity == (0.0, 0.0) and w20 == 0.0
+        self.airframe.set_wind(velocity)
+        if w20 == 0.0:
+            self.airframe.set_gust(0.0, 0.0, 0.0)
 
     def to_world(self, local_ned_m: Vec3) -> Vec3:
         o = self.offset_ned_m
@@ -171,6 +174,8 @@ class World:
         self._battery_every = rate // BATTERY_RATE_HZ
         self._battery_dt_s = self._battery_every * self.dt_s
         self._log_every = rate // config.truth_log.rate_hz
+        check_divides(rate, {"the gusts' rate": GUST_RATE_HZ})
+        self._gust_every = rate // GUST_RATE_HZ
         # What is due at each physics step of a second (every rate divides the physics rate):
         # (IMU, GPS, autopilot, battery, contacts, truth log), or None when nothing is.
         self._due = tuple(
@@ -228,6 +233,10 @@ class World:
         self._runs = [v.airframe.fdm.run for v in self.vehicles]
         self._tether_ends = [(v.airframe, v.offset_ned_m) for v in self.vehicles]
         self._calm = config.wind.calm  # still air around the object (set_param keeps it)
+        self.turbulence = Turbulence(
+            np.random.default_rng(np.random.SeedSequence([self.seed, TURBULENCE_STREAM]))
+        )
+        self._turbulent = config.wind.turbulence_w20_mps > 0.0  # on either drone
         self.touch = TouchSensor(config.contacts, config.airframe.gear_height_m, vehicles)
         self.events: list[Event] = []
         self.step_count = 0
@@ -255,6 +264,7 @@ class World:
             if event:
                 self._payload_event(event)
         self._calm = all(v.calm for v in self.vehicles)
+        self._turbulent = any(v.turbulence_w20_mps > 0.0 for v in self.vehicles)
 
     def world_position_ned_m(self, index: int) -> Vec3:
         v = self.vehicles[index]
@@ -277,11 +287,30 @@ class World:
             if event:
                 self._payload_event(event)
         self._states_fresh = False
+        if self._turbulent and self.step_count % self._gust_every == 0:
+            self._gust()
         for run in self._runs:
             run()
         self.step_count += 1
         self.time_s = self.step_count * self.dt_s
         self._sample(self.step_count)
+
+    def _gust(self) -> None:
+        """The gusts of the next 1 / GUST_RATE_HZ, from the pair's mean height and airspeed
+        (as of the last sensor tick) in the steady wind of drone 1."""
+        states, count = self._states, len(self._states)
+        height_m = -sum(s.pos_ned_m[2] for s in states) / count
+        wn, we = self.vehicles[0].wind_ne_mps
+        an = sum(s.vel_ned_mps[0] for s in states) / count - wn
+        ae = sum(s.vel_ned_mps[1] for s in states) / count - we
+        ad = sum(s.vel_ned_mps[2] for s in states) / count
+        airspeed_mps = math.sqrt(an * an + ae * ae + ad * ad)
+        turbulence = self.turbulence
+        turbulence.step(self._gust_every * self.dt_s, height_m, airspeed_mps)
+        for v in self.vehicles:
+            if v.turbulence_w20_mps > 0.0:
+                gn, ge, gd = turbulence.gust_ned_mps(v.turbulence_w20_mps, height_m, v.wind_ne_mps)
+                v.airframe.set_gust(gn, ge, gd)
 
     def _air_at_payload(self) -> tuple[float, float, float]:
         """The air the object moves through in wind: the mean of what both drones meet."""

@@ -123,7 +123,7 @@ class MasterSlaveCarryEnv(gymnasium.Env):
         world_config = (
             self.world_config
             if self.world_draw is None
-            else worlds.apply(self.world_draw, self.world_config, randomize.turbulence_severity)
+            else worlds.apply(self.world_draw, self.world_config)
         )
         self.goal_ned_m = np.array(options.get("goal_ned_m", drawn))
         self.heading_deg = float(options.get("heading_deg", heading_deg))

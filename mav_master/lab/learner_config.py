@@ -127,7 +127,6 @@ class RandomizeConfig:
     enabled: bool
     wind_speed_mps: tuple[float, float]  # [wind] velocity_ne_mps: this fast, from any bearing
     turbulence_w20_mps: tuple[float, float]  # [wind] turbulence_w20_mps
-    turbulence_severity: int  # [wind] turbulence_severity, where the draw has turbulence
     mass_kg: tuple[float, float]  # [payload] mass_kg
     tether_length_scale: tuple[float, float]  # [payload] tether_length_m, times this
     gps_noise_scale: tuple[float, float]  # [gps] pos_noise_m, alt_noise_m, vel_noise_mps, times
@@ -139,9 +138,6 @@ class RandomizeConfig:
         for name in ("tether_length_scale", "gps_noise_scale"):
             low, high = getattr(self, name)
             require(0.0 < low <= high, f"randomize.{name} is [low, high], 0 < low <= high")
-        require(
-            1 <= self.turbulence_severity <= 7, "randomize.turbulence_severity lies within 1..7"
-        )
 
 
 @dataclass(frozen=True)

@@ -47,13 +47,12 @@ def draw(config: RandomizeConfig, base: WorldConfig, rng: np.random.Generator) -
     )
 
 
-def apply(world: WorldDraw, base: WorldConfig, turbulence_severity: int) -> WorldConfig:
+def apply(world: WorldDraw, base: WorldConfig) -> WorldConfig:
     """``base`` with ``world``'s values in place of its own."""
     wind = dataclasses.replace(
         base.wind,
         velocity_ne_mps=world.wind_ne_mps,
         turbulence_w20_mps=world.turbulence_w20_mps,
-        turbulence_severity=turbulence_severity if world.turbulence_w20_mps > 0.0 else 0,
     )
     payload = dataclasses.replace(
         base.payload, mass_kg=world.mass_kg, tether_length_m=world.tether_length_m

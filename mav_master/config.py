@@ -174,6 +174,8 @@ class GeometryConfig:
     glitch_min_m: float
     shape_tolerance_m: float
     witness_fixes: int
+    step_fixes: int
+    step_sigmas: float
 
     def __post_init__(self) -> None:
         require(self.max_separation_m > 0.0, "pair_geometry.max_separation_m must be > 0")
@@ -181,6 +183,8 @@ class GeometryConfig:
         require(self.glitch_min_m >= 0.0, "pair_geometry.glitch_min_m must not be negative")
         require(self.shape_tolerance_m > 0.0, "pair_geometry.shape_tolerance_m must be > 0")
         require(self.witness_fixes >= 1, "pair_geometry.witness_fixes must be at least 1")
+        require(self.step_fixes >= 2, "pair_geometry.step_fixes must be at least 2")
+        require(self.step_sigmas > 0.0, "pair_geometry.step_sigmas must be > 0")
 
 
 @dataclass(frozen=True)

@@ -45,9 +45,7 @@ def test_the_false_glitch_of_wind_from_135_degrees_no_longer_feeds_itself() -> N
     """``eval --seed 950233 --wind=-5.657,5.657`` in moderate turbulence: its 7th episode
     named a false glitch in the take-off and ended 19.6 m apart on a position fault."""
     base = load_world()
-    rough = base.wind.__class__(
-        **{**base.wind.__dict__, "turbulence_w20_mps": 15.0}
-    )
+    rough = base.wind.__class__(**{**base.wind.__dict__, "turbulence_w20_mps": 15.0})
     world = with_overrides(base.__class__(**{**base.__dict__, "wind": rough}), (-5.657, 5.657))
     learner = load_learner()
     policy = load_policy(DEFAULT, learner.scenario.frame)
@@ -77,6 +75,24 @@ def test_drawn_rough_air_raises_no_false_alarm_and_a_real_glitch_is_named() -> N
         if glitch is not None:  # named within a second or two of its making
             [(_, named_s, _)] = episode.gps_glitches_named
             assert 0.0 <= named_s - glitch.after_s < 2.0
+
+
+def test_a_glitch_too_small_for_the_gate_is_named_by_its_step_and_flown_through() -> None:
+    """The benchmark's seed 34843687: a 3.4 m glitch on drone 2, whose receiver is 1.7 times
+    as noisy as assumed, in 7 m/s of wind and near-severe turbulence. Its fixes pass the gate,
+    and the estimate took them in; now the step of its fixes against their velocities names
+    it, as the other drone's fixes confirm."""
+    learner = load_learner()
+    policy = load_policy(DEFAULT, learner.scenario.frame)
+    config = load_rough_air()
+    seed = 34843687
+    glitch = glitch_plan(evaluation_seeds(4400, 1000), 200, config.glitch, 4400)[seed]
+    assert glitch.sysid == 2 and math.hypot(glitch.north_m, glitch.east_m) < 3.5
+    [episode] = fly(policy, [seed], learner, config, {seed: glitch})
+    [(sysid, named_s, off_m)] = episode.gps_glitches_named
+    assert sysid == 2 and 0.0 < named_s - glitch.after_s < 3.0
+    assert off_m == pytest.approx(math.hypot(glitch.north_m, glitch.east_m), abs=1.0)
+    assert episode.outcome is Outcome.GOAL and episode.off_course_m < 2.0
 
 
 def test_a_glitch_plan_draws_its_glitches_within_the_ranges_and_from_its_seed() -> None:

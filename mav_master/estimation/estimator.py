@@ -84,6 +84,7 @@ class DroneEstimator:
         self.rejections_in_row = 0  # fixes the gate has rejected since it last accepted one
         self.fix_off_m = 0.0  # the last fix's horizontal distance from the estimate
         self._fix = np.zeros(5)  # the last fix (position NED, velocity NE), as it came
+        self.fix_time_us = 0  # its GPS time
         # A glitch of the GPS held (NED, m; pair_geometry.py), or None.
         self.glitch_ned_m: np.ndarray | None = None
         # Each fix's position less the estimate's: those rejected since the last that fitted,
@@ -153,7 +154,7 @@ class DroneEstimator:
         if not self.initialised:
             self._start_from(z)
             return
-        self._fix = z
+        self._fix, self.fix_time_us = z, msg.time_usec
         self.fix_off_m = math.hypot(z[0] - self.ekf.x[0], z[1] - self.ekf.x[1])
         if self.glitch_ned_m is not None:
             if self.time_s - self._glitch_since_s < GLITCH_MEASURED_S:
@@ -249,6 +250,16 @@ class DroneEstimator:
     def fix_ned_m(self) -> np.ndarray:
         """The last fix's position, as it came."""
         return self._fix[:3].copy()
+
+    @property
+    def fix_vel_ne_mps(self) -> np.ndarray:
+        """The last fix's horizontal velocity."""
+        return self._fix[3:].copy()
+
+    @property
+    def fix_sigma_m(self) -> float:
+        """The receiver's noise on a fix, an axis horizontally, as measured."""
+        return self.config.gps_pos_noise_m * self.noise_scale
 
     def _measured_glitch(self) -> np.ndarray:
         """The fixes' mean distance from the estimate, on each axis where it is beyond

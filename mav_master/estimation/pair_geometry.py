@@ -13,6 +13,14 @@ glitch on one drone is named on evidence that does not hang on that drone's esti
   apart across the heading) put them; and the estimate lies within ``shape_tolerance_m`` of
   where the other's estimate and the shape put it. The tethers hold the drones in the shape.
 
+A glitch too small for the gate, in a noisy receiver, is taken in by the estimate instead. It
+is named on its own GPS velocity (fix_steps.py): the fixes of the last ``step_fixes`` stepped
+from those of the ``step_fixes`` before by more than ``step_sigmas`` of their means' noise
+(and ``glitch_min_m``), while the other drone's did not step, and the other's last
+``witness_fixes`` fixes put this drone's out of the shape by that step, within
+``shape_tolerance_m``. Their offset from the shape is held as the glitch: the step, taken
+while it still grows, may fall short of it.
+
 Rough air and a lift-off's snatch move the estimate itself off the fixes, on one drone or on
 both alike; the other drone's fixes then put this drone's fixes in the shape, and no glitch is
 named (the estimator gives the estimate up for the fixes, estimator.py).
@@ -41,6 +49,7 @@ import numpy as np
 
 from mav_master.config import GeometryConfig
 from mav_master.estimation.estimator import DroneEstimator, formation_heading
+from mav_master.estimation.fix_steps import FixSteps
 
 
 @dataclass(frozen=True)
@@ -72,10 +81,24 @@ class PairGeometry:
         # estimate and the shape put it.
         self._rejected: dict[int, list[np.ndarray]] = {sysid: [] for sysid in estimators}
         self._witness: dict[int, list[np.ndarray]] = {sysid: [] for sysid in estimators}
+        # Each drone's fixes against their velocities, each GPS epoch once; and each fix's
+        # offset from where the other's fix and the shape put it, the last witness_fixes.
+        self._steps = {sysid: FixSteps(config.step_fixes) for sysid in estimators}
+        self._stepped_us = dict.fromkeys(estimators, 0)
+        self._recent: dict[int, list[np.ndarray]] = {sysid: [] for sysid in estimators}
 
     def after_fix(self, sysid: int, t_s: float) -> None:
         """Drone ``sysid``'s estimator has just been given a GPS fix."""
         estimator, other, cfg = self.estimators[sysid], self._other(sysid), self.config
+        fresh = estimator.fix_time_us > self._stepped_us[sysid]
+        if fresh:
+            self._stepped_us[sysid] = estimator.fix_time_us
+            self._steps[sysid].add(
+                estimator.fix_time_us / 1e6,
+                estimator.fix_ned_m[:2],
+                estimator.fix_vel_ne_mps,
+                estimator.fix_sigma_m,
+            )
         rejected = self._rejected[sysid]
         if estimator.rejections_in_row == 0:
             rejected.clear()
@@ -84,6 +107,10 @@ class PairGeometry:
         if estimator.glitch_ned_m is not None:
             self._test_held(sysid, t_s)
             return
+        if fresh:
+            recent = self._recent[sysid]
+            recent.append(self._off_shape(sysid, estimator.fix_ned_m, other.fix_ned_m))
+            del recent[: -cfg.witness_fixes]
         if estimator.rejections_in_row:
             rejected.append(self._off_shape(sysid, estimator.fix_ned_m, other.fix_ned_m))
         least_m = cfg.glitch_min_m * max(estimator.noise_scale, other.noise_scale)
@@ -97,8 +124,39 @@ class PairGeometry:
             and self.shape_off_m(sysid, estimator.pos_ned_m) <= cfg.shape_tolerance_m
         ):
             estimator.hold_glitch()
-            self._witness[sysid] = []
-            self.events.append(GpsEvent(sysid, True, t_s, estimator.fix_off_m))
+            self._named(sysid, t_s, estimator.fix_off_m)
+        elif fresh and estimator.rejections_in_row == 0 and self._stepped(sysid):
+            glitch_ne_m = np.mean(self._recent[sysid], axis=0)
+            estimator.measure_glitch(glitch_ne_m)
+            self._named(sysid, t_s, float(np.linalg.norm(glitch_ne_m)))
+
+    def _named(self, sysid: int, t_s: float, off_m: float) -> None:
+        """A glitch named on drone ``sysid``: held, it is tested afresh."""
+        self._witness[sysid] = []
+        self._steps[sysid].clear()
+        self.events.append(GpsEvent(sysid, True, t_s, off_m))
+
+    def _stepped(self, sysid: int) -> bool:
+        """Drone ``sysid``'s fixes stepped, and the other's did not, and the other's fixes
+        put them as far out of the shape as the step (see the module)."""
+        estimator, other, cfg = self.estimators[sysid], self._other(sysid), self.config
+        mine, theirs = self._steps[sysid], self._steps[self._other_sysid(sysid)]
+        step, other_step = mine.step_ne_m, theirs.step_ne_m
+        recent = self._recent[sysid]
+        if (
+            step is None
+            or other_step is None
+            or len(recent) < cfg.witness_fixes
+            or not (estimator.noise_measured and other.noise_measured)
+        ):
+            return False
+        least_m = max(cfg.glitch_min_m, mine.least_step_m(cfg.step_sigmas))
+        other_least_m = theirs.least_step_m(cfg.step_sigmas)
+        return (
+            float(np.linalg.norm(step)) >= least_m
+            and float(np.linalg.norm(other_step)) < other_least_m
+            and float(np.linalg.norm(np.mean(recent, axis=0) - step)) <= cfg.shape_tolerance_m
+        )
 
     def _test_held(self, sysid: int, t_s: float) -> None:
         """The held glitch against the other drone (see the module)."""
@@ -112,6 +170,7 @@ class PairGeometry:
         if float(np.linalg.norm(fixes_off_ne_m)) <= cfg.shape_tolerance_m:
             estimator.release_glitch()
             witness.clear()
+            self._steps[sysid].clear()  # the glitch's end is a step back, not a new glitch
             self.events.append(GpsEvent(sysid, False, t_s, estimator.fix_off_m))
         elif self.shape_off_m(sysid, estimator.pos_ned_m) > cfg.shape_tolerance_m:
             estimator.measure_glitch(fixes_off_ne_m)
@@ -143,7 +202,10 @@ class PairGeometry:
         )
 
     def _other(self, sysid: int) -> DroneEstimator:
-        return next(e for s, e in self.estimators.items() if s != sysid)
+        return self.estimators[self._other_sysid(sysid)]
+
+    def _other_sysid(self, sysid: int) -> int:
+        return next(s for s in self.estimators if s != sysid)
 
     def separation_m(self) -> float:
         a, b = (e.pos_ned_m for e in self.estimators.values())

@@ -203,6 +203,7 @@ class LoadConfig:
     lifted_n: float
     dropped_fraction: float
     confirm_s: float
+    dropped_confirm_s: float
     lower_m: float
     report_hz: float
 
@@ -215,6 +216,7 @@ class LoadConfig:
         require(self.lifted_n > 0.0, "load.lifted_n must be > 0")
         require(0.0 < self.dropped_fraction < 1.0, "load.dropped_fraction is between 0 and 1")
         require(self.confirm_s > 0.0, "load.confirm_s must be positive")
+        require(self.dropped_confirm_s > 0.0, "load.dropped_confirm_s must be positive")
         require(self.lower_m > 0.0, "load.lower_m must be positive")
         require(self.report_hz > 0.0, "load.report_hz must be positive")
 

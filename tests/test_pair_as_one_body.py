@@ -125,9 +125,9 @@ def test_the_shares_tell_lifted_then_dropped_in_flight_and_set_down_landing() ->
     assert [s for _, s in seen] == ["lifted"]
     t_s = fly((2.0, 2.0), 2.0, t_s, False)
     cut_s = t_s
-    t_s = fly((0.0, 4.0), 3.0, t_s, False)  # drone 1's tether cut: drone 2 takes it all
+    t_s = fly((0.0, 4.0), 5.0, t_s, False)  # drone 1's tether cut: drone 2 takes it all
     assert [s for _, s in seen] == ["lifted", "dropped"]
-    assert seen[-1][0] - cut_s <= 2.0
+    assert cfg.dropped_confirm_s <= seen[-1][0] - cut_s <= cfg.dropped_confirm_s + 1.0
 
     landing = ObjectWatch(cfg, {1: LoadEstimator(cfg), 2: LoadEstimator(cfg)})
     loads, watch, seen = landing.estimators, landing, []
@@ -197,7 +197,8 @@ def test_a_cut_tether_is_a_drop_both_land_and_the_session_says_so(tmp_path) -> N
     assert master["object"] == "dropped" and "the object dropped" in master["aborted"]
     cut_s = float(summary["faults_made"][0].split()[2])
     said_s = float(master["aborted"].split("t = ")[1].split()[0])
-    assert 0.0 < said_s - cut_s <= 2.0
+    # The shares below the drop line for load.dropped_confirm_s, a second or so after the cut.
+    assert 0.0 < said_s - cut_s <= load_master().load.dropped_confirm_s + 1.0
     log = rows(out / "truth.csv")
     armed = [r for r in log if r["v1_armed"] == "1" or r["v2_armed"] == "1"]
     assert float(armed[-1]["t_s"]) - cut_s <= DOWN_WITHIN_S

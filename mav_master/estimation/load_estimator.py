@@ -18,7 +18,8 @@ sample 60 ms older, and a motor output's momentary dip then reads as a pull of m
 ``ObjectWatch`` reads both shares: *attached* on the ground, *lifted* once both carry more
 than ``lifted_n``, then *dropped* (in flight: either share) or *set down* (landing: both)
 once they stay below ``dropped_fraction`` of an even share of what the pair carried, for
-``confirm_s``. What the pair carries follows the shares' sum, but never beyond what it
+``dropped_confirm_s`` in flight (gusts hold a light object's share low for seconds) and
+``confirm_s`` landing. What the pair carries follows the shares' sum, but never beyond what it
 weighed once the lift-off's snatch had faded (``WEIGHED_AFTER_S``): the object does not grow,
 and a share that gusts drive up must not make the other's look like a drop.
 Set down, it stays so for the rest of the landing. In flight, a drone riding
@@ -152,7 +153,7 @@ class ObjectWatch:
             low = [s for s in low if heights_m.get(s, top_m) > top_m - cfg.lower_m]
         if not low:
             self._follow(t_s, sum(loads.values()))
-        if not self._held(t_s, bool(low)):
+        if not self._held(t_s, bool(low), cfg.confirm_s if landing else cfg.dropped_confirm_s):
             return None
         if landing:
             return self._change("set down", loads) if len(low) == len(loads) else None
@@ -163,14 +164,15 @@ class ObjectWatch:
         """What the pair carries now, each share judged against an even share of it."""
         return min(self.carried_n, self.weighed_n)
 
-    def _held(self, t_s: float, crossing: bool) -> bool:
-        """The shares have been ``crossing`` toward a change for ``confirm_s``."""
+    def _held(self, t_s: float, crossing: bool, hold_s: float | None = None) -> bool:
+        """The shares have been ``crossing`` toward a change for ``hold_s`` (default:
+        ``confirm_s``)."""
         if not crossing:
             self._crossing_since_s = None
             return False
         if self._crossing_since_s is None:
             self._crossing_since_s = t_s
-        return t_s - self._crossing_since_s >= self.config.confirm_s
+        return t_s - self._crossing_since_s >= (self.config.confirm_s if hold_s is None else hold_s)
 
     def _follow(self, t_s: float, total_n: float) -> None:
         """What the pair carries follows the shares' sum, over CARRIED_TAU_S."""

@@ -21,6 +21,12 @@ from those of the ``step_fixes`` before by more than ``step_sigmas`` of their me
 ``shape_tolerance_m``. Their offset from the shape is held as the glitch: the step, taken
 while it still grows, may fall short of it.
 
+A glitch named either way is then measured by its step: the longest step over the next
+``step_fixes`` fixes, found once the glitch's first fix starts the newer window, is its size
+as the drone's own velocities tell it. The other drone cannot measure it as well once the
+pair flies on the estimate: the formation holds the estimate in the shape, and a glitch held
+at the wrong size then moves the drone itself out of it.
+
 Rough air and a lift-off's snatch move the estimate itself off the fixes, on one drone or on
 both alike; the other drone's fixes then put this drone's fixes in the shape, and no glitch is
 named (the estimator gives the estimate up for the fixes, estimator.py).
@@ -86,6 +92,8 @@ class PairGeometry:
         self._steps = {sysid: FixSteps(config.step_fixes) for sysid in estimators}
         self._stepped_us = dict.fromkeys(estimators, 0)
         self._recent: dict[int, list[np.ndarray]] = {sysid: [] for sysid in estimators}
+        # A glitch just named: the steps of each fix since (None before there is one).
+        self._measuring: dict[int, list[np.ndarray | None]] = {}
 
     def after_fix(self, sysid: int, t_s: float) -> None:
         """Drone ``sysid``'s estimator has just been given a GPS fix."""
@@ -99,6 +107,8 @@ class PairGeometry:
                 estimator.fix_vel_ne_mps,
                 estimator.fix_sigma_m,
             )
+            if sysid in self._measuring:
+                self._measure_step(sysid)
         rejected = self._rejected[sysid]
         if estimator.rejections_in_row == 0:
             rejected.clear()
@@ -133,8 +143,21 @@ class PairGeometry:
     def _named(self, sysid: int, t_s: float, off_m: float) -> None:
         """A glitch named on drone ``sysid``: held, it is tested afresh."""
         self._witness[sysid] = []
-        self._steps[sysid].clear()
+        self._measuring[sysid] = []
         self.events.append(GpsEvent(sysid, True, t_s, off_m))
+
+    def _measure_step(self, sysid: int) -> None:
+        """A glitch just named, measured by its longest step over ``step_fixes`` fixes."""
+        seen, steps = self._measuring[sysid], self._steps[sysid]
+        seen.append(steps.step_ne_m)
+        if len(seen) < self.config.step_fixes:
+            return
+        del self._measuring[sysid]
+        found = [step for step in seen if step is not None]
+        if found and self.estimators[sysid].glitch_ned_m is not None:
+            self.estimators[sysid].measure_glitch(max(found, key=np.linalg.norm))
+            self._witness[sysid] = []
+        steps.clear()
 
     def _stepped(self, sysid: int) -> bool:
         """Drone ``sysid``'s fixes stepped, and the other's did not, and the other's fixes
@@ -171,6 +194,7 @@ class PairGeometry:
             estimator.release_glitch()
             witness.clear()
             self._steps[sysid].clear()  # the glitch's end is a step back, not a new glitch
+            self._measuring.pop(sysid, None)
             self.events.append(GpsEvent(sysid, False, t_s, estimator.fix_off_m))
         elif self.shape_off_m(sysid, estimator.pos_ned_m) > cfg.shape_tolerance_m:
             estimator.measure_glitch(fixes_off_ne_m)

@@ -306,9 +306,7 @@ def _world_line(config: WorldConfig) -> str:
     """What the world flies that a user may have changed: the object and the air."""
     p, w = config.payload, config.wind
     turbulence = (
-        f"turbulence W20 {w.turbulence_w20_mps:g} m/s"
-        if w.turbulence_w20_mps
-        else "no turbulence"
+        f"turbulence W20 {w.turbulence_w20_mps:g} m/s" if w.turbulence_w20_mps else "no turbulence"
     )
     north, east = w.velocity_ne_mps
     return (

@@ -56,11 +56,12 @@ def test_a_faster_pair_meets_faster_gusts() -> None:
 
 def test_the_gust_lies_along_the_wind() -> None:
     field = Turbulence(np.random.default_rng(3))
+    field.step(0.01, HEIGHT_M, 5.0)  # at 5 m
     field.unit_uvw = [1.0, 0.0, 0.0]
     sigma_u, _ = intensities_mps(10.0, HEIGHT_M)
-    gn, ge, gd = field.gust_ned_mps(10.0, HEIGHT_M, (0.0, 5.0))  # a wind toward the east
+    gn, ge, gd = field.gust_ned_mps(10.0, (0.0, 5.0))  # a wind toward the east
     assert (gn, ge, gd) == pytest.approx((0.0, sigma_u, 0.0))
-    assert field.gust_ned_mps(10.0, HEIGHT_M, (0.0, 0.0))[0] == pytest.approx(sigma_u)
+    assert field.gust_ned_mps(10.0, (0.0, 0.0))[0] == pytest.approx(sigma_u)
 
 
 def _turbulent(world_config, w20_mps: float):

@@ -57,34 +57,35 @@ class Turbulence:
     def __init__(self, rng: np.random.Generator) -> None:
         self.rng = rng
         self.unit_uvw = [0.0, 0.0, 0.0]
-        self._draws = np.empty((0, 3))
+        self._draws: list[list[float]] = []
         self._next = 0
+        self._ratio = 1.0  # sigma_u / sigma_w at the last step's height
 
     def step(self, dt_s: float, height_m: float, airspeed_mps: float) -> None:
         """Advance the field by ``dt_s`` at the pair's ``height_m`` and ``airspeed_mps``."""
         if self._next == len(self._draws):
-            self._draws, self._next = self.rng.standard_normal((DRAWS_AT_ONCE, 3)), 0
+            self._draws = self.rng.standard_normal((DRAWS_AT_ONCE, 3)).tolist()
+            self._next = 0
         nu = self._draws[self._next]
         self._next += 1
-        length_u_m, length_w_m, _ = _shape(height_m)
+        length_u_m, length_w_m, self._ratio = _shape(height_m)
         v = max(airspeed_mps, LEAST_AIRSPEED_MPS)
+        uvw = self.unit_uvw
         for axis, tau_s in enumerate(
             (length_u_m / v, length_u_m / (2.0 * v), length_w_m / (2.0 * v))
         ):
             a = math.exp(-dt_s / tau_s)
-            self.unit_uvw[axis] = a * self.unit_uvw[axis] + math.sqrt(1.0 - a * a) * nu[axis]
+            uvw[axis] = a * uvw[axis] + math.sqrt(1.0 - a * a) * nu[axis]
 
     def gust_ned_mps(
-        self, w20_mps: float, height_m: float, wind_ne_mps: tuple[float, float]
+        self, w20_mps: float, wind_ne_mps: tuple[float, float]
     ) -> tuple[float, float, float]:
-        """The gust, NED, for a drone in W20 ``w20_mps`` and the steady ``wind_ne_mps`` (its
-        u axis; north in still air)."""
-        sigma_u, sigma_w = intensities_mps(w20_mps, height_m)
-        u, v, w = (
-            sigma_u * self.unit_uvw[0],
-            sigma_u * self.unit_uvw[1],
-            sigma_w * self.unit_uvw[2],
-        )
+        """The gust, NED, at the last step's height, for a drone in W20 ``w20_mps`` and the
+        steady ``wind_ne_mps`` (its u axis; north in still air)."""
+        sigma_w = 0.1 * w20_mps
+        sigma_u = sigma_w * self._ratio
+        uvw = self.unit_uvw
+        u, v, w = sigma_u * uvw[0], sigma_u * uvw[1], sigma_w * uvw[2]
         speed = math.hypot(*wind_ne_mps)
         cos_psi, sin_psi = (
             (wind_ne_mps[0] / speed, wind_ne_mps[1] / speed) if speed > 0.0 else (1.0, 0.0)

@@ -298,18 +298,23 @@ class World:
     def _gust(self) -> None:
         """The gusts of the next 1 / GUST_RATE_HZ, from the pair's mean height and airspeed
         (as of the last sensor tick) in the steady wind of drone 1."""
-        states, count = self._states, len(self._states)
-        height_m = -sum(s.pos_ned_m[2] for s in states) / count
+        height_m = an = ae = ad = 0.0
+        for state in self._states:
+            pos, vel = state.pos_ned_m, state.vel_ned_mps
+            height_m -= pos[2]
+            an += vel[0]
+            ae += vel[1]
+            ad += vel[2]
+        count = len(self._states)
         wn, we = self.vehicles[0].wind_ne_mps
-        an = sum(s.vel_ned_mps[0] for s in states) / count - wn
-        ae = sum(s.vel_ned_mps[1] for s in states) / count - we
-        ad = sum(s.vel_ned_mps[2] for s in states) / count
-        airspeed_mps = math.sqrt(an * an + ae * ae + ad * ad)
+        an, ae, ad = an / count - wn, ae / count - we, ad / count
         turbulence = self.turbulence
-        turbulence.step(self._gust_every * self.dt_s, height_m, airspeed_mps)
+        turbulence.step(
+            self._gust_every * self.dt_s, height_m / count, math.sqrt(an * an + ae * ae + ad * ad)
+        )
         for v in self.vehicles:
             if v.turbulence_w20_mps > 0.0:
-                gn, ge, gd = turbulence.gust_ned_mps(v.turbulence_w20_mps, height_m, v.wind_ne_mps)
+                gn, ge, gd = turbulence.gust_ned_mps(v.turbulence_w20_mps, v.wind_ne_mps)
                 v.airframe.set_gust(gn, ge, gd)
 
     def _air_at_payload(self) -> tuple[float, float, float]:

@@ -46,7 +46,10 @@ def _shape(height_m: float) -> tuple[float, float, float]:
 
 def intensities_mps(w20_mps: float, height_m: float) -> tuple[float, float]:
     """sigma_u (= sigma_v) and sigma_w at ``height_m`` above the ground, in W20 ``w20_mps``."""
-    _, _, ratio = _shape(height_m)
+    return _sigmas(w20_mps, _shape(height_m)[2])
+
+
+def _sigmas(w20_mps: float, ratio: float) -> tuple[float, float]:
     sigma_w = 0.1 * w20_mps
     return sigma_w * ratio, sigma_w
 
@@ -82,8 +85,7 @@ class Turbulence:
     ) -> tuple[float, float, float]:
         """The gust, NED, at the last step's height, for a drone in W20 ``w20_mps`` and the
         steady ``wind_ne_mps`` (its u axis; north in still air)."""
-        sigma_w = 0.1 * w20_mps
-        sigma_u = sigma_w * self._ratio
+        sigma_u, sigma_w = _sigmas(w20_mps, self._ratio)
         uvw = self.unit_uvw
         u, v, w = sigma_u * uvw[0], sigma_u * uvw[1], sigma_w * uvw[2]
         speed = math.hypot(*wind_ne_mps)

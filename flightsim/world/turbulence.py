@@ -28,7 +28,8 @@ import math
 
 import numpy as np
 
-FT_M = 0.3048
+from flightsim.physics.airframe import FT_M
+
 LEAST_HEIGHT_FT = 10.0  # MIL-F-8785C's scale lengths are clipped here near the ground
 LOW_ALTITUDE_FT = 1000.0  # the low-altitude model's ceiling: above it, its values there
 LEAST_AIRSPEED_MPS = 1.0  # gusts keep changing over a pair hovering in still air

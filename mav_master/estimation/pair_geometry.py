@@ -117,12 +117,14 @@ class PairGeometry:
         if estimator.glitch_ned_m is not None:
             self._test_held(sysid, t_s)
             return
-        if fresh:
-            recent = self._recent[sysid]
-            recent.append(self._off_shape(sysid, estimator.fix_ned_m, other.fix_ned_m))
-            del recent[: -cfg.witness_fixes]
-        if estimator.rejections_in_row:
-            rejected.append(self._off_shape(sysid, estimator.fix_ned_m, other.fix_ned_m))
+        if fresh or estimator.rejections_in_row:
+            off_ne_m = self._off_shape(sysid, estimator.fix_ned_m, other.fix_ned_m)
+            if fresh:
+                recent = self._recent[sysid]
+                recent.append(off_ne_m)
+                del recent[: -cfg.witness_fixes]
+            if estimator.rejections_in_row:
+                rejected.append(off_ne_m)
         least_m = cfg.glitch_min_m * max(estimator.noise_scale, other.noise_scale)
         if (
             estimator.noise_measured
